@@ -1,0 +1,107 @@
+"""Arithmetic on jets: a quantity with its first K time derivatives, along a batch of states.
+
+A jet of order K is an array whose leading axis holds ``(f, f', ..., f^(K))``; the axes
+after it are a batch axis and the quantity's own shape. Products follow Leibniz's rule
+``(fg)^(k) = sum_i C(k, i) f^(i) g^(k-i)``, so every result is exact, not approximated.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from math import comb
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@cache
+def _leibniz(order: int) -> FloatArray:
+    """Coefficients ``C[k, i, j] = binom(k, i)`` where ``i + j = k``, else 0."""
+    c = np.zeros((order + 1, order + 1, order + 1))
+    for k in range(order + 1):
+        for i in range(k + 1):
+            c[k, i, k - i] = comb(k, i)
+    return c
+
+
+def _combine(products: FloatArray) -> FloatArray:
+    """Sum the table ``products[i, j] = f^(i) * g^(j)`` into the jet of the product."""
+    order = products.shape[0] - 1
+    return np.tensordot(_leibniz(order), products, axes=([1, 2], [0, 1]))
+
+
+def _cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    # np.cross spends most of its time normalizing axes; small batches need this form.
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+def mul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Return the jet of the elementwise product (broadcasting after the jet axis)."""
+    return _combine(a[:, None] * b[None, :])
+
+
+def matmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Return the jet of the matrix product ``a @ b``."""
+    return _combine(a[:, None] @ b[None, :])
+
+
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Return the jet of the cross product of 3-vectors (last axis)."""
+    return _combine(_cross3(a[:, None], b[None, :]))
+
+
+def div(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Return the jet of the elementwise quotient ``a / b`` (``b[0]`` nonzero)."""
+    order = a.shape[0] - 1
+    shape = np.broadcast_shapes(a.shape[1:], b.shape[1:])
+    out = np.zeros((order + 1, *shape))
+    for k in range(order + 1):
+        acc = np.broadcast_to(a[k], shape).copy()
+        for i in range(1, k + 1):
+            acc -= comb(k, i) * b[i] * out[k - i]
+        out[k] = acc / b[0]
+    return out
+
+
+def sin_cos(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Return the jets of ``sin(theta)`` and ``cos(theta)`` for a jet ``theta`` of order <= 3."""
+    order = theta.shape[0] - 1
+    if order > 3:
+        raise ValueError(f"sin_cos supports jets of order <= 3, got {order}")
+    s0, c0 = np.sin(theta[0]), np.cos(theta[0])
+    s = np.zeros_like(theta)
+    c = np.zeros_like(theta)
+    s[0], c[0] = s0, c0
+    if order >= 1:
+        t1 = theta[1]
+        s[1], c[1] = c0 * t1, -s0 * t1
+    if order >= 2:
+        t2 = theta[2]
+        s[2] = -s0 * t1 * t1 + c0 * t2
+        c[2] = -c0 * t1 * t1 - s0 * t2
+    if order >= 3:
+        t3 = theta[3]
+        s[3] = -c0 * t1**3 - 3.0 * s0 * t1 * t2 + c0 * t3
+        c[3] = s0 * t1**3 - 3.0 * c0 * t1 * t2 - s0 * t3
+    return s, c
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """Return the skew-symmetric matrices ``[v]x`` of 3-vectors (last axis -> 3x3)."""
+    out = np.zeros((*v.shape, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def vee(m: FloatArray) -> FloatArray:
+    """Return the 3-vector of the skew part of 3x3 matrices (inverse of :func:`skew`)."""
+    return 0.5 * np.stack(
+        (m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]),
+        axis=-1,
+    )

@@ -1,0 +1,51 @@
+"""Shared fixtures and numerical helpers for the test suite."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjplan.robot import Robot
+
+ROOT = Path(__file__).resolve().parents[1]
+URDF = ROOT / "urdf"
+
+
+@pytest.fixture(scope="session")
+def rrrtt() -> Robot:
+    return Robot.from_urdf(URDF / "rrrtt.urdf", "tool")
+
+
+@pytest.fixture(scope="session")
+def rrrrr() -> Robot:
+    return Robot.from_urdf(URDF / "rrrrr.urdf", "tool")
+
+
+@pytest.fixture(scope="session")
+def panda() -> Robot:
+    return Robot.from_example("panda")
+
+
+@pytest.fixture(scope="session")
+def robots(rrrtt: Robot, rrrrr: Robot, panda: Robot) -> dict[str, Robot]:
+    return {"rrrtt": rrrtt, "rrrrr": rrrrr, "panda": panda}
+
+
+def derivative(f: Callable[[float], np.ndarray], h: float = 1e-3) -> np.ndarray:
+    """Derivative of f at 0 by Richardson-extrapolated central differences (error O(h^4))."""
+    d1 = (f(h) - f(-h)) / (2 * h)
+    d2 = (f(h / 2) - f(-h / 2)) / h
+    return (4 * d2 - d1) / 3
+
+
+def rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest entry error relative to the reference's scale (at least 1)."""
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(1.0, np.max(np.abs(b))))
+
+
+def random_state(n: int, seed: int, scale: float = 1.0) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    return tuple(rng.uniform(-scale, scale, n) for _ in range(4))

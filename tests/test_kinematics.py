@@ -1,0 +1,129 @@
+"""Exact kinematics against Pinocchio and against finite differences in time and state.
+
+Every quantity of ``task_kinematics`` is checked at seeded random states on rrrtt, rrrrr
+and panda, in all three task spaces, with a relative error of at most 1e-6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import derivative, random_state, rel_err
+
+from mjplan.kinematics import task_kinematics
+from mjplan.tasks import TaskSpace
+
+TOL = 1e-6
+ROBOTS = ["rrrtt", "rrrrr", "panda"]
+TASKS = ["planar", "position", "pose"]
+SEEDS = [0, 1, 2]
+
+
+def _curve(state: tuple[np.ndarray, ...]):
+    """The cubic joint curve through ``state``: its state at time t."""
+    q, v, a, j = state
+
+    def at(t: float) -> tuple[np.ndarray, ...]:
+        return (q + v * t + a * t**2 / 2 + j * t**3 / 6, v + a * t + j * t**2 / 2, a + j * t, j)
+
+    return at
+
+
+def _pin_task_velocity(robot, task, q, qd):
+    M = robot.placement(q)
+    return task.jacobian(robot.frame_jacobian(q), M.rotation) @ qd
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("task_name", TASKS)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_value_and_jacobian_match_pinocchio(robots, robot_name, task_name, seed):
+    robot, task = robots[robot_name], TaskSpace(task_name)
+    state = random_state(robot.nq, seed)
+    kin = task_kinematics(robot, task, *state)
+    M = robot.placement(state[0])
+    assert rel_err(kin.value[0], task.value(M)) <= 1e-12
+    J_pin = task.jacobian(robot.frame_jacobian(state[0]), M.rotation)
+    assert rel_err(kin.J[0, 0], J_pin) <= 1e-12
+    assert rel_err(kin.xd[0, 0], J_pin @ state[1]) <= 1e-12
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("task_name", TASKS)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_time_derivatives_against_finite_differences(robots, robot_name, task_name, seed):
+    robot, task = robots[robot_name], TaskSpace(task_name)
+    state = random_state(robot.nq, seed)
+    at = _curve(state)
+    kin = task_kinematics(robot, task, *state, partials=False)
+
+    def kin_at(t):
+        return task_kinematics(robot, task, *at(t), partials=False)
+
+    # x'' and x''' against derivatives of Pinocchio's task velocity J(q(t)) q'(t)
+    xdd_fd = derivative(lambda t: _pin_task_velocity(robot, task, *at(t)[:2]))
+    assert rel_err(kin.xd[1, 0], xdd_fd) <= TOL
+    xddd_fd = derivative(
+        lambda t: derivative(lambda s: _pin_task_velocity(robot, task, *at(t + s)[:2]), 1e-3), 1e-3
+    )
+    assert rel_err(kin.xd[2, 0], xddd_fd) <= TOL
+    assert rel_err(kin.xd[2, 0], derivative(lambda t: kin_at(t).xd[1, 0])) <= TOL
+
+    # J', J'', J''' against time derivatives of Pinocchio's Jacobian along the curve
+    def J_pin(t):
+        q = at(t)[0]
+        return task.jacobian(robot.frame_jacobian(q), robot.placement(q).rotation)
+
+    assert rel_err(kin.J[1, 0], derivative(J_pin)) <= TOL
+    # J'' includes dJ/dq (q''): the curve has q'' != 0, so a J'' without it fails here
+    assert rel_err(kin.J[2, 0], derivative(lambda t: derivative(lambda s: J_pin(t + s)))) <= TOL
+    for i in (2, 3):
+        assert rel_err(kin.J[i, 0], derivative(lambda t, i=i: kin_at(t).J[i - 1, 0])) <= TOL
+
+
+@pytest.mark.parametrize("seed", SEEDS[:2])
+@pytest.mark.parametrize("task_name", TASKS)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_partials_against_finite_differences(robots, robot_name, task_name, seed):
+    robot, task = robots[robot_name], TaskSpace(task_name)
+    state = random_state(robot.nq, seed)
+    kin = task_kinematics(robot, task, *state)
+    assert kin.partials is not None
+    n = robot.nq
+    for j in range(4):
+        for k in range(1, 4):
+            fd = np.zeros((task.m, n))
+            for col in range(n):
+
+                def f(eps, col=col, j=j, k=k):
+                    s = [x.copy() for x in state]
+                    s[j][col] += eps
+                    return task_kinematics(robot, task, *s, partials=False).xd[k - 1, 0]
+
+                fd[:, col] = derivative(f)
+            assert rel_err(kin.partials[k - 1, j, 0], fd) <= TOL, (k, j)
+
+
+def test_jerk_identity_and_batch(robots):
+    """x''' = J q''' + 2 J' q'' + J'' q', and a batch equals its states one by one."""
+    robot, task = robots["panda"], TaskSpace("pose")
+    states = [random_state(robot.nq, s) for s in range(5)]
+    batch = task_kinematics(robot, task, *(np.stack(c) for c in zip(*states, strict=True)))
+    for b, st in enumerate(states):
+        one = task_kinematics(robot, task, *st)
+        _, v, a, j = st
+        J, J1, J2 = one.J[0, 0], one.J[1, 0], one.J[2, 0]
+        assert rel_err(one.xd[2, 0], J @ j + 2 * J1 @ a + J2 @ v) <= 1e-12
+        assert rel_err(batch.xd[:, b], one.xd[:, 0]) <= 1e-12
+        assert rel_err(batch.partials[:, :, b], one.partials[:, :, 0]) <= 1e-12
+
+
+def test_shape_errors(robots):
+    from mjplan.exceptions import ShapeError
+
+    robot = robots["rrrtt"]
+    z = np.zeros(5)
+    with pytest.raises(ShapeError, match="shape"):
+        task_kinematics(robot, TaskSpace("planar"), np.zeros(4), z, z, z)
+    with pytest.raises(ShapeError, match="non-finite"):
+        task_kinematics(robot, TaskSpace("planar"), z, z, z, np.full(5, np.nan))

@@ -105,3 +105,89 @@ def vee(m: FloatArray) -> FloatArray:
         (m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]),
         axis=-1,
     )
+
+
+def _series_coefficients(offset: int, terms: int = 30) -> FloatArray:
+    """Power-series coefficients in u of sum_k (-1)^k u^k / (2k + offset)!."""
+    from math import factorial
+
+    return np.array([(-1.0) ** k / factorial(2 * k + offset) for k in range(terms)])
+
+
+_SINC = _series_coefficients(1)  # sin(sqrt u) / sqrt u
+_COSC = _series_coefficients(2)  # (1 - cos(sqrt u)) / u
+
+
+def _series_derivatives(coef: FloatArray, u: FloatArray, order: int) -> list[FloatArray]:
+    out: list[FloatArray] = []
+    c = coef.copy()
+    for _ in range(order + 1):
+        out.append(np.asarray(np.polynomial.polynomial.polyval(u, c), dtype=float))
+        c = c[1:] * np.arange(1, len(c))
+    return out
+
+
+def compose(f_derivs: list[FloatArray], u: FloatArray) -> FloatArray:
+    """Return the jet of ``f(u(t))`` from ``f, f', f'', f'''`` at ``u[0]`` and the jet ``u``."""
+    order = u.shape[0] - 1
+    if order > 3:
+        raise ValueError(f"compose supports jets of order <= 3, got {order}")
+    if len(f_derivs) < order + 1:
+        raise ValueError(f"need {order + 1} derivatives of f, got {len(f_derivs)}")
+    f0, f1, f2, f3 = [*f_derivs, *[np.zeros_like(u[0])] * (4 - len(f_derivs))][:4]
+    out = np.zeros_like(u)
+    out[0] = f0
+    if order >= 1:
+        out[1] = f1 * u[1]
+    if order >= 2:
+        out[2] = f2 * u[1] ** 2 + f1 * u[2]
+    if order >= 3:
+        out[3] = f3 * u[1] ** 3 + 3.0 * f2 * u[1] * u[2] + f1 * u[3]
+    return out
+
+
+def exp_so3(phi: FloatArray) -> FloatArray:
+    r"""Return the jet of the rotation :math:`\exp([\varphi]_\times)` from a jet of ``phi``.
+
+    Uses :math:`\exp([\varphi]_\times) = I + A(u)[\varphi]_\times + B(u)[\varphi]_\times^2`
+    with :math:`u = \varphi\cdot\varphi`, where A and B are entire functions of u evaluated
+    by their power series, so the jet is exact and smooth through :math:`\varphi = 0`.
+
+    Args:
+        phi: Jet of rotation vectors, shape (K+1, B, 3) with K <= 3 and ``|phi| <= 2 pi``.
+
+    Returns:
+        The rotation's jet, shape (K+1, B, 3, 3).
+    """
+    order = phi.shape[0] - 1
+    u = mul(phi, phi).sum(axis=-1)
+    A = compose(_series_derivatives(_SINC, u[0], order), u)
+    B = compose(_series_derivatives(_COSC, u[0], order), u)
+    P = skew(phi)
+    P2 = matmul(P, P)
+    out = mul(A[..., None, None], P) + mul(B[..., None, None], P2)
+    out[0] += np.eye(3)
+    return out
+
+
+def angular_velocity(R: FloatArray) -> FloatArray:
+    r"""Return the jet of the world angular velocity :math:`\omega` of a rotation jet.
+
+    :math:`[\omega]_\times = R' R^T`, so :math:`\omega^{(k)} = \mathrm{vee}\sum_i
+    \binom{k}{i} R^{(i+1)} (R^{(k-i)})^T`.
+
+    Args:
+        R: Rotation jet of order K, shape (K+1, B, 3, 3).
+
+    Returns:
+        The jet of omega of order K-1, shape (K, B, 3).
+    """
+    order = R.shape[0] - 1
+    Rt = np.swapaxes(R, -1, -2)
+    out = np.zeros((order, *R.shape[1:-1]))
+    for k in range(order):
+        acc = np.zeros(R.shape[1:])
+        for i in range(k + 1):
+            acc += comb(k, i) * (R[i + 1] @ Rt[k - i])
+        out[k] = vee(acc)
+    return out

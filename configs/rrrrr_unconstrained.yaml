@@ -1,0 +1,32 @@
+# RRRRR planar macro-micro robot, unconstrained nominal (q0' = 0): Freeman (2012) ch. 5,
+# Table 5.1.
+name: rrrrr_unconstrained
+robot:
+  urdf: ../urdf/rrrrr.urdf
+  tool_frame: tool
+task_space: planar
+trajectory:
+  via:
+    - [2.2, -0.3464, 0.0]
+    - [0.0, 3.0, 0.0]
+    - [2.5, 3.0, 0.0]
+    - [0.0, -2.0, 0.0]
+    - [2.5, -2.0, 0.0]
+    - [0.0, -0.5, 0.0]
+    - [2.2, -0.3464, 0.0]
+  speeds: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  blend_radius: 0.075
+planner:
+  period: 0.001
+  Q: [100.0, 100.0, 1.0, 1.0, 1.0]
+  gain: 0.0
+  # f^-1(x0) is left open by the text: a seed with the micro links straight, projected onto
+  # the first via point.
+  seed: [-0.2, 0.3, -0.1, 0.0, 0.0]
+optimizer:
+  threshold: 500.0
+  lead: 0.250   # chapter 5: the lead-in/lead-out time is 0.250
+  eps: 0.001
+  rho: 3.0
+  order_step: 2
+  max_order: 8

@@ -1,0 +1,82 @@
+"""The ``mjplan`` command line: ``mjplan run CONFIG --out DIR`` and ``mjplan keys``.
+
+Only this module prints. Errors from mjplan are reported as one line on stderr with exit
+status 2; nothing is left half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mjplan.config import load_config, reference_table
+from mjplan.exceptions import MjplanError
+from mjplan.io import write_run
+from mjplan.planner import PlanResult, build, plan
+
+
+def summary(result: PlanResult) -> str:
+    """Return the short summary table of a run."""
+    p = result.problem
+    nom = result.nominal
+    lines = [
+        f"robot      {p.robot.name} ({p.robot.nq} joints, tool frame {p.robot.tool_frame!r}, "
+        f"task {p.task.name}, r = {p.task.redundancy(p.robot.nq)})",
+        f"trajectory {nom.t[-1]:.3f} s, {nom.t.size} samples at T = {p.settings.period:g} s, "
+        f"tracking error {nom.tracking_error:.2e}",
+        "",
+        f"{'':10s} {'cost':>12s} {'peak':>12s}",
+        f"{'nominal':10s} {result.nominal_cost.cost:12.1f} {result.nominal_cost.peak:12.1f}",
+        "",
+        f"high-jerk windows (threshold {p.threshold:g}, lead {p.lead:g} s): {len(result.windows)}",
+    ]
+    for i, w in enumerate(result.windows):
+        lines.append(
+            f"  {i:2d}  t = {w.t0:7.3f} .. {w.tf:7.3f} s   cost {w.nominal.cost:10.1f}   "
+            f"peak {w.nominal.peak:12.1f}"
+        )
+    lines.append("")
+    lines.append(
+        f"time       nominal {result.timings['nominal_s']:.3f} s, total "
+        f"{result.timings['total_s']:.3f} s"
+    )
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    result = plan(build(cfg))
+    out = write_run(args.out, result, config_path=str(Path(args.config)))
+    if not args.quiet:
+        print(summary(result))
+        print(f"\nwrote {out}/task.csv, nominal.csv, report.json")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mjplan`` command."""
+    parser = argparse.ArgumentParser(
+        prog="mjplan",
+        description="Minimum-jerk joint motion for redundant robots on a task trajectory.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="plan a configured run and write its outputs")
+    run.add_argument("config", help="run configuration (YAML)")
+    run.add_argument("--out", required=True, help="output folder (replaced when complete)")
+    run.add_argument("--quiet", action="store_true", help="print nothing on success")
+    sub.add_parser("keys", help="print the reference of every configuration key")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "keys":
+            print(reference_table())
+            return 0
+        return _run(args)
+    except MjplanError as e:
+        print(f"mjplan: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""The pipeline: configuration -> robot, task trajectory -> nominal -> jerk -> windows.
+
+:func:`build` turns a :class:`~mjplan.config.RunConfig` into the typed objects the
+algorithms take (the one place where config meets the core); :func:`plan` runs them and
+returns a :class:`PlanResult`. The segment optimizer plugs in after the windows.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from mjplan.config import RunConfig
+from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
+from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
+from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
+from mjplan.projection import project_to_task
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+FloatArray = NDArray[np.float64]
+
+
+class UnreachableError(MjplanError):
+    """A via point the tool cannot reach.
+
+    Attributes:
+        index: Index of the via point.
+        residual: Task error left by the projection.
+    """
+
+    def __init__(self, message: str, index: int, residual: float) -> None:
+        super().__init__(message)
+        self.index = index
+        self.residual = residual
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything a run needs, built from a configuration.
+
+    Attributes:
+        robot: The robot. task: The task space. trajectory: The task trajectory.
+        settings: Nominal planner settings. seed: Seed pose [rad or m].
+        threshold: Window threshold. lead: Window lead-in/out [s].
+    """
+
+    robot: Robot
+    task: TaskSpace
+    trajectory: TaskTrajectory
+    settings: NominalSettings
+    seed: FloatArray
+    threshold: float
+    lead: float
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The outcome of :func:`plan`.
+
+    Attributes:
+        problem: The problem that was solved.
+        nominal: The nominal trajectory.
+        inst_nominal: Instantaneous jerk cost of the nominal at every sample.
+        nominal_cost: Integral cost and peak of the nominal.
+        windows: The high-jerk windows.
+        timings: Wall-clock seconds per stage (``nominal_s``, ``total_s``).
+    """
+
+    problem: Problem
+    nominal: NominalTrajectory
+    inst_nominal: FloatArray
+    nominal_cost: JerkCost
+    windows: list[Window]
+    timings: dict[str, float]
+
+
+def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
+    rows = []
+    for i, p in enumerate(cfg.trajectory.via):
+        row = np.asarray(p, dtype=float)
+        if task.name == "pose" and cfg.trajectory.orientation == "rpy":
+            if row.shape != (6,):
+                raise ShapeError(
+                    f"via point {i} has {row.size} values; a pose with rpy orientation needs 6 "
+                    "(x, y, z, roll, pitch, yaw)"
+                )
+            quat = pin.Quaternion(pin.rpy.rpyToMatrix(*row[3:])).coeffs()
+            row = np.concatenate([row[:3], quat])
+        rows.append(task.check_value(row, f"via point {i}"))
+    return np.stack(rows)
+
+
+def build(cfg: RunConfig) -> Problem:
+    """Build the robot, task, trajectory and planner settings of a configuration.
+
+    Raises:
+        MjplanError: Any of its subclasses for a bad robot, task, trajectory or setting.
+    """
+    rc = cfg.robot
+    if (rc.urdf is None) == (rc.example is None):
+        raise ShapeError("robot: give exactly one of `urdf` (a file) or `example` (a name)")
+    if rc.urdf is not None:
+        if rc.tool_frame is None:
+            raise ShapeError("robot.tool_frame is required with robot.urdf")
+        robot = Robot.from_urdf(
+            cfg.base_dir / rc.urdf,
+            rc.tool_frame,
+            joints=list(rc.joints) if rc.joints else None,
+            q_locked=dict(rc.locked),
+        )
+    else:
+        robot = Robot.from_example(
+            str(rc.example),
+            rc.tool_frame,
+            joints=list(rc.joints) if rc.joints else None,
+            q_locked=dict(rc.locked),
+        )
+    task = TaskSpace(cfg.task_space)
+    task.require_redundancy(robot.nq)
+    tc = cfg.trajectory
+    trajectory = TaskTrajectory.lspb(
+        task,
+        _via_values(task, cfg),
+        tc.speeds,
+        tc.blend_radius,
+        start_at_rest=tc.start_at_rest,
+        end_at_rest=tc.end_at_rest,
+    )
+    pc = cfg.planner
+    Q = pc.Q if pc.Q is not None else tuple([1.0] * robot.nq)
+    if len(Q) != robot.nq or any(not w > 0 for w in Q):
+        raise ShapeError(
+            f"planner.Q = {list(Q)} must have {robot.nq} entries > 0, one per joint "
+            f"{robot.joint_names}"
+        )
+    penalty = None
+    if pc.penalty:
+        idx, lo, hi = [], [], []
+        for name, (a, b) in pc.penalty.items():
+            if name not in robot.joint_names:
+                raise ShapeError(
+                    f"planner.penalty names joint {name!r}, which is not a chain joint; the "
+                    f"joints are {robot.joint_names}"
+                )
+            idx.append(robot.joint_names.index(name))
+            lo.append(a)
+            hi.append(b)
+        penalty = JointLimitPenalty(tuple(idx), tuple(lo), tuple(hi))
+    settings = NominalSettings(
+        period=pc.period, Q=tuple(Q), gain=pc.gain, penalty=penalty, sigma_min=pc.sigma_min
+    )
+    seed = robot.check_q(pc.seed if pc.seed is not None else robot.neutral(), "planner.seed")
+    oc = cfg.optimizer
+    return Problem(robot, task, trajectory, settings, seed, oc.threshold, oc.lead)
+
+
+def check_reachable(problem: Problem) -> FloatArray:
+    """Project the seed onto every via point in turn; return the poses.
+
+    Raises:
+        UnreachableError: A via point the tool cannot reach, with its index and residual.
+    """
+    robot = problem.robot
+    lo, hi = robot.lower, robot.upper
+    revolute = np.array([j.kind == "revolute" for j in robot.chain])
+    poses = []
+    for i, x in enumerate(problem.trajectory.via):
+        q = problem.seed
+        where = f"via point {i} {np.round(x, 6).tolist()} is out of reach of robot {robot.name!r}"
+        # Newton ignores joint limits: clip into them and project again, a few times
+        for _ in range(20):
+            try:
+                # unweighted: this only asks whether the point is reachable
+                q = project_to_task(robot, problem.task, q, x, max_iter=200).q
+            except ConvergenceError as e:
+                raise UnreachableError(
+                    f"{where}: the closest pose found leaves a task error of {e.residual:.3e}",
+                    index=i,
+                    residual=e.residual,
+                ) from e
+            # a revolute joint outside its limits may be inside them a turn away
+            for shift in (2 * np.pi, -2 * np.pi):
+                moved = revolute & ((q < lo) | (q > hi)) & (q + shift >= lo) & (q + shift <= hi)
+                q = np.where(moved, q + shift, q)
+            outside = (q < lo - 1e-9) | (q > hi + 1e-9)
+            if not outside.any():
+                break
+            q_out = q
+            q = np.clip(q, lo, hi)
+        else:
+            j = int(np.flatnonzero(outside)[0])
+            x_clip = problem.task.value(robot.placement(q))
+            residual = float(np.linalg.norm(problem.task.error(x_clip, x)))
+            raise UnreachableError(
+                f"{where} within its joint limits: it needs {robot.joint_names[j]} = "
+                f"{q_out[j]:.4g} (limits [{lo[j]:.4g}, {hi[j]:.4g}]); within the limits the "
+                f"task error stays {residual:.3e}",
+                index=i,
+                residual=residual,
+            )
+        poses.append(q)
+    return np.stack(poses)
+
+
+def plan(problem: Problem) -> PlanResult:
+    """Run the pipeline: nominal trajectory, jerk measurement and high-jerk windows."""
+    t_start = time.perf_counter()
+    check_reachable(problem)
+    t0 = time.perf_counter()
+    nominal = plan_nominal(
+        problem.robot, problem.task, problem.trajectory, problem.seed, problem.settings
+    )
+    nominal_s = time.perf_counter() - t0
+    T = problem.settings.period
+    inst = instantaneous_cost(nominal.q, T, problem.settings.Q)
+    windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
+    return PlanResult(
+        problem=problem,
+        nominal=nominal,
+        inst_nominal=inst,
+        nominal_cost=jerk_cost(inst, T),
+        windows=windows,
+        timings={"nominal_s": nominal_s, "total_s": time.perf_counter() - t_start},
+    )

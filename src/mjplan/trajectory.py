@@ -1,0 +1,345 @@
+r"""Task trajectories: linear segments with quintic Bezier blends (LSPB), section 2.1.
+
+The tool moves along straight lines between via points, each at its own speed; within the
+blend radius :math:`\delta` of an interior via point the corner is replaced by a fifth-order
+Bezier curve in time (after Biagiotti and Melchiorri) whose end points, velocities and
+(zero) accelerations match the lines, so position, velocity and acceleration are
+continuous. All control points lie on the two lines within :math:`\delta` of the via
+point, so the blend stays inside that circle (convex-hull property).
+
+Every primitive is a polynomial in time in a *chart* of the task: the planar
+``(x, y, theta)`` and position ``(x, y, z)`` are themselves vectors; a pose uses its
+position and the rotation vector :math:`\varphi` of :math:`R = R_b \exp([\varphi]_\times)`
+about a base rotation :math:`R_b`. Orientation moves along the geodesic between via
+orientations with the segment's progress, and near via point i both adjacent geodesics are
+straight lines in the tangent space at :math:`R_i`; the blend is built there, so the
+orientation is C2 too.
+
+Blend duration: :math:`T_b = \min(4\delta/(v_a + v_b),\ 5\delta/(2\max(v_a, v_b)))`: the
+time to cover :math:`2\delta` at the mean speed, shortened when the speeds differ by more
+than 5:3 so that no control point passes the via point.
+
+Optionally the motion starts and/or ends at rest: the speed then ramps between 0 and the
+segment's speed with a smoothstep profile (zero acceleration at both ends of the ramp, so
+the trajectory stays C2) over the straight part of the first / last segment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+import numpy.polynomial.polynomial as P
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from mjplan import jets
+from mjplan.exceptions import MjplanError
+from mjplan.tasks import TaskSpace
+
+FloatArray = NDArray[np.float64]
+
+
+class TrajectoryError(MjplanError):
+    """A task trajectory that cannot be built from the given via points and speeds."""
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """One piece of the trajectory: a polynomial in time in a chart of the task.
+
+    Attributes:
+        kind: ``"line"``, ``"blend"``, ``"ramp_up"`` or ``"ramp_down"``.
+        t0: Start time [s].
+        t1: End time [s].
+        coef: Power-basis coefficients in local time ``tau = t - t0``, shape (deg+1, d).
+        base: Base rotation :math:`R_b` of the orientation chart (pose only), else None.
+    """
+
+    kind: str
+    t0: float
+    t1: float
+    coef: FloatArray
+    base: FloatArray | None
+
+
+@dataclass(frozen=True)
+class TaskSample:
+    """The task trajectory at a vector of times.
+
+    Attributes:
+        t: Times [s], shape (N,).
+        value: Task values, shape (N, len(task.value_names)).
+        xd: Task velocity, acceleration and jerk, shape (3, N, m).
+    """
+
+    t: FloatArray
+    value: FloatArray
+    xd: FloatArray
+
+
+def _bezier5_power(b: FloatArray, duration: float) -> FloatArray:
+    """Power-basis coefficients in tau of the quintic Bezier with control points ``b``."""
+    n = 5
+    coef = np.zeros((n + 1, b.shape[1]))
+    for j in range(n + 1):
+        # B(s) = sum_j s^j C(n, j) sum_i (-1)^(j-i) C(j, i) b_i, s = tau / duration
+        acc = sum((-1) ** (j - i) * comb(j, i) * b[i] for i in range(j + 1))
+        coef[j] = comb(n, j) * acc / duration**j
+    return coef
+
+
+class TaskTrajectory:
+    """An LSPB task trajectory: lines at constant speed, corners blended by quintics.
+
+    Build it with :meth:`lspb`; ask it with :meth:`sample` or :meth:`at`.
+
+    Attributes:
+        task: The task space.
+        primitives: The pieces, in time order.
+        via: The via points (task values) it was built from.
+    """
+
+    def __init__(self, task: TaskSpace, primitives: list[Primitive], via: FloatArray) -> None:
+        self.task = task
+        self.primitives = tuple(primitives)
+        self.via = via
+        self._t0 = np.array([p.t0 for p in primitives])
+        self._derivatives = [[P.polyder(p.coef, k, axis=0) for k in range(4)] for p in primitives]
+
+    @property
+    def duration(self) -> float:
+        """Total duration [s]."""
+        return self.primitives[-1].t1
+
+    @property
+    def breakpoints(self) -> FloatArray:
+        """Times where primitives meet, with 0 and the duration [s]: the first mesh."""
+        return np.array([*(p.t0 for p in self.primitives), self.duration])
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def lspb(
+        cls,
+        task: TaskSpace,
+        via: ArrayLike,
+        speeds: ArrayLike,
+        blend_radius: float,
+        *,
+        start_at_rest: bool = False,
+        end_at_rest: bool = False,
+    ) -> TaskTrajectory:
+        """Build the LSPB trajectory through via points.
+
+        Args:
+            task: The task space.
+            via: Via points, shape (N, len(task.value_names)); a pose's orientation is a
+                quaternion ``qx, qy, qz, qw``.
+            speeds: Tool speed on each of the N-1 segments [m/s].
+            blend_radius: Blend radius delta at interior via points [m].
+            start_at_rest: Ramp the speed up from 0 on the first segment.
+            end_at_rest: Ramp the speed down to 0 on the last segment.
+
+        Raises:
+            TrajectoryError: Fewer than two via points, equal consecutive via points, a
+                speed <= 0, or a blend radius that is negative or larger than half of an
+                adjacent segment.
+        """
+        pts = np.asarray(via, dtype=float)
+        width = len(task.value_names)
+        if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != width:
+            raise TrajectoryError(
+                f"via points must be an (N >= 2, {width}) array of {task.value_names}; got "
+                f"shape {pts.shape}"
+            )
+        pts = np.stack([task.check_value(p, f"via point {i}") for i, p in enumerate(pts)])
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        if v.shape != (len(pts) - 1,):
+            raise TrajectoryError(
+                f"{len(pts)} via points need {len(pts) - 1} speeds (one per segment); got {v.size}"
+            )
+        for i, s in enumerate(v):
+            if not (np.isfinite(s) and s > 0):
+                raise TrajectoryError(f"speed {i} is {s}; speeds must be > 0 [m/s]")
+        delta = float(blend_radius)
+        if not (np.isfinite(delta) and delta >= 0):
+            raise TrajectoryError(f"blend radius {delta} must be >= 0 [m]")
+
+        # chart points: position (+ theta) for planar/position; for pose the position and
+        # the body-frame rotation vector of each segment
+        pos = pts[:, :3] if task.name != "planar" else pts[:, :2]
+        lengths = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+        if task.name == "planar":
+            chart = pts.copy()  # (x, y, theta) is a vector space chart
+            rot_steps = None
+            rots = None
+        elif task.name == "position":
+            chart = pts.copy()
+            rot_steps = None
+            rots = None
+        else:
+            rots = [
+                pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().toRotationMatrix() for p in pts
+            ]
+            rot_steps = [pin.log3(rots[i].T @ rots[i + 1]) for i in range(len(pts) - 1)]
+            chart = pts[:, :3]
+        for i, length in enumerate(lengths):
+            if length < 1e-12:
+                same = np.allclose(pts[i], pts[i + 1], atol=1e-12)
+                raise TrajectoryError(
+                    f"via points {i} and {i + 1} "
+                    + ("are equal" if same else "have the same position")
+                    + f" ({pts[i].tolist()}); consecutive via points must differ in position "
+                    "(speeds are tool speeds [m/s])"
+                )
+        for i in range(1, len(pts) - 1):
+            for seg in (i - 1, i):
+                if delta > 0.5 * lengths[seg] + 1e-12:
+                    raise TrajectoryError(
+                        f"blend radius {delta} is larger than half of segment {seg} "
+                        f"(length {lengths[seg]:.6g}, so at most {0.5 * lengths[seg]:.6g})"
+                    )
+
+        # segment direction in the chart, per unit of path length
+        def direction(seg: int) -> FloatArray:
+            d = np.diff(chart[seg : seg + 2], axis=0)[0] / lengths[seg]
+            if rot_steps is not None:
+                d = np.concatenate([d, rot_steps[seg] / lengths[seg]])
+            return d
+
+        def point(seg: int, s: float) -> FloatArray:
+            """Chart point at path distance s along segment seg, in the chart of its start."""
+            p = chart[seg] + s * np.diff(chart[seg : seg + 2], axis=0)[0] / lengths[seg]
+            if rot_steps is not None:
+                p = np.concatenate([p, s * rot_steps[seg] / lengths[seg]])
+            return p
+
+        n_seg = len(lengths)
+        blended = delta > 0
+        prims: list[Primitive] = []
+        t = 0.0
+        for seg in range(n_seg):
+            base = rots[seg] if rots is not None else None
+            s_start = delta if (blended and seg > 0) else 0.0
+            s_end = lengths[seg] - (delta if (blended and seg < n_seg - 1) else 0.0)
+            d = direction(seg)
+            speed = v[seg]
+            ramp_up = start_at_rest and seg == 0
+            ramp_down = end_at_rest and seg == n_seg - 1
+            straight = s_end - s_start
+            if ramp_up and ramp_down:
+                half = 0.5 * straight
+                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, half, base)
+                t = _ramp(prims, "ramp_down", t, point(seg, s_start + half), d, speed, half, base)
+            elif ramp_up:
+                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, straight, base)
+            elif ramp_down:
+                t = _ramp(prims, "ramp_down", t, point(seg, s_start), d, speed, straight, base)
+            else:
+                dur = straight / speed
+                coef = np.stack([point(seg, s_start), speed * d])
+                prims.append(Primitive("line", t, t + dur, coef, base))
+                t += dur
+            if blended and seg < n_seg - 1:
+                t = _blend(prims, t, seg, delta, lengths, v, chart, rot_steps, rots)
+        return cls(task, prims, pts)
+
+    # ------------------------------------------------------------------ evaluation
+    def _chart_jet(self, t: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
+        """Chart position and its 3 derivatives at times t; the primitive index per time."""
+        idx = np.searchsorted(self._t0, t, side="right") - 1
+        idx = np.clip(idx, 0, len(self.primitives) - 1)
+        out = np.zeros((4, t.size, self.primitives[0].coef.shape[1]))
+        for i in np.unique(idx):
+            sel = idx == i
+            tau = t[sel] - self.primitives[i].t0
+            for k, c in enumerate(self._derivatives[i]):
+                if c.shape[0]:
+                    out[k, sel] = P.polyval(tau, c).T
+        return out, idx
+
+    def sample(self, t: ArrayLike) -> TaskSample:
+        """Return the task value, velocity, acceleration and jerk at times ``t`` [s].
+
+        Times outside ``[0, duration]`` are clamped to the ends.
+        """
+        times = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        y, idx = self._chart_jet(times)
+        n = times.size
+        if self.task.name != "pose":
+            return TaskSample(t=times, value=y[0].copy(), xd=y[1:].copy())
+        value = np.zeros((n, 7))
+        xd = np.zeros((3, n, 6))
+        value[:, :3] = y[0, :, :3]
+        xd[:, :, :3] = y[1:, :, :3]
+        for i in np.unique(idx):
+            sel = idx == i
+            base = self.primitives[i].base
+            R = np.asarray(base) @ jets.exp_so3(y[:, sel, 3:6])
+            w = jets.angular_velocity(R)
+            xd[:, sel, 3:] = w
+            value[sel, 3:] = [pin.Quaternion(r).coeffs() for r in R[0]]
+        return TaskSample(t=times, value=value, xd=xd)
+
+    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return ``(x, x', x'', x''')`` at one time [s]."""
+        s = self.sample(np.array([t]))
+        return s.value[0], s.xd[0, 0], s.xd[1, 0], s.xd[2, 0]
+
+
+def _ramp(
+    prims: list[Primitive],
+    kind: str,
+    t: float,
+    start: FloatArray,
+    d: FloatArray,
+    speed: float,
+    distance: float,
+    base: FloatArray | None,
+) -> float:
+    """Append a smoothstep speed ramp covering ``distance``; return its end time."""
+    if distance <= 0:
+        raise TrajectoryError("no straight length is left for the speed ramp")
+    dur = 2.0 * distance / speed  # mean speed v/2 over the ramp
+    # s'(tau) = v (3u^2 - 2u^3) up, v (1 - 3u^2 + 2u^3) down, u = tau / dur
+    if kind == "ramp_up":
+        s_coef = np.array([0.0, 0.0, 0.0, speed / dur**2, -0.5 * speed / dur**3])
+    else:
+        s_coef = np.array([0.0, speed, 0.0, -speed / dur**2, 0.5 * speed / dur**3])
+    coef = s_coef[:, None] * d[None, :]
+    coef[0] += start
+    prims.append(Primitive(kind, t, t + dur, coef, base))
+    return t + dur
+
+
+def _blend(
+    prims: list[Primitive],
+    t: float,
+    seg: int,
+    delta: float,
+    lengths: FloatArray,
+    v: FloatArray,
+    chart: FloatArray,
+    rot_steps: list[FloatArray] | None,
+    rots: list[FloatArray] | None,
+) -> float:
+    """Append the quintic blend at via point ``seg + 1``; return its end time."""
+    i = seg + 1
+    va, vb = v[seg], v[i]
+    dur = min(4.0 * delta / (va + vb), 2.5 * delta / max(va, vb))
+    ua = np.diff(chart[seg : seg + 2], axis=0)[0] / lengths[seg]
+    ub = np.diff(chart[i : i + 2], axis=0)[0] / lengths[i]
+    via = chart[i]
+    if rot_steps is not None:
+        # tangent space at R_i: the incoming geodesic is phi = (alpha - 1) w_{i-1}
+        ua = np.concatenate([ua, rot_steps[seg] / lengths[seg]])
+        ub = np.concatenate([ub, rot_steps[i] / lengths[i]])
+        via = np.concatenate([via, np.zeros(3)])
+    a, b = via - delta * ua, via + delta * ub
+    b1 = a + dur * va * ua / 5
+    b4 = b - dur * vb * ub / 5
+    ctrl = np.stack([a, b1, 2 * b1 - a, 2 * b4 - b, b4, b])
+    base = rots[i] if rots is not None else None
+    prims.append(Primitive("blend", t, t + dur, _bezier5_power(ctrl, dur), base))
+    return t + dur

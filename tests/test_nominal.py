@@ -1,0 +1,94 @@
+"""The nominal planner, the joint-limit penalty, the jerk measure and the windows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import derivative
+
+from mjplan.metrics import find_windows, instantaneous_cost, jerk_cost, jerk_samples
+from mjplan.nominal import JointLimitPenalty, NominalSettings, plan_nominal
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+Q = (100.0, 100.0, 1.0, 1.0, 1.0)
+SEED = [np.pi / 3, -2 * np.pi / 3, np.pi / 3, 0.0, 0.0]
+
+
+def test_penalty_shape():
+    H = JointLimitPenalty((3, 4), (-0.1, -0.2), (0.1, 0.2))
+    q = np.zeros(5)
+    for x in (0.0, 0.049, -0.05):  # central 50 % of joint 4's stroke
+        q[3] = x
+        assert H.value(q) == 0.0
+    q[3] = 0.1
+    assert H.value(q) == pytest.approx(0.5)
+    q[3], q[4] = -0.1, -0.2
+    assert H.value(q) == pytest.approx(1.0)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        q = rng.uniform(-0.3, 0.3, 5)
+        g = H.gradient(q)
+        fd = np.array(
+            [derivative(lambda e, i=i, q=q: H.value(q + e * np.eye(5)[i]), 1e-6) for i in range(5)]
+        )
+        np.testing.assert_allclose(g, fd, atol=1e-6)
+
+
+def test_five_point_jerk_is_exact_on_cubics():
+    T = 0.01
+    t = np.arange(50) * T
+    q = np.stack([2.0 * t**3 - t**2 + 3, -0.5 * t**3 + t], axis=1)
+    np.testing.assert_allclose(
+        jerk_samples(q, T), np.broadcast_to([12.0, -3.0], (46, 2)), rtol=1e-6
+    )
+
+
+def test_cost_and_peak_against_a_direct_sum():
+    T = 0.001
+    rng = np.random.default_rng(1)
+    q = np.cumsum(np.cumsum(rng.normal(size=(300, 3)), axis=0), axis=0) * 1e-6
+    W = np.array([4.0, 1.0, 9.0])
+    inst = instantaneous_cost(q, T, W)
+    direct = []
+    for k in range(2, 298):
+        j = (q[k + 2] - 2 * q[k + 1] + 2 * q[k - 1] - q[k - 2]) / (2 * T**3)
+        direct.append(np.sqrt(np.sum(W * j * j)))
+    c = jerk_cost(inst, T)
+    assert c.cost == pytest.approx(T * sum(direct), rel=1e-12)
+    assert c.peak == pytest.approx(max(direct), rel=1e-12)
+
+
+def test_windows_widen_merge_and_clip():
+    T = 0.001
+    t = np.arange(1000) * T
+    q = np.outer(t, np.ones(2))
+    inst = np.zeros(1000)
+    inst[100:110] = 600  # two runs 0.05 s apart merge with a 0.1 s lead
+    inst[160:170] = 700
+    inst[900:995] = 800  # clipped at the end
+    wins = find_windows(t, q, inst, 500.0, 0.1)
+    assert [(w.i0, w.i_f) for w in wins] == [(2, 269), (800, 997)]
+    assert wins[0].nominal.peak == 700
+    assert wins[0].nominal.cost == pytest.approx(T * (10 * 600 + 10 * 700))
+    np.testing.assert_allclose(wins[0].start.qd, 1.0)
+    np.testing.assert_allclose(wins[0].start.qdd, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("gain", [0.0, 0.25])
+def test_nominal_tracks_the_task_and_holds_the_stroke(rrrtt, gain):
+    task = TaskSpace("planar")
+    via = [(1, 0, 0), (1, 1.5, 0), (0.1, 1.5, 0), (0.1, -0.8, 0), (1, -0.8, 0), (1, 0, 0)]
+    traj = TaskTrajectory.lspb(task, via, [1] * 5, 0.075)
+    pen = JointLimitPenalty((3, 4), (-0.1, -0.1), (0.1, 0.1))
+    nom = plan_nominal(rrrtt, task, traj, SEED, NominalSettings(0.001, Q, gain, pen))
+    assert nom.tracking_error < 1e-5
+    # independent check: forward kinematics of the samples against the task trajectory
+    for k in range(0, nom.t.size, 97):
+        x = task.value(rrrtt.placement(nom.q[k]))
+        assert np.linalg.norm(task.error(x, traj.at(nom.t[k])[0])) < 1e-5
+    micro = np.abs(nom.q[:, 3:]).max()
+    if gain == 0.0:
+        assert micro > 1.0  # unconstrained: the micro joints travel over the path
+    else:
+        assert micro < 0.2  # the penalty keeps them near their +-0.1 m stroke

@@ -1,0 +1,196 @@
+"""LSPB task trajectories: C2 everywhere, blends inside their radius, speeds and durations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import derivative, rel_err
+
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory, TrajectoryError
+
+RRRTT_VIA = [(1, 0, 0), (1, 1.5, 0), (0.1, 1.5, 0), (0.1, -0.8, 0), (1, -0.8, 0), (1, 0, 0)]
+
+
+def _rpy(x, y, z, r, p, yaw):
+    return np.concatenate([[x, y, z], pin.Quaternion(pin.rpy.rpyToMatrix(r, p, yaw)).coeffs()])
+
+
+POSE_VIA = [
+    _rpy(0.3, -0.2, 0.4, np.pi, 0.0, 0.0),
+    _rpy(0.6, -0.2, 0.45, np.pi, 0.2, 0.3),
+    _rpy(0.6, 0.2, 0.4, 2.8, -0.1, 0.6),
+    _rpy(0.3, 0.25, 0.4, np.pi, 0.0, 1.0),
+]
+
+
+def _trajectories():
+    planar = TaskSpace("planar")
+    yield "planar", TaskTrajectory.lspb(planar, RRRTT_VIA, [1] * 5, 0.075)
+    theta_via = [(1, 0, 0), (1, 1.5, 0.5), (0.1, 1.5, -0.3), (0.2, -0.8, 0.2)]
+    yield "planar-theta-speeds", TaskTrajectory.lspb(planar, theta_via, [1.0, 0.7, 1.3], 0.1)
+    yield (
+        "planar-rest",
+        TaskTrajectory.lspb(
+            planar, RRRTT_VIA, [1] * 5, 0.075, start_at_rest=True, end_at_rest=True
+        ),
+    )
+    pos_via = [(0, 0, 0), (1, 0, 0.2), (1, 1, 0.0), (0, 1, 0.5)]
+    yield "position", TaskTrajectory.lspb(TaskSpace("position"), pos_via, [0.5, 1.0, 0.8], 0.1)
+    yield (
+        "pose",
+        TaskTrajectory.lspb(
+            TaskSpace("pose"), POSE_VIA, [0.2, 0.3, 0.2], 0.05, start_at_rest=True, end_at_rest=True
+        ),
+    )
+
+
+TRAJ = dict(_trajectories())
+
+
+def _chart_value(traj, t):
+    """A smooth vector of the task value: orientation as the rotation matrix entries."""
+    v = traj.sample(t).value[0]
+    if traj.task.name != "pose":
+        return v
+    R = pin.Quaternion(v[6], v[3], v[4], v[5]).toRotationMatrix()
+    return np.concatenate([v[:3], R.ravel()])
+
+
+@pytest.mark.parametrize("name", list(TRAJ))
+def test_c2_at_every_boundary(name):
+    traj = TRAJ[name]
+    eps = 1e-7
+    for tb in traj.breakpoints[1:-1]:
+        left, right = traj.sample([tb - eps]), traj.sample([tb + eps])
+        # position, velocity and acceleration continuous (jerk may jump)
+        assert np.max(np.abs(left.value - right.value)) < 1e-6
+        assert np.max(np.abs(left.xd[0] - right.xd[0])) < 1e-5
+        assert np.max(np.abs(left.xd[1] - right.xd[1])) < 1e-4 * max(1.0, np.abs(left.xd[1]).max())
+
+
+@pytest.mark.parametrize("name", list(TRAJ))
+def test_derivatives_against_finite_differences(name):
+    traj = TRAJ[name]
+    rng = np.random.default_rng(0)
+    # one time inside every primitive
+    for prim in traj.primitives:
+        tm = prim.t0 + rng.uniform(0.2, 0.8) * (prim.t1 - prim.t0)
+        s = traj.sample([tm])
+        h = min(1e-3, 0.1 * (prim.t1 - prim.t0))
+        if traj.task.name == "pose":
+            # x' = (p', w): compare p' and, through R' = [w] R, the angular velocity
+            R = pin.Quaternion(*np.roll(s.value[0, 3:], 1)).toRotationMatrix()
+            dchart = derivative(lambda d, tm=tm: _chart_value(traj, tm + d), h)
+            assert rel_err(s.xd[0, 0, :3], dchart[:3]) <= 1e-6
+            dR = dchart[3:].reshape(3, 3)
+            w = s.xd[0, 0, 3:]
+            assert rel_err(pin.skew(w) @ R, dR) <= 1e-6
+        else:
+            assert (
+                rel_err(s.xd[0, 0], derivative(lambda d, tm=tm: traj.sample([tm + d]).value[0], h))
+                <= 1e-6
+            )
+        for k in (1, 2):
+            fd = derivative(lambda d, tm=tm, k=k: traj.sample([tm + d]).xd[k - 1, 0], h)
+            assert rel_err(s.xd[k, 0], fd) <= 1e-6, (name, prim.kind, k)
+
+
+@pytest.mark.parametrize("name", ["planar", "planar-theta-speeds", "position", "pose"])
+def test_blends_stay_within_delta(name):
+    traj = TRAJ[name]
+    delta = {"planar": 0.075, "planar-theta-speeds": 0.1, "position": 0.1, "pose": 0.05}[name]
+    blends = [p for p in traj.primitives if p.kind == "blend"]
+    assert len(blends) == len(traj.via) - 2
+    dims = 2 if traj.task.name == "planar" else 3
+    for i, prim in enumerate(blends):
+        ts = np.linspace(prim.t0, prim.t1, 201)
+        pos = traj.sample(ts).value[:, :dims]
+        dist = np.linalg.norm(pos - traj.via[i + 1, :dims], axis=1)
+        assert dist.max() <= delta + 1e-12
+        assert dist.min() > 0  # the corner is cut, not passed through
+
+
+@pytest.mark.parametrize("name", ["planar", "planar-theta-speeds", "position"])
+def test_speed_on_straight_parts_and_duration(name):
+    traj = TRAJ[name]
+    speeds = {
+        "planar": [1] * 5,
+        "planar-theta-speeds": [1.0, 0.7, 1.3],
+        "position": [0.5, 1.0, 0.8],
+    }[name]
+    dims = 2 if traj.task.name == "planar" else 3
+    lines = [p for p in traj.primitives if p.kind == "line"]
+    for seg, prim in enumerate(lines):
+        ts = np.linspace(prim.t0, prim.t1, 11)
+        speed = np.linalg.norm(traj.sample(ts).xd[0, :, :dims], axis=1)
+        np.testing.assert_allclose(speed, speeds[seg], rtol=1e-12)
+        np.testing.assert_allclose(traj.sample(ts).xd[1], 0.0, atol=1e-9)
+    # duration: straight parts at their speeds plus the blends' durations
+    lengths = np.linalg.norm(np.diff(traj.via[:, :dims], axis=0), axis=1)
+    straight = sum(p.t1 - p.t0 for p in lines)
+    geometric = 0.0
+    for seg, length in enumerate(lengths):
+        cut = (0.0 if seg == 0 else 1.0) + (0.0 if seg == len(lengths) - 1 else 1.0)
+        r = {"planar": 0.075, "planar-theta-speeds": 0.1, "position": 0.1}[name]
+        geometric += (length - cut * r) / speeds[seg]
+    assert straight == pytest.approx(geometric, rel=1e-12)
+    blends = sum(p.t1 - p.t0 for p in traj.primitives if p.kind == "blend")
+    assert traj.duration == pytest.approx(straight + blends, rel=1e-12)
+
+
+def test_equal_speeds_keep_the_unblended_duration():
+    traj = TRAJ["planar"]
+    length = np.linalg.norm(np.diff(traj.via[:, :2], axis=0), axis=1).sum()
+    assert traj.duration == pytest.approx(length / 1.0, rel=1e-12)
+
+
+def test_start_and_end_at_rest():
+    traj = TRAJ["planar-rest"]
+    for t in (0.0, traj.duration):
+        _, v, a, _ = traj.at(t)
+        np.testing.assert_allclose(v, 0.0, atol=1e-12)
+        np.testing.assert_allclose(a, 0.0, atol=1e-12)
+    assert traj.duration > TRAJ["planar"].duration
+    # the path is the same: the ramps reach the via points
+    np.testing.assert_allclose(traj.at(traj.duration)[0], RRRTT_VIA[-1], atol=1e-12)
+
+
+def test_pose_follows_geodesics_between_via_points():
+    traj = TRAJ["pose"]
+    np.testing.assert_allclose(traj.at(0.0)[0], POSE_VIA[0], atol=1e-12)
+    end = traj.at(traj.duration)[0]
+    np.testing.assert_allclose(end[:3], POSE_VIA[-1][:3], atol=1e-12)
+    assert abs(abs(end[3:] @ POSE_VIA[-1][3:]) - 1.0) < 1e-12
+    # on a line, the angular velocity is constant and along the segment's rotation axis
+    line = next(p for p in traj.primitives if p.kind == "line")
+    s = traj.sample(np.linspace(line.t0, line.t1, 5))
+    w = s.xd[0, :, 3:]
+    np.testing.assert_allclose(w, np.broadcast_to(w[0], w.shape), atol=1e-12)
+
+
+def test_breakpoints_are_primitive_boundaries():
+    traj = TRAJ["planar"]
+    bp = traj.breakpoints
+    assert bp[0] == 0.0 and bp[-1] == traj.duration
+    assert np.all(np.diff(bp) > 0)
+    assert len(bp) == len(traj.primitives) + 1
+
+
+# --------------------------------------------------------------------------- bad input
+def test_equal_consecutive_via_points():
+    with pytest.raises(TrajectoryError, match="via points 1 and 2 are equal"):
+        TaskTrajectory.lspb(TaskSpace("planar"), [(0, 0, 0), (1, 0, 0), (1, 0, 0)], [1, 1], 0.1)
+
+
+def test_speed_not_positive():
+    with pytest.raises(TrajectoryError, match=r"speed 1 is 0\.0; speeds must be > 0"):
+        TaskTrajectory.lspb(TaskSpace("planar"), [(0, 0, 0), (1, 0, 0), (1, 1, 0)], [1, 0], 0.1)
+    with pytest.raises(TrajectoryError, match="need 2 speeds"):
+        TaskTrajectory.lspb(TaskSpace("planar"), [(0, 0, 0), (1, 0, 0), (1, 1, 0)], [1], 0.1)
+
+
+def test_blend_radius_larger_than_half_a_segment():
+    with pytest.raises(TrajectoryError, match=r"larger than half of segment 1 \(length 0\.4"):
+        TaskTrajectory.lspb(TaskSpace("planar"), [(0, 0, 0), (1, 0, 0), (1, 0.4, 0)], [1, 1], 0.25)

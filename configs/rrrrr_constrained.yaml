@@ -21,10 +21,8 @@ planner:
   Q: [100.0, 100.0, 1.0, 1.0, 1.0]
   # The penalty acts on joints 3 and 4 (the micro links); the text gives its "similar form"
   # but not its stroke (Fig. 5.8 is missing, READING-NOTES 11). A stroke of +-1 rad with
-  # K = 1.0 keeps joint 3 within about +-1.6 rad (it swings +-3.7 rad unconstrained) and
-  # gives joint 4 visible motion, as the text describes; the nominal cost comes out near the
-  # thesis's 4010. The penalty switches on with a jump in q'' at the dead zone's edges, so
-  # the nominal's peak is impulsive (Fig. 5.14) and larger than the thesis's 76217.
+  # K = 1.0 keeps joint 3 to a much smaller range than the unconstrained run and gives
+  # joint 4 visible motion, as the text describes.
   gain: 1.0
   penalty:
     joint3: [-1.0, 1.0]

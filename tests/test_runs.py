@@ -213,7 +213,12 @@ def test_rerun_replaces_the_folder_whole(tmp_path):
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
     (out / "stale.txt").write_text("old")
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    assert sorted(f.name for f in out.iterdir()) == ["nominal.csv", "report.json", "task.csv"]
+    assert sorted(f.name for f in out.iterdir()) == [
+        "nominal.csv",
+        "plan.csv",
+        "report.json",
+        "task.csv",
+    ]
     assert sorted(f.name for f in tmp_path.iterdir()) == ["cfg.yaml", "out"]
 
 

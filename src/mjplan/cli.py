@@ -29,29 +29,52 @@ def summary(result: PlanResult) -> str:
         "",
         f"{'':10s} {'cost':>12s} {'peak':>12s}",
         f"{'nominal':10s} {result.nominal_cost.cost:12.1f} {result.nominal_cost.peak:12.1f}",
+    ]
+    if result.window_results:
+        nc, pc = result.nominal_cost, result.plan_cost
+        lines.append(f"{'optimized':10s} {pc.cost:12.1f} {pc.peak:12.1f}")
+        lines.append(
+            f"{'removed':10s} {100 * (1 - pc.cost / nc.cost):11.1f}% "
+            f"{100 * (1 - pc.peak / nc.peak):11.1f}%   (objective {p.optimizer.objective})"
+        )
+    lines += [
         "",
         f"high-jerk windows (threshold {p.threshold:g}, lead {p.lead:g} s): {len(result.windows)}",
     ]
     for i, w in enumerate(result.windows):
-        lines.append(
-            f"  {i:2d}  t = {w.t0:7.3f} .. {w.tf:7.3f} s   cost {w.nominal.cost:10.1f}   "
-            f"peak {w.nominal.peak:12.1f}"
-        )
+        line = f"  {i:2d}  t = {w.t0:7.3f} .. {w.tf:7.3f} s   nominal {w.nominal.cost:9.1f}"
+        if i < len(result.window_results):
+            res = result.window_results[i]
+            after = result.window_costs[i][1]
+            line += (
+                f"  optimized {after.cost:9.1f}  z {','.join(res.z_joints)}  "
+                f"{len(res.iterations)} mesh it.  {res.solve_s:6.2f} s  {res.status}"
+            )
+        lines.append(line)
     lines.append("")
+    tm = result.timings
     lines.append(
-        f"time       nominal {result.timings['nominal_s']:.3f} s, total "
-        f"{result.timings['total_s']:.3f} s"
+        f"time       nominal {tm['nominal_s']:.3f} s, optimizer {tm['optimize_s']:.3f} s, "
+        f"total {tm['total_s']:.3f} s"
     )
     return "\n".join(lines)
 
 
 def _run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    result = plan(build(cfg))
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+
+        def progress(done: int, total: int) -> None:
+            print(f"\roptimizing windows: {done}/{total}", end="", file=sys.stderr, flush=True)
+            if done == total:
+                print(file=sys.stderr)
+
+    result = plan(build(cfg), optimize=not args.nominal_only, progress=progress)
     out = write_run(args.out, result, config_path=str(Path(args.config)))
     if not args.quiet:
         print(summary(result))
-        print(f"\nwrote {out}/task.csv, nominal.csv, report.json")
+        print(f"\nwrote {out}/task.csv, nominal.csv, plan.csv, report.json")
     return 0
 
 
@@ -66,6 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("config", help="run configuration (YAML)")
     run.add_argument("--out", required=True, help="output folder (replaced when complete)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success")
+    run.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
     sub.add_parser("keys", help="print the reference of every configuration key")
     args = parser.parse_args(argv)
     try:

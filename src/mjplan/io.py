@@ -48,16 +48,60 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
             "peak": result.nominal_cost.peak,
             "tracking_error": result.nominal.tracking_error,
         },
-        "windows": [
-            {"t0": w.t0, "tf": w.tf, "nominal_cost": w.nominal.cost, "nominal_peak": w.nominal.peak}
-            for w in result.windows
-        ],
+        "optimized": {"cost": result.plan_cost.cost, "peak": result.plan_cost.peak},
+        "objective": p.optimizer.objective,
+        "windows": [_window_dict(result, i) for i in range(len(result.windows))],
         "timings": dict(result.timings),
     }
 
 
+def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
+    w = result.windows[i]
+    out: dict[str, Any] = {
+        "t0": w.t0,
+        "tf": w.tf,
+        "nominal_cost": w.nominal.cost,
+        "nominal_peak": w.nominal.peak,
+    }
+    if i < len(result.window_results):
+        res = result.window_results[i]
+        before, after = result.window_costs[i]
+        out.update(
+            {
+                "z_joints": res.z_joints,
+                "status": res.status,
+                "spliced": res.samples is not None,
+                "mesh_iterations": len(res.iterations),
+                "elements": res.elements,
+                "free_variables": res.free_variables,
+                "cost_evaluations": res.evaluations,
+                "gradient_evaluations": res.gradients,
+                "qp_solves": res.qp_solves,
+                "iterations": [
+                    {
+                        "elements": len(it.elements),
+                        "orders": [e[2] for e in it.elements],
+                        "free_variables": it.free_variables,
+                        "estimated_cost": it.estimated_cost,
+                        "checked_cost": it.checked_cost,
+                        "converged_elements": it.converged_elements,
+                    }
+                    for it in res.iterations
+                ],
+                "measured": {
+                    "nominal_cost": before.cost,
+                    "optimized_cost": after.cost,
+                    "nominal_peak": before.peak,
+                    "optimized_peak": after.peak,
+                },
+                "solve_s": res.solve_s,
+            }
+        )
+    return out
+
+
 def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None = None) -> Path:
-    """Write ``task.csv``, ``nominal.csv`` and ``report.json`` into ``out_dir`` atomically.
+    """Write ``task.csv``, ``nominal.csv``, ``plan.csv`` and ``report.json`` atomically.
 
     Returns:
         The output folder.
@@ -70,9 +114,9 @@ def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None =
         t = nom.t[:, None]
         task_names = list(result.problem.task.value_names)
         _write_csv(tmp / "task.csv", ["t", *task_names], np.hstack([t, nom.x]))
-        _write_csv(
-            tmp / "nominal.csv", ["t", *result.problem.robot.joint_names], np.hstack([t, nom.q])
-        )
+        joints = ["t", *result.problem.robot.joint_names]
+        _write_csv(tmp / "nominal.csv", joints, np.hstack([t, nom.q]))
+        _write_csv(tmp / "plan.csv", joints, np.hstack([t, result.q]))
         report = report_dict(result, config_path)
         (tmp / "report.json").write_text(json.dumps(report, indent=2) + "\n")
         _replace_dir(tmp, out)

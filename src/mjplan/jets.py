@@ -28,8 +28,11 @@ def _leibniz(order: int) -> FloatArray:
 
 def _combine(products: FloatArray) -> FloatArray:
     """Sum the table ``products[i, j] = f^(i) * g^(j)`` into the jet of the product."""
-    order = products.shape[0] - 1
-    return np.tensordot(_leibniz(order), products, axes=([1, 2], [0, 1]))
+    k1 = products.shape[0]
+    coef = _leibniz(k1 - 1).reshape(k1, k1 * k1)
+    # one matrix product; tensordot's axis handling costs more than the arithmetic here
+    out = coef @ products.reshape(k1 * k1, -1)
+    return out.reshape(k1, *products.shape[2:])
 
 
 def _cross3(a: FloatArray, b: FloatArray) -> FloatArray:

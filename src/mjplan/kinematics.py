@@ -176,15 +176,9 @@ def task_kinematics(
     for k in range(1, ORDER + 1):
         for i in range(k):
             xd[k - 1] += comb(k - 1, i) * np.einsum("bmn,bn->bm", J[i], qjet[k - i])
-    value = np.stack([_task_value(task, cj.R[0, b], cj.p[0, b]) for b in range(qjet.shape[1])])
+    value = task.values_from_jets(cj.R[0], cj.p[0])
     part = _partials(task, cj, J, qjet) if partials else None
     return TaskKinematics(value=value, xd=xd, J=J, partials=part, chain=cj)
-
-
-def _task_value(task: TaskSpace, R: FloatArray, p: FloatArray) -> FloatArray:
-    import pinocchio as pin
-
-    return task.value(pin.SE3(R, p))
 
 
 def _partials(task: TaskSpace, cj: ChainJets, J: FloatArray, qjet: FloatArray) -> FloatArray:

@@ -97,10 +97,16 @@ class Window:
 
 
 def boundary_state(q: FloatArray, t: FloatArray, index: int) -> BoundaryState:
-    """Return q, q', q'' at a sample from central differences (needs 1 <= index <= N-2)."""
+    """Return q, q', q'' at a sample from five-point central differences (2 <= index <= N-3).
+
+    Fourth-order differences: a window that starts from these states joins the samples
+    around it with an acceleration mismatch of order T^4, which the five-point jerk measure
+    (it divides by T^3) does not see.
+    """
     T = float(t[1] - t[0])
-    qd = (q[index + 1] - q[index - 1]) / (2 * T)
-    qdd = (q[index + 1] - 2 * q[index] + q[index - 1]) / T**2
+    m2, m1, p1, p2 = q[index - 2], q[index - 1], q[index + 1], q[index + 2]
+    qd = (m2 - 8 * m1 + 8 * p1 - p2) / (12 * T)
+    qdd = (-m2 + 16 * m1 - 30 * q[index] + 16 * p1 - p2) / (12 * T**2)
     return BoundaryState(index=index, t=float(t[index]), q=q[index].copy(), qd=qd, qdd=qdd)
 
 

@@ -10,7 +10,11 @@ with :math:`J_Q^+` the Q-weighted pseudo-inverse (:mod:`mjplan.projection`) and 
 unweighted null-space projector, as Algorithm 4.1 writes them. READING-NOTES note 4: the
 start velocity is :math:`q'_0 = J_Q^+ x'_0`. The sign of the error term makes the filter
 pull the tool back onto the task (the printed ``x' - e/T`` uses the opposite sign for e).
-With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner.
+With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner. The
+null-space term is applied from the first sample on: Algorithm 4.1 starts from
+:math:`J^+ x'_0` alone, which, when the penalty is already active at the start pose, makes
+the null-space velocity jump at k = 1, an impulsive jerk in the first samples that no
+window can remove (its boundary states would straddle the jump).
 
 The filter sits off the task by about :math:`T^2 |x''| / 2` after each step, since it
 steps with the velocity at the start of the period.
@@ -226,7 +230,7 @@ def plan_nominal(
             failed = k
             break
         qd = JW.T @ y
-        if penalty is not None and k:  # Algorithm 4.1 starts from q'_0 = J^+ x'_0
+        if penalty is not None:  # from k = 0 on: see the module docstring
             active = False
             for i, c, half, scale in p_terms:  # scalar loop: 1-3 joints, hot path
                 d = float(q[i]) - c

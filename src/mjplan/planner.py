@@ -7,8 +7,10 @@ returns a :class:`PlanResult`. The segment optimizer plugs in after the windows.
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -18,6 +20,7 @@ from mjplan.config import RunConfig
 from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
 from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
+from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -57,6 +60,8 @@ class Problem:
     seed: FloatArray
     threshold: float
     lead: float
+    optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
+    workers: int | None = None
 
 
 @dataclass(frozen=True)
@@ -69,7 +74,12 @@ class PlanResult:
         inst_nominal: Instantaneous jerk cost of the nominal at every sample.
         nominal_cost: Integral cost and peak of the nominal.
         windows: The high-jerk windows.
-        timings: Wall-clock seconds per stage (``nominal_s``, ``total_s``).
+        timings: Wall-clock seconds per stage (``nominal_s``, ``optimize_s``, ``total_s``).
+        q: The plan: the nominal with every improved window spliced in, shape (N, n).
+        inst_plan: Instantaneous jerk cost of the plan at every sample.
+        plan_cost: Integral cost and peak of the plan.
+        window_results: One result per window (same order as ``windows``).
+        window_costs: Per window, the measured (nominal, plan) cost over its samples.
     """
 
     problem: Problem
@@ -78,6 +88,11 @@ class PlanResult:
     nominal_cost: JerkCost
     windows: list[Window]
     timings: dict[str, float]
+    q: FloatArray
+    inst_plan: FloatArray
+    plan_cost: JerkCost
+    window_results: list[WindowResult]
+    window_costs: list[tuple[JerkCost, JerkCost]]
 
 
 def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
@@ -157,7 +172,24 @@ def build(cfg: RunConfig) -> Problem:
     )
     seed = robot.check_q(pc.seed if pc.seed is not None else robot.neutral(), "planner.seed")
     oc = cfg.optimizer
-    return Problem(robot, task, trajectory, settings, seed, oc.threshold, oc.lead)
+    if oc.order_step < 1 or oc.max_order < 3 or oc.eps <= 0 or oc.rho <= 0:
+        raise ShapeError(
+            f"optimizer settings order_step={oc.order_step} (>= 1), max_order={oc.max_order} "
+            f"(>= 3), eps={oc.eps} (> 0), rho={oc.rho} (> 0) are out of range"
+        )
+    if oc.max_mesh_iterations is not None and oc.max_mesh_iterations < 1:
+        raise ShapeError(f"optimizer.max_mesh_iterations = {oc.max_mesh_iterations} must be >= 1")
+    if oc.workers is not None and oc.workers < 1:
+        raise ShapeError(f"optimizer.workers = {oc.workers} must be >= 1")
+    opt = OptimizerSettings(
+        objective=oc.objective,
+        eps=oc.eps,
+        rho=oc.rho,
+        order_step=oc.order_step,
+        max_order=oc.max_order,
+        max_mesh_iterations=oc.max_mesh_iterations,
+    )
+    return Problem(robot, task, trajectory, settings, seed, oc.threshold, oc.lead, opt, oc.workers)
 
 
 def check_reachable(problem: Problem) -> FloatArray:
@@ -208,8 +240,14 @@ def check_reachable(problem: Problem) -> FloatArray:
     return np.stack(poses)
 
 
-def plan(problem: Problem) -> PlanResult:
-    """Run the pipeline: nominal trajectory, jerk measurement and high-jerk windows."""
+def plan(problem: Problem, *, optimize: bool = True, progress=None) -> PlanResult:
+    """Run the pipeline: nominal, jerk, windows, and (by default) the segment optimizer.
+
+    Args:
+        problem: The built problem.
+        optimize: Optimize the high-jerk windows (Algorithm 3.1) and splice them in.
+        progress: Called as ``progress(done, total)`` after each window (for the CLI).
+    """
     t_start = time.perf_counter()
     check_reachable(problem)
     t0 = time.perf_counter()
@@ -218,13 +256,79 @@ def plan(problem: Problem) -> PlanResult:
     )
     nominal_s = time.perf_counter() - t0
     T = problem.settings.period
-    inst = instantaneous_cost(nominal.q, T, problem.settings.Q)
+    Q = np.array(problem.settings.Q)
+    inst = instantaneous_cost(nominal.q, T, Q)
     windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
+    t1 = time.perf_counter()
+    results = _optimize_windows(problem, nominal, windows, progress) if optimize else []
+    q = nominal.q.copy()
+    costs: list[tuple[JerkCost, JerkCost]] = []
+    for w, res in zip(windows, results, strict=False):  # no results without optimize
+        # measured over the window and the samples the five-point stencil sees across it
+        lo, hi = max(w.i0 - 2, 2), min(w.i_f + 3, len(q) - 2)
+        before = jerk_cost(inst, T, slice(lo, hi))
+        if res.samples is None:
+            costs.append((before, before))
+            continue
+        trial = q.copy()
+        trial[w.i0 : w.i_f + 1] = res.samples
+        after = jerk_cost(instantaneous_cost(trial[lo - 2 : hi + 2], T, Q), T, slice(2, -2))
+        if after.cost < before.cost:
+            q = trial
+            costs.append((before, after))
+        else:
+            res.status = f"kept nominal: optimized cost {after.cost:.4g} >= {before.cost:.4g}"
+            res.samples = None
+            costs.append((before, before))
+    inst_plan = instantaneous_cost(q, T, Q)
     return PlanResult(
         problem=problem,
         nominal=nominal,
         inst_nominal=inst,
         nominal_cost=jerk_cost(inst, T),
         windows=windows,
-        timings={"nominal_s": nominal_s, "total_s": time.perf_counter() - t_start},
+        timings={
+            "nominal_s": nominal_s,
+            "optimize_s": time.perf_counter() - t1,
+            "total_s": time.perf_counter() - t_start,
+        },
+        q=q,
+        inst_plan=inst_plan,
+        plan_cost=jerk_cost(inst_plan, T),
+        window_results=results,
+        window_costs=costs,
     )
+
+
+def _window_job(args: tuple[Problem, NominalTrajectory, Window]) -> WindowResult:
+    problem, nominal, window = args
+    return optimize_window(
+        problem.robot,
+        problem.task,
+        problem.trajectory,
+        window,
+        (nominal.t, nominal.q),
+        np.array(problem.settings.Q),
+        problem.optimizer,
+    )
+
+
+def _optimize_windows(
+    problem: Problem, nominal: NominalTrajectory, windows: list[Window], progress
+) -> list[WindowResult]:
+    """Optimize independent windows, in a process pool when more than one worker is asked."""
+    workers = problem.workers or os.cpu_count() or 1
+    jobs = [(problem, nominal, w) for w in windows]
+    results: list[WindowResult] = []
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            results.append(_window_job(job))
+            if progress is not None:
+                progress(len(results), len(jobs))
+        return results
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        for res in pool.map(_window_job, jobs):
+            results.append(res)
+            if progress is not None:
+                progress(len(results), len(jobs))
+    return results

@@ -135,6 +135,25 @@ class TaskSpace:
         Rb = pin.Quaternion(b[6], b[3], b[4], b[5]).normalized().toRotationMatrix()
         return np.concatenate([b[:3] - a[:3], pin.log3(Rb @ Ra.T)])
 
+    def error_batch(self, x: FloatArray, x_desired: FloatArray) -> FloatArray:
+        """Return :meth:`error` for a batch of values, shape (B, m)."""
+        if self.name == "position":
+            return x_desired - x
+        if self.name == "planar":
+            e = x_desired - x
+            e[:, 2] = np.arctan2(np.sin(e[:, 2]), np.cos(e[:, 2]))
+            return e
+        return np.stack([self.error(a, b) for a, b in zip(x, x_desired, strict=True)])
+
+    def values_from_jets(self, R: FloatArray, p: FloatArray) -> FloatArray:
+        """Return the task values of a batch of placements (R: (B, 3, 3), p: (B, 3))."""
+        if self.name == "position":
+            return p.copy()
+        if self.name == "planar":
+            return np.stack([p[:, 0], p[:, 1], np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
+        quats = np.stack([pin.Quaternion(r).coeffs() for r in R])
+        return np.concatenate([p, quats], axis=1)
+
     # ------------------------------------------------------------------ Jacobians
     def jacobian(self, J6: FloatArray, rotation: FloatArray) -> FloatArray:
         """Return the m x n task Jacobian from the 6 x n world-aligned tool Jacobian.

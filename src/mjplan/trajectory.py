@@ -259,6 +259,11 @@ class TaskTrajectory:
                     out[k, sel] = P.polyval(tau, c).T
         return out, idx
 
+    def kind_at(self, t: float) -> str:
+        """Return the kind of primitive (``line``, ``blend``, ``ramp_up``...) at time t."""
+        i = int(np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self._t0) - 1))
+        return self.primitives[i].kind
+
     def sample(self, t: ArrayLike) -> TaskSample:
         """Return the task value, velocity, acceleration and jerk at times ``t`` [s].
 

@@ -1,0 +1,124 @@
+r"""Mesh elements, the convergence test (eq. 3.3.29) and re-meshing (Algorithm 3.4).
+
+An element is converged when the cost estimated at its order n and at order n + 2 agree:
+:math:`|(I_{n+2} - I_n)/I_{n+2}| < \epsilon`. A non-converged element is refined in one
+of two ways (after Darby, Hager and Rao): the instantaneous cost at the midpoints between
+its nodes (and its ends) is compared with the polynomial interpolating the cost at the
+nodes; the errors, normalized by their mean, stay within :math:`\rho` when the error is
+smooth, and the order is raised by ``order_step`` (up to ``max_order``); otherwise the
+element is split at the worst midpoint, each part keeping the nodes on its side (at least
+order 3). An element already at the maximum order whose error is smooth is split in two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+MIN_ORDER = 3  # C2 continuity between elements needs at least cubic z
+
+
+@dataclass(frozen=True)
+class Element:
+    """One mesh element.
+
+    Attributes:
+        t0: Start time [s]. t1: End time [s].
+        order: Number of Gauss points n (the interpolant has degree n).
+        blend: Whether the element lies on a blend of the task trajectory.
+    """
+
+    t0: float
+    t1: float
+    order: int
+    blend: bool = False
+
+    @property
+    def h(self) -> float:
+        """Length [s]."""
+        return self.t1 - self.t0
+
+    def times(self, tau: FloatArray) -> FloatArray:
+        """Map points of [-1, 1] to times in the element [s]."""
+        return self.t0 + 0.5 * (tau + 1.0) * self.h
+
+
+def initial_mesh(
+    t0: float, tf: float, breakpoints: FloatArray, is_blend, min_length: float = 1e-3
+) -> list[Element]:
+    """The first mesh: element boundaries at the task primitives' boundaries in (t0, tf).
+
+    Blend elements start at order 5, the others at order 3 (section 3.3). Breakpoints
+    closer than ``min_length`` [s] to a neighbour are skipped.
+
+    Args:
+        t0: Window start [s].
+        tf: Window end [s].
+        breakpoints: Primitive boundary times [s].
+        is_blend: Function of a time telling whether it lies on a blend.
+        min_length: Shortest element [s].
+    """
+    cuts = [t0]
+    for b in breakpoints:
+        if t0 + min_length < b < tf - min_length and b - cuts[-1] >= min_length:
+            cuts.append(float(b))
+    cuts.append(tf)
+    elements = []
+    for a, b in pairwise(cuts):
+        blend = bool(is_blend(0.5 * (a + b)))
+        elements.append(Element(a, b, 5 if blend else MIN_ORDER, blend))
+    return elements
+
+
+def converged(I_n: float, I_n2: float, eps: float) -> bool:
+    """Eq. 3.3.29: the relative change of the element cost from order n to n + 2."""
+    scale = max(abs(I_n2), 1e-12)
+    return abs(I_n2 - I_n) / scale < eps
+
+
+def refine(
+    element: Element,
+    midpoint_errors: FloatArray,
+    midpoint_times: FloatArray,
+    rho: float,
+    order_step: int,
+    max_order: int,
+) -> list[Element]:
+    """Refine a non-converged element (Algorithm 3.4).
+
+    Args:
+        element: The element.
+        midpoint_errors: Absolute cost interpolation errors at the midpoints between
+            consecutive nodes and the element's right end, in time order.
+        midpoint_times: Their times [s].
+        rho: Threshold on the mean-normalized error.
+        order_step: Orders added when the order is raised.
+        max_order: Largest order.
+
+    Returns:
+        The element(s) replacing it.
+    """
+    mean = float(np.mean(midpoint_errors))
+    normalized = midpoint_errors / mean if mean > 0 else np.zeros_like(midpoint_errors)
+    smooth = bool(np.max(normalized) < rho)
+    if smooth and element.order + order_step <= max_order:
+        return [Element(element.t0, element.t1, element.order + order_step, element.blend)]
+    if smooth:
+        cut_index = len(midpoint_times) // 2
+    else:
+        cut_index = int(np.argmax(normalized))
+    t_cut = float(midpoint_times[cut_index])
+    if not element.t0 < t_cut < element.t1:
+        t_cut = 0.5 * (element.t0 + element.t1)
+    # each part keeps the nodes on its side: midpoint i lies after node i
+    left = max(MIN_ORDER, cut_index + 1)
+    right = max(MIN_ORDER, element.order + 1 - (cut_index + 1))
+    return [
+        Element(element.t0, t_cut, min(left, max_order), element.blend),
+        Element(t_cut, element.t1, min(right, max_order), element.blend),
+    ]

@@ -1,0 +1,65 @@
+r"""Gauss-Legendre operators of one mesh element, cached per order (section 3.3).
+
+An element of order n has n + 1 nodes on [-1, 1]: its left end :math:`\tau_0 = -1` and the
+n Gauss-Legendre points. The polynomial of degree n through the node values :math:`z` has
+Legendre coefficients :math:`L_n^{-1} z`, where :math:`(L_n)_{jk} = P_k(\tau_j)` is the
+Legendre Vandermonde matrix; any derivative at any point follows from them.
+:math:`D_n` maps node values to derivative values at the nodes. The Gauss weights
+integrate polynomials of degree up to 2n - 1 exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import numpy.polynomial.legendre as leg
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Operators:
+    """Nodes, weights and interpolation operators of order n.
+
+    Attributes:
+        n: Order (number of Gauss points); the interpolant has degree n.
+        nodes: The n + 1 nodes, left end first, shape (n+1,).
+        weights: Gauss weights of nodes[1:], shape (n,).
+        Linv: Inverse Legendre Vandermonde matrix, shape (n+1, n+1).
+        D: Derivative operator at the nodes, shape (n+1, n+1).
+    """
+
+    n: int
+    nodes: FloatArray
+    weights: FloatArray
+    Linv: FloatArray
+    D: FloatArray
+
+    def evaluation(self, tau: FloatArray, derivative: int = 0) -> FloatArray:
+        """Matrix mapping node values to the ``derivative``-th derivative at points ``tau``.
+
+        Derivatives are with respect to tau; divide by (h/2)^d for time.
+        """
+        V = np.zeros((np.size(tau), self.n + 1))
+        for k in range(self.n + 1):
+            c = np.zeros(self.n + 1)
+            c[k] = 1.0
+            V[:, k] = leg.legval(tau, leg.legder(c, derivative) if derivative else c)
+        return V @ self.Linv
+
+
+@cache
+def operators(n: int) -> Operators:
+    """Return the operators of order ``n`` (cached)."""
+    if n < 1:
+        raise ValueError(f"element order must be >= 1, got {n}")
+    gauss, weights = leg.leggauss(n)
+    nodes = np.concatenate([[-1.0], gauss])
+    L = leg.legvander(nodes, n)
+    Linv = np.linalg.inv(L)
+    ops = Operators(n=n, nodes=nodes, weights=weights, Linv=Linv, D=np.zeros((n + 1, n + 1)))
+    D = ops.evaluation(nodes, 1)
+    return Operators(n=n, nodes=nodes, weights=weights, Linv=Linv, D=D)

@@ -1,0 +1,307 @@
+r"""The transcribed window problem: built once, evaluated many times (section 3.3).
+
+The only unknowns are the values of z at the nodes of every element (left end plus Gauss
+points). At each Gauss node, :math:`z', z'', z'''` follow from the element's interpolant,
+:math:`q_m` and its derivatives from the closure (:mod:`manifold`), and the cost is the
+Gauss quadrature of
+
+* ``squared``: :math:`\|q'''\|_Q^2` (the classic minimum-jerk criterion), or
+* ``norm``: :math:`\|q'''\|_Q` (the thesis's eq. 2.1.4).
+
+The C2 conditions at both window ends (matching the nominal's q, q', q'' there) and between
+elements are linear: :math:`A z = F` (eqs 3.3.19-3.3.26), built sparse. The Jacobian of
+:math:`q'''` at the Gauss nodes with respect to z is exact and assembled element by element;
+the cost gradient is its contraction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+
+from mjplan.metrics import BoundaryState
+from mjplan.optimize.manifold import Parametrization, close, minimum_jerk, project_batch
+from mjplan.optimize.mesh import Element
+from mjplan.optimize.operators import operators
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+FloatArray = NDArray[np.float64]
+Objective = Literal["squared", "norm"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The problem evaluated at one z.
+
+    Attributes:
+        cost: The transcribed cost.
+        element_costs: Its part on each element.
+        qddd: Joint jerk at the Gauss nodes, shape (B, n).
+        G: d q''' / d z at the Gauss nodes, shape (B, n, Nz); None without gradient.
+        gradient: d cost / d z, shape (Nz,); None without gradient.
+    """
+
+    cost: float
+    element_costs: FloatArray
+    qddd: FloatArray
+    G: FloatArray | None
+    gradient: FloatArray | None
+
+
+class WindowProblem:
+    """One high-jerk window transcribed on a mesh.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        trajectory: The task trajectory.
+        mesh: The mesh elements, contiguous from the window start to its end.
+        par: The parametrization (z and q_m joints).
+        start: Boundary state at the window start (from the nominal).
+        end: Boundary state at the window end.
+        Q: Joint weight diagonal.
+        objective: ``squared`` or ``norm``.
+        reference: Reference samples ``(t, q)`` used to warm-start the closure [s, rad/m].
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        task: TaskSpace,
+        trajectory: TaskTrajectory,
+        mesh: list[Element],
+        par: Parametrization,
+        start: BoundaryState,
+        end: BoundaryState,
+        Q: FloatArray,
+        objective: Objective,
+        reference: tuple[FloatArray, FloatArray],
+    ) -> None:
+        self.robot, self.task, self.trajectory = robot, task, trajectory
+        self.mesh = list(mesh)
+        self.par = par
+        self.start, self.end = start, end
+        self.Q = np.asarray(Q, dtype=float)
+        self.objective = objective
+        self.reference = reference
+        self.r = len(par.z)
+        self.n_evaluations = 0
+        self.n_gradients = 0
+        # per element: node offsets, Gauss times, evaluation matrices scaled to time
+        self._offsets = np.cumsum([0] + [e.order + 1 for e in self.mesh])
+        self.n_nodes = int(self._offsets[-1])
+        self.nz = self.n_nodes * self.r
+        self._E: list[list[FloatArray]] = []
+        weights, times, owner = [], [], []
+        for i, el in enumerate(self.mesh):
+            ops = operators(el.order)
+            gauss = ops.nodes[1:]
+            self._E.append([ops.evaluation(gauss, d) * (2.0 / el.h) ** d for d in range(4)])
+            weights.append(0.5 * el.h * ops.weights)
+            times.append(el.times(gauss))
+            owner.append(np.full(el.order, i))
+        self.quad_weights = np.concatenate(weights)
+        self.gauss_times = np.concatenate(times)
+        self._owner = np.concatenate(owner)
+        target = trajectory.sample(self.gauss_times)
+        self._x_value, self._x_dot = target.value, target.xd
+        self._qm = self._reference_q(self.gauss_times)[:, list(par.m)]
+        self.A, self.F = self._constraints()
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def node_times(self) -> FloatArray:
+        """Times of all nodes, element by element [s]."""
+        return np.concatenate([el.times(operators(el.order).nodes) for el in self.mesh])
+
+    def element_slice(self, i: int) -> slice:
+        """Rows of z (as an (n_nodes, r) array) belonging to element i."""
+        return slice(int(self._offsets[i]), int(self._offsets[i + 1]))
+
+    def _reference_q(self, t: FloatArray) -> FloatArray:
+        ts, qs = self.reference
+        return np.stack([np.interp(t, ts, qs[:, j]) for j in range(qs.shape[1])], axis=1)
+
+    # ------------------------------------------------------------------ constraints
+    def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
+        """A z = F: q, q', q'' of z at both ends, and C2 between elements (per z joint)."""
+        r, E = self.r, len(self.mesh)
+        rows, cols, vals = [], [], []
+        F = np.zeros(3 * (E + 1) * r)
+        zs = [
+            np.asarray(s)[list(self.par.z)] for s in (self.start.q, self.start.qd, self.start.qdd)
+        ]
+        ze = [np.asarray(s)[list(self.par.z)] for s in (self.end.q, self.end.qd, self.end.qdd)]
+
+        def put(row: int, el: int, tau: float, d: int, sign: float, coord: int) -> None:
+            e = self.mesh[el]
+            w = operators(e.order).evaluation(np.array([tau]), d)[0] * (2.0 / e.h) ** d
+            base = int(self._offsets[el])
+            for j, v in enumerate(w):
+                if v != 0.0:
+                    rows.append(row)
+                    cols.append((base + j) * r + coord)
+                    vals.append(sign * v)
+
+        row = 0
+        for c in range(r):
+            for d in range(3):
+                put(row, 0, -1.0, d, 1.0, c)
+                F[row] = zs[d][c]
+                row += 1
+            for b in range(E - 1):
+                for d in range(3):
+                    put(row, b, 1.0, d, 1.0, c)
+                    put(row, b + 1, -1.0, d, -1.0, c)
+                    row += 1
+            for d in range(3):
+                put(row, E - 1, 1.0, d, 1.0, c)
+                F[row] = ze[d][c]
+                row += 1
+        A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, self.nz))
+        return A, F
+
+    def constraint_residual(self, z: FloatArray) -> FloatArray:
+        """Return ``A z - F``."""
+        return np.asarray(self.A @ z - self.F)
+
+    @property
+    def degrees_of_freedom(self) -> int:
+        """Free variables left by the constraints."""
+        return self.nz - self.A.shape[0]
+
+    # ------------------------------------------------------------------ interpolation
+    def z_at(self, z: FloatArray, t: FloatArray) -> FloatArray:
+        """Return z and its three time derivatives at times ``t``, shape (4, len(t), r)."""
+        Z = z.reshape(self.n_nodes, self.r)
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((4, tt.size, self.r))
+        bounds = np.array([e.t0 for e in self.mesh[1:]])
+        idx = np.searchsorted(bounds, tt, side="right")
+        for i in np.unique(idx):
+            sel = idx == i
+            el = self.mesh[i]
+            tau = np.clip(2.0 * (tt[sel] - el.t0) / el.h - 1.0, -1.0, 1.0)
+            ops = operators(el.order)
+            for d in range(4):
+                out[d, sel] = ops.evaluation(tau, d) * (2.0 / el.h) ** d @ Z[self.element_slice(i)]
+        return out
+
+    def joint_motion(self, z: FloatArray, t: FloatArray) -> FloatArray:
+        """Return the joint jets (q, q', q'', q''') at times ``t`` on the manifold, (4, N, n)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        zj = self.z_at(z, tt)
+        target = self.trajectory.sample(tt)
+        guess = self._reference_q(tt)[:, list(self.par.m)]
+        cl = close(
+            self.robot, self.task, self.par, zj, target.value, target.xd, guess, sensitivity=False
+        )
+        return cl.q
+
+    def instantaneous_cost(self, z: FloatArray, t: FloatArray) -> FloatArray:
+        r"""Return :math:`\|q'''\|_Q` at times ``t``."""
+        qddd = self.joint_motion(z, t)[3]
+        return np.sqrt(np.einsum("bn,n,bn->b", qddd, self.Q, qddd))
+
+    # ------------------------------------------------------------------ evaluation
+    def _phi(self, qddd: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Integrand and its gradient with respect to q''' at each node."""
+        Qq = qddd * self.Q
+        sq = np.einsum("bn,bn->b", qddd, Qq)
+        if self.objective == "squared":
+            return sq, 2.0 * Qq
+        norm = np.sqrt(sq)
+        safe = np.maximum(norm, 1e-12)  # the norm is not differentiable at zero jerk
+        return norm, Qq / safe[:, None]
+
+    def evaluate(self, z: FloatArray, gradient: bool = True) -> Evaluation:
+        """Evaluate the cost (and its gradient, and d q'''/dz) at ``z``."""
+        Z = z.reshape(self.n_nodes, self.r)
+        B = self.gauss_times.size
+        zjet = np.zeros((4, B, self.r))
+        start = 0
+        for i, el in enumerate(self.mesh):
+            block = Z[self.element_slice(i)]
+            for d in range(4):
+                zjet[d, start : start + el.order] = self._E[i][d] @ block
+            start += el.order
+        cl = close(
+            self.robot,
+            self.task,
+            self.par,
+            zjet,
+            self._x_value,
+            self._x_dot,
+            self._qm,
+            sensitivity=gradient,
+        )
+        self._qm = cl.q[0][:, list(self.par.m)]
+        self.n_evaluations += 1
+        qddd = cl.q[3]
+        phi, dphi = self._phi(qddd)
+        wphi = self.quad_weights * phi
+        per_element = np.bincount(self._owner, weights=wphi, minlength=len(self.mesh))
+        element_costs = per_element.astype(float)
+        cost = float(wphi.sum())
+        if not gradient or cl.S is None:
+            return Evaluation(cost, element_costs, qddd, None, None)
+        self.n_gradients += 1
+        n = self.robot.nq
+        G = np.zeros((B, n, self.n_nodes, self.r))
+        start = 0
+        for i, el in enumerate(self.mesh):
+            sl = slice(start, start + el.order)
+            E = np.stack(self._E[i])  # (4, order, order+1)
+            # dq'''_b / dZ[j, c] = sum_d S[b, :, d, c] E_d[b, j]
+            G[sl, :, self.element_slice(i), :] = np.einsum("bndc,dbj->bnjc", cl.S[sl], E)
+            start += el.order
+        Gz = G.reshape(B, n, self.nz)
+        grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
+        return Evaluation(cost, element_costs, qddd, Gz, grad)
+
+    def cost(self, z: FloatArray) -> float:
+        """Return the transcribed cost at ``z``."""
+        return self.evaluate(z, gradient=False).cost
+
+    def gradient(self, z: FloatArray) -> FloatArray:
+        """Return the exact gradient of the transcribed cost at ``z``."""
+        g = self.evaluate(z, gradient=True).gradient
+        if g is None:  # pragma: no cover - asked for above
+            raise RuntimeError("no gradient")
+        return g
+
+    def element_cost_at_order(self, z: FloatArray, i: int, order: int) -> float:
+        """Element i's cost by Gauss quadrature of ``order`` points, z interpolated."""
+        el = self.mesh[i]
+        ops = operators(order)
+        t = el.times(ops.nodes[1:])
+        phi, _ = self._phi(self.joint_motion(z, t)[3])
+        return float(0.5 * el.h * ops.weights @ phi)
+
+    # ------------------------------------------------------------------ initial guess
+    def initial_guess(self) -> FloatArray:
+        """The minimum-jerk interpolant, projected onto the task and onto A z = F.
+
+        The quintic between the boundary states (eqs 3.3.8-3.3.15) is sampled at the nodes,
+        each sample is moved onto the task (Algorithm 3.3), and z is then moved, with the
+        least change, onto the linear constraints.
+        """
+        t = self.node_times
+        s, e = self.start, self.end
+        q = minimum_jerk(s.t, e.t, (s.q, s.qd, s.qdd), (e.q, e.qd, e.qdd), t)
+        target = self.trajectory.sample(t)
+        q = project_batch(self.robot, self.task, q, target.value, self.Q)
+        z = q[:, list(self.par.z)].reshape(-1)
+        return self.project_onto_constraints(z)
+
+    def project_onto_constraints(self, z: FloatArray) -> FloatArray:
+        """Return the point of ``A z = F`` nearest to ``z``."""
+        A = self.A.toarray()
+        res = A @ z - self.F
+        return z - A.T @ np.linalg.lstsq(A @ A.T, res, rcond=None)[0]

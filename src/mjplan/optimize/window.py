@@ -1,0 +1,312 @@
+"""Algorithm 3.1 for one window: parametrize, transcribe, solve, test, re-mesh, repeat.
+
+The result carries everything the report shows about the window (Tables 5.3-5.6): the z
+joints, the mesh at each iteration with its estimated (order n) and checked (order n + 2)
+cost, evaluation and solve counts, timings, and the joint samples to splice.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mjplan.exceptions import MjplanError
+from mjplan.kinematics import task_kinematics
+from mjplan.metrics import Window
+from mjplan.optimize.manifold import choose_z
+from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
+from mjplan.optimize.operators import operators
+from mjplan.optimize.problem import Objective, WindowProblem
+from mjplan.optimize.solver import solve
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """Settings of the segment optimizer (see the README's configuration table)."""
+
+    objective: Objective = "squared"
+    eps: float = 1e-3
+    rho: float = 3.0
+    order_step: int = 2
+    max_order: int = 8
+    max_mesh_iterations: int | None = None
+    max_elements: int = 60
+    sqp_tol: float = 1e-5
+    sqp_max_iter: int = 60
+
+
+@dataclass(frozen=True)
+class MeshIteration:
+    """One pass of Algorithm 3.1 on a mesh.
+
+    Attributes:
+        elements: (t0, t1, order) of each element.
+        free_variables: Unknowns minus constraints.
+        estimated_cost: Sum of element costs at their orders (what the SQP minimized).
+        checked_cost: Sum at orders n + 2 (eq. 3.3.29's I_{n+2}).
+        converged_elements: How many elements passed the test.
+        evaluations: Cost evaluations in this pass. qp_solves: Clarabel solves.
+    """
+
+    elements: list[tuple[float, float, int]]
+    free_variables: int
+    estimated_cost: float
+    checked_cost: float
+    converged_elements: int
+    evaluations: int
+    qp_solves: int
+
+
+@dataclass
+class WindowResult:
+    """What optimizing one window produced.
+
+    Attributes:
+        t0, tf: Window [s]. i0, i_f: Its sample indices.
+        z_joints: Names of the z joints. status: ``converged``, ``capped``, or why not.
+        iterations: The mesh iterations. samples: Joint samples i0..i_f, or None.
+        evaluations, gradients, qp_solves: Totals. solve_s: Wall time [s].
+    """
+
+    t0: float
+    tf: float
+    i0: int
+    i_f: int
+    z_joints: list[str]
+    status: str
+    iterations: list[MeshIteration] = field(default_factory=list)
+    samples: FloatArray | None = None
+    evaluations: int = 0
+    gradients: int = 0
+    qp_solves: int = 0
+    solve_s: float = 0.0
+
+    @property
+    def elements(self) -> int:
+        """Elements of the final mesh."""
+        return len(self.iterations[-1].elements) if self.iterations else 0
+
+    @property
+    def free_variables(self) -> int:
+        """Free variables of the final mesh."""
+        return self.iterations[-1].free_variables if self.iterations else 0
+
+
+def _ensure_freedom(mesh: list[Element], r: int, max_order: int) -> list[Element]:
+    """Raise orders until the mesh leaves at least one free variable per z joint."""
+    mesh = list(mesh)
+    while sum(e.order + 1 for e in mesh) - 3 * (len(mesh) + 1) < 1:
+        i = int(np.argmax([e.h if e.order < max_order else -1 for e in mesh]))
+        e = mesh[i]
+        mesh[i] = Element(e.t0, e.t1, e.order + 1, e.blend)
+    return mesh
+
+
+def optimize_window(
+    robot: Robot,
+    task: TaskSpace,
+    trajectory: TaskTrajectory,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    Q: FloatArray,
+    settings: OptimizerSettings,
+) -> WindowResult:
+    """Optimize one window (Algorithm 3.1) and sample the result at the window's samples.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        trajectory: The task trajectory.
+        window: The window, with boundary states from the nominal.
+        reference: The nominal's ``(t, q)`` samples (warm starts for the closure).
+        Q: Joint weight diagonal.
+        settings: Optimizer settings.
+
+    Returns:
+        The result; on failure its status says why and ``samples`` is None.
+    """
+    start = time.perf_counter()
+    r = robot.nq - task.m
+    zero = np.zeros(robot.nq)
+    J0 = task_kinematics(robot, task, window.start.q, zero, zero, zero, partials=False).J[0, 0]
+    par = choose_z(J0, r)
+    result = WindowResult(
+        t0=window.t0,
+        tf=window.tf,
+        i0=window.i0,
+        i_f=window.i_f,
+        z_joints=[robot.joint_names[i] for i in par.z],
+        status="failed",
+    )
+    ts, qs = reference
+    mesh = initial_mesh(
+        window.t0, window.tf, trajectory.breakpoints, lambda t: trajectory.kind_at(t) == "blend"
+    )
+    mesh = _ensure_freedom(mesh, r, settings.max_order)
+    best: tuple[float, WindowProblem, FloatArray] | None = None
+    z: FloatArray | None = None
+    cap = settings.max_mesh_iterations or 1000
+    try:
+        for it in range(cap):
+            problem = WindowProblem(
+                robot,
+                task,
+                trajectory,
+                mesh,
+                par,
+                window.start,
+                window.end,
+                Q,
+                settings.objective,
+                (ts, qs),
+            )
+            z0 = problem.initial_guess() if z is None else problem.project_onto_constraints(z)
+            sol = solve(problem, z0, tol=settings.sqp_tol, max_iter=settings.sqp_max_iter)
+            z = sol.z
+            ev = problem.evaluate(z, gradient=False)
+            checked = [
+                problem.element_cost_at_order(z, i, el.order + 2) for i, el in enumerate(mesh)
+            ]
+            ok = [
+                converged(a, b, settings.eps)
+                for a, b in zip(ev.element_costs, checked, strict=True)
+            ]
+            result.iterations.append(
+                MeshIteration(
+                    elements=[(e.t0, e.t1, e.order) for e in mesh],
+                    free_variables=problem.degrees_of_freedom,
+                    estimated_cost=ev.cost,
+                    checked_cost=float(sum(checked)),
+                    converged_elements=int(sum(ok)),
+                    evaluations=problem.n_evaluations,
+                    qp_solves=sol.qp_solves,
+                )
+            )
+            result.evaluations += problem.n_evaluations
+            result.gradients += problem.n_gradients
+            result.qp_solves += sol.qp_solves
+            if best is None or sum(checked) < best[0]:
+                best = (float(sum(checked)), problem, z)
+            if all(ok):
+                result.status = "converged"
+                break
+            if it + 1 == cap:
+                result.status = f"capped at {cap} mesh iterations"
+                break
+            new_mesh = _remesh(problem, z, ok, settings)
+            if len(new_mesh) > settings.max_elements:
+                result.status = f"stopped at {len(mesh)} elements (limit {settings.max_elements})"
+                break
+            z = _interpolate(problem, z, new_mesh)
+            mesh = new_mesh
+    except MjplanError as e:
+        result.status = f"failed: {e}"
+    if best is not None:
+        _, problem, zb = best
+        try:
+            result.samples = _splice_samples(problem, zb, window, reference)
+        except MjplanError as e:
+            result.status = f"failed when sampling: {e}"
+            result.samples = None
+    result.solve_s = time.perf_counter() - start
+    return result
+
+
+def _interpolate(problem: WindowProblem, z: FloatArray, mesh: list[Element]) -> FloatArray:
+    """z(t) of the old mesh evaluated at the new mesh's nodes."""
+    times = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
+    return problem.z_at(z, times)[0].reshape(-1)
+
+
+def _remesh(
+    problem: WindowProblem, z: FloatArray, ok: list[bool], settings: OptimizerSettings
+) -> list[Element]:
+    """Algorithm 3.4 on every non-converged element."""
+    new: list[Element] = []
+    for i, el in enumerate(problem.mesh):
+        if ok[i]:
+            new.append(el)
+            continue
+        ops = operators(el.order)
+        node_t = el.times(ops.nodes)
+        mid_tau = np.concatenate(
+            [0.5 * (ops.nodes[:-1] + ops.nodes[1:]), [0.5 * (ops.nodes[-1] + 1)]]
+        )
+        mid_t = el.times(mid_tau)
+        phi_nodes = problem.instantaneous_cost(z, node_t)
+        phi_mid = problem.instantaneous_cost(z, mid_t)
+        interp = ops.evaluation(mid_tau, 0) @ phi_nodes
+        new.extend(
+            refine(
+                el,
+                np.abs(phi_mid - interp),
+                mid_t,
+                settings.rho,
+                settings.order_step,
+                settings.max_order,
+            )
+        )
+    return new
+
+
+def _splice_samples(
+    problem: WindowProblem,
+    z: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    ramp: float = 0.05,
+) -> FloatArray:
+    """Sample the optimized window at the nominal's sample times, ready to splice.
+
+    The nominal filter sits off the task by a few 1e-6 (it steps with the velocity at the
+    start of each period), while the closed window sits on it exactly; left alone, that
+    step between two samples reads as a jerk of thousands in the five-point measure. So
+    near each end the nominal's offset from the manifold, ``d = q_nom - closure(z_nom)``, is
+    added back and faded out with a C2 smoothstep over ``ramp`` seconds: the spliced plan
+    joins the nominal C2 and the fade adds a jerk of order ``|d| / ramp^3``.
+    """
+    ts, qs = reference
+    t = ts[window.i0 : window.i_f + 1]
+    q_nom = qs[window.i0 : window.i_f + 1]
+    out = problem.joint_motion(z, t)[0]
+    length = min(ramp, 0.25 * (window.tf - window.t0))
+    u = np.minimum(t - window.t0, window.tf - t) / length
+    near = u < 1.0
+    if not near.any():
+        return out
+    zi = list(problem.par.z)
+    target = problem.trajectory.sample(t[near])
+    zjet = np.zeros((4, int(near.sum()), len(zi)))
+    zjet[0] = q_nom[near][:, zi]
+    closed = close_positions(problem, zjet, target, q_nom[near])
+    d = q_nom[near] - closed
+    w = 1.0 - u[near] ** 3 * (10.0 - 15.0 * u[near] + 6.0 * u[near] ** 2)
+    out[near] += w[:, None] * d
+    return out
+
+
+def close_positions(
+    problem: WindowProblem, zjet: FloatArray, target, q_guess: FloatArray
+) -> FloatArray:
+    """Positions on the manifold for given z (derivatives of z are irrelevant here)."""
+    from mjplan.optimize.manifold import close
+
+    cl = close(
+        problem.robot,
+        problem.task,
+        problem.par,
+        zjet,
+        target.value,
+        target.xd,
+        q_guess[:, list(problem.par.m)],
+        sensitivity=False,
+    )
+    return cl.q[0]

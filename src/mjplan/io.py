@@ -93,6 +93,7 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                     "optimized_cost": after.cost,
                     "nominal_peak": before.peak,
                     "optimized_peak": after.peak,
+                    "optimized_exact_peak": res.exact_peak,
                 },
                 "solve_s": res.solve_s,
             }

@@ -67,12 +67,14 @@ class MeshIteration:
 
 @dataclass
 class WindowResult:
-    """What optimizing one window produced.
+    r"""What optimizing one window produced.
 
     Attributes:
         t0, tf: Window [s]. i0, i_f: Its sample indices.
         z_joints: Names of the z joints. status: ``converged``, ``capped``, or why not.
         iterations: The mesh iterations. samples: Joint samples i0..i_f, or None.
+        exact_peak: Largest :math:`\|q'''\|_Q` of the optimized motion at the samples,
+            from the interpolant itself (not from differences).
         evaluations, gradients, qp_solves: Totals. solve_s: Wall time [s].
     """
 
@@ -84,6 +86,7 @@ class WindowResult:
     status: str
     iterations: list[MeshIteration] = field(default_factory=list)
     samples: FloatArray | None = None
+    exact_peak: float = 0.0
     evaluations: int = 0
     gradients: int = 0
     qp_solves: int = 0
@@ -212,7 +215,7 @@ def optimize_window(
     if best is not None:
         _, problem, zb = best
         try:
-            result.samples = _splice_samples(problem, zb, window, reference)
+            result.samples, result.exact_peak = _splice_samples(problem, zb, window, reference)
         except MjplanError as e:
             result.status = f"failed when sampling: {e}"
             result.samples = None
@@ -263,7 +266,7 @@ def _splice_samples(
     window: Window,
     reference: tuple[FloatArray, FloatArray],
     ramp: float = 0.05,
-) -> FloatArray:
+) -> tuple[FloatArray, float]:
     """Sample the optimized window at the nominal's sample times, ready to splice.
 
     The nominal filter sits off the task by a few 1e-6 (it steps with the velocity at the
@@ -272,16 +275,21 @@ def _splice_samples(
     near each end the nominal's offset from the manifold, ``d = q_nom - closure(z_nom)``, is
     added back and faded out with a C2 smoothstep over ``ramp`` seconds: the spliced plan
     joins the nominal C2 and the fade adds a jerk of order ``|d| / ramp^3``.
+
+    Returns:
+        The samples and the largest exact jerk norm of the optimized motion among them.
     """
     ts, qs = reference
     t = ts[window.i0 : window.i_f + 1]
     q_nom = qs[window.i0 : window.i_f + 1]
-    out = problem.joint_motion(z, t)[0]
+    motion = problem.joint_motion(z, t)
+    out = motion[0]
+    peak = float(np.sqrt(np.einsum("bn,n,bn->b", motion[3], problem.Q, motion[3])).max())
     length = min(ramp, 0.25 * (window.tf - window.t0))
     u = np.minimum(t - window.t0, window.tf - t) / length
     near = u < 1.0
     if not near.any():
-        return out
+        return out, peak
     zi = list(problem.par.z)
     target = problem.trajectory.sample(t[near])
     zjet = np.zeros((4, int(near.sum()), len(zi)))
@@ -290,7 +298,7 @@ def _splice_samples(
     d = q_nom[near] - closed
     w = 1.0 - u[near] ** 3 * (10.0 - 15.0 * u[near] + 6.0 * u[near] ** 2)
     out[near] += w[:, None] * d
-    return out
+    return out, peak
 
 
 def close_positions(

@@ -1,0 +1,280 @@
+"""The segment optimizer: operators, analytic gradient, constraints, solve and splice."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT, derivative
+
+from mjplan.cli import main
+from mjplan.config import load_config
+from mjplan.io import read_csv
+from mjplan.kinematics import task_kinematics
+from mjplan.metrics import find_windows, instantaneous_cost, jerk_cost
+from mjplan.nominal import NominalSettings, plan_nominal
+from mjplan.optimize.manifold import choose_z
+from mjplan.optimize.mesh import Element, initial_mesh
+from mjplan.optimize.operators import operators
+from mjplan.optimize.problem import WindowProblem
+from mjplan.optimize.solver import solve
+from mjplan.planner import build, plan
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+
+# --------------------------------------------------------------------------- operators
+@pytest.mark.parametrize("n", [3, 4, 5, 6, 8, 10])
+def test_operators_are_exact_on_polynomials(n):
+    ops = operators(n)
+    t = ops.nodes
+    rng = np.random.default_rng(n)
+    c = rng.normal(size=n + 1)  # degree n: represented exactly
+    p = np.polynomial.Polynomial(c)
+    np.testing.assert_allclose(ops.D @ p(t), p.deriv()(t), atol=1e-10 * max(1, abs(c).max()) * n**2)
+    tau = np.linspace(-1, 1, 7)
+    for d in range(4):
+        np.testing.assert_allclose(
+            ops.evaluation(tau, d) @ p(t), p.deriv(d)(tau), atol=1e-8 * 10**d
+        )
+    # Gauss quadrature: exact up to degree 2n - 1, not beyond
+    for deg in range(2 * n):
+        assert ops.weights @ t[1:] ** deg == pytest.approx(
+            (1 - (-1) ** (deg + 1)) / (deg + 1), abs=1e-13
+        )
+    assert ops.weights @ t[1:] ** (2 * n) != pytest.approx(2 / (2 * n + 1), abs=1e-13)
+    np.testing.assert_allclose(
+        np.linalg.inv(ops.Linv), np.polynomial.legendre.legvander(t, n), atol=1e-12
+    )
+
+
+# --------------------------------------------------------------------------- window problems
+SIX = """<?xml version="1.0"?>
+<robot name="planar6">
+  <link name="base"/>
+{links}
+{joints}
+  <joint name="tool_joint" type="fixed"><parent link="l6"/><child link="tool"/>
+    <origin xyz="0.4 0 0"/></joint>
+  <link name="tool"/>
+</robot>
+"""
+
+
+def planar6(tmp_path: Path) -> Robot:
+    links = "\n".join(f'  <link name="l{i}"/>' for i in range(1, 7))
+    joints = []
+    for i in range(1, 7):
+        parent = "base" if i == 1 else f"l{i - 1}"
+        x = 0.0 if i == 1 else 0.4
+        joints.append(
+            f'  <joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
+            f'<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/>'
+            '<limit lower="-6.3" upper="6.3" effort="1" velocity="1"/></joint>'
+        )
+    path = tmp_path / "planar6.urdf"
+    path.write_text(SIX.format(links=links, joints="\n".join(joints)))
+    return Robot.from_urdf(path, "tool")
+
+
+def _window_problem(robot, task, via, speeds, seed, objective, Q=None, delta=0.05):
+    traj = TaskTrajectory.lspb(task, via, speeds, delta)
+    Q = np.ones(robot.nq) if Q is None else np.asarray(Q)
+    nom = plan_nominal(robot, task, traj, seed, NominalSettings(0.001, tuple(Q)))
+    inst = instantaneous_cost(nom.q, 0.001, Q)
+    w = max(find_windows(nom.t, nom.q, inst, 0.3 * inst.max(), 0.1), key=lambda w: w.nominal.cost)
+    zero = np.zeros(robot.nq)
+    J = task_kinematics(robot, task, w.start.q, zero, zero, zero, partials=False).J[0, 0]
+    par = choose_z(J, robot.nq - task.m)
+    mesh = initial_mesh(w.t0, w.tf, traj.breakpoints, lambda t: traj.kind_at(t) == "blend")
+    mesh = [Element(e.t0, e.t1, e.order + 2, e.blend) for e in mesh]  # some freedom
+    return WindowProblem(robot, task, traj, mesh, par, w.start, w.end, Q, objective, (nom.t, nom.q))
+
+
+def _cases(tmp_path):
+    rrrtt = Robot.from_urdf(ROOT / "urdf" / "rrrtt.urdf", "tool")
+    rrrrr = Robot.from_urdf(ROOT / "urdf" / "rrrrr.urdf", "tool")
+    panda = Robot.from_example("panda")
+    six = planar6(tmp_path)
+    planar, pose = TaskSpace("planar"), TaskSpace("planar")
+    del pose
+    sq = [np.pi, 0, 0]
+    return {
+        "rrrtt": (
+            rrrtt,
+            planar,
+            [(1, 0, 0), (1, 0.6, 0), (0.5, 0.6, 0)],
+            [1, 1],
+            [1.05, -2.09, 1.05, 0, 0],
+            [100, 100, 1, 1, 1],
+        ),
+        "rrrrr": (
+            rrrrr,
+            planar,
+            [(2.2, -0.35, 0), (1.5, 0.5, 0), (0.8, 0.5, 0)],
+            [1, 1],
+            [-0.2, 0.3, -0.1, 0, 0],
+            [100, 100, 1, 1, 1],
+        ),
+        "panda": (
+            panda,
+            TaskSpace("pose"),
+            [_pose(0.4, -0.1, 0.4, sq), _pose(0.55, -0.1, 0.4, sq), _pose(0.55, 0.1, 0.45, sq)],
+            [0.3, 0.3],
+            [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8],
+            None,
+        ),
+        "planar6": (
+            six,
+            planar,
+            [(1.5, 0.0, 0.0), (1.5, 0.5, 0.3), (1.0, 0.6, 0.0)],
+            [1, 1],
+            [0.3, 0.3, 0.3, 0.3, 0.3, 0.3],
+            None,
+        ),
+    }
+
+
+def _pose(x, y, z, rpy):
+    import pinocchio as pin
+
+    return np.concatenate([[x, y, z], pin.Quaternion(pin.rpy.rpyToMatrix(*rpy)).coeffs()])
+
+
+@pytest.fixture(scope="module")
+def problems(tmp_path_factory):
+    cases = _cases(tmp_path_factory.mktemp("robots"))
+    out = {}
+    for name, (robot, task, via, speeds, seed, Q) in cases.items():
+        for objective in ("squared", "norm"):
+            out[name, objective] = _window_problem(robot, task, via, speeds, seed, objective, Q)
+    return out
+
+
+@pytest.mark.parametrize("objective", ["squared", "norm"])
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_gradient_against_finite_differences(problems, name, objective):
+    prob = problems[name, objective]
+    assert prob.r == {"rrrtt": 2, "rrrrr": 2, "panda": 1, "planar6": 3}[name]
+    rng = np.random.default_rng(0)
+    # a generic point: the guess is nearly jerk-free on straight parts, where the norm
+    # objective has its kink; 1e-3 rad of noise gives every node a jerk of order 1e3
+    z = prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz)
+    jerk = prob.evaluate(z, gradient=False).qddd
+    assert np.sqrt(np.einsum("bn,n,bn->b", jerk, prob.Q, jerk)).min() > 10.0
+    g = prob.gradient(z)
+    for i in rng.choice(prob.nz, size=min(12, prob.nz), replace=False):
+        e = np.zeros(prob.nz)
+        e[i] = 1.0
+        fd = derivative(lambda h, e=e: np.array(prob.cost(z + h * e)), 1e-6)
+        assert abs(g[i] - fd) <= 1e-6 * max(abs(fd), 1.0), (i, g[i], fd)
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "panda", "planar6"])
+def test_initial_guess_is_feasible_and_c2(problems, name):
+    prob = problems[name, "squared"]
+    z = prob.initial_guess()
+    assert np.max(np.abs(prob.constraint_residual(z))) < 1e-8
+    # C2 between elements: z, z', z'' from both sides agree
+    for a, b in zip(prob.mesh[:-1], prob.mesh[1:], strict=True):
+        left = prob.z_at(z, np.array([a.t1 - 1e-9]))
+        right = prob.z_at(z, np.array([b.t0 + 1e-9]))
+        np.testing.assert_allclose(left[:3], right[:3], atol=1e-5)
+    # and the window ends match the nominal's boundary states
+    zi = list(prob.par.z)
+    start = prob.z_at(z, np.array([prob.mesh[0].t0]))
+    np.testing.assert_allclose(start[0, 0], prob.start.q[zi], atol=1e-9)
+    np.testing.assert_allclose(
+        start[2, 0], prob.start.qdd[zi], atol=1e-6 * max(1, abs(prob.start.qdd).max())
+    )
+
+
+@pytest.mark.parametrize("objective", ["squared", "norm"])
+def test_solve_lowers_the_cost_and_keeps_the_constraints(problems, objective):
+    prob = problems["rrrtt", objective]
+    rng = np.random.default_rng(1)
+    # a feasible start away from the optimum (the minimum-jerk guess is close to it here)
+    z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    res = solve(prob, z0)
+    assert res.status == "converged"
+    assert res.cost < prob.cost(z0)
+    assert np.max(np.abs(prob.constraint_residual(res.z))) < 1e-6
+    # the joint motion stays on the task at arbitrary times
+    t = np.linspace(prob.mesh[0].t0, prob.mesh[-1].t1, 37)
+    q = prob.joint_motion(res.z, t)[0]
+    task = prob.task
+    for qq, x in zip(q, prob.trajectory.sample(t).value, strict=True):
+        assert np.linalg.norm(task.error(task.value(prob.robot.placement(qq)), x)) < 1e-10
+
+
+# --------------------------------------------------------------------------- whole runs
+@pytest.fixture(scope="module")
+def constrained_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("opt") / "rrrtt_constrained"
+    assert (
+        main(
+            ["run", str(ROOT / "configs" / "rrrtt_constrained.yaml"), "--out", str(out), "--quiet"]
+        )
+        == 0
+    )
+    return out
+
+
+def test_plan_tracks_the_task_from_the_files(constrained_run):
+    report = json.loads((constrained_run / "report.json").read_text())
+    robot = build(load_config(report["config"])).robot
+    task = TaskSpace(report["task_space"])
+    _, x = read_csv(constrained_run / "task.csv")
+    header, q = read_csv(constrained_run / "plan.csv")
+    assert header == ["t", *report["joints"]]
+    worst = max(
+        np.linalg.norm(task.error(task.value(robot.placement(qq[1:])), xx[1:]))
+        for qq, xx in zip(q, x, strict=True)
+    )
+    assert worst <= 1e-5
+
+
+def test_plan_is_never_worse_and_junctions_are_smooth(constrained_run):
+    report = json.loads((constrained_run / "report.json").read_text())
+    T, Q = report["T"], np.array(report["Q"])
+    _, nom = read_csv(constrained_run / "nominal.csv")
+    _, pl = read_csv(constrained_run / "plan.csv")
+    inst_n = instantaneous_cost(nom[:, 1:], T, Q)
+    inst_p = instantaneous_cost(pl[:, 1:], T, Q)
+    c = jerk_cost(inst_p, T)
+    assert c.cost == pytest.approx(report["optimized"]["cost"], rel=1e-9)
+    assert report["optimized"]["cost"] < 0.5 * report["nominal"]["cost"]
+    assert report["optimized"]["peak"] < 0.1 * report["nominal"]["peak"]
+    spliced = 0
+    for w in report["windows"]:
+        i0, i_f = round(w["t0"] / T), round(w["tf"] / T)
+        lo, hi = max(i0 - 2, 2), i_f + 3
+        assert (
+            jerk_cost(inst_p, T, slice(lo, hi)).cost
+            <= jerk_cost(inst_n, T, slice(lo, hi)).cost + 1e-9
+        )
+        if not w["spliced"]:
+            np.testing.assert_array_equal(pl[i0 : i_f + 1], nom[i0 : i_f + 1])
+            continue
+        spliced += 1
+        # the window's own peak: its exact jerk, or the five-point measure inside it
+        interior = max(w["measured"]["optimized_exact_peak"], inst_p[i0 + 3 : i_f - 2].max())
+        for j in (i0, i_f):
+            around = slice(max(j - 2, 2), j + 3)
+            bound = max(interior, inst_n[around].max())
+            assert inst_p[around].max() <= bound, (w["t0"], j)
+    assert spliced >= 5
+
+
+def test_parallel_equals_serial():
+    cfg = load_config(ROOT / "configs" / "rrrtt_constrained.yaml")
+    import dataclasses
+
+    problem = build(cfg)
+    serial = plan(dataclasses.replace(problem, workers=1))
+    parallel = plan(dataclasses.replace(problem, workers=2))
+    np.testing.assert_array_equal(serial.q, parallel.q)
+    assert [r.status for r in serial.window_results] == [r.status for r in parallel.window_results]

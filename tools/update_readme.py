@@ -18,8 +18,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+import dataclasses  # noqa: E402
+
 from mjplan.config import load_config, reference_table  # noqa: E402
-from mjplan.planner import build, plan  # noqa: E402
+from mjplan.planner import PlanResult, build, plan  # noqa: E402
+
+# Optimal cost and peak the thesis reports, beside the nominal ones below
+THESIS_OPT = {
+    "rrrtt_unconstrained": (194, 828),
+    "rrrtt_constrained": (1082, 4925),
+    "rrrrr_unconstrained": (3487, 51304),
+    "rrrrr_constrained": (3509, 50766),
+}
 
 # Nominal cost and peak the thesis reports (READING-NOTES.md, "The numbers the text reports")
 THESIS = {
@@ -30,6 +40,19 @@ THESIS = {
 }
 
 
+_RUNS: dict[tuple[str, str, int | None], PlanResult] = {}
+
+
+def run(name: str, objective: str = "squared", cap: int | None = None) -> PlanResult:
+    """Plan one config (cached), with the given objective and mesh-iteration cap."""
+    key = (name, objective, cap)
+    if key not in _RUNS:
+        problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
+        opt = dataclasses.replace(problem.optimizer, objective=objective, max_mesh_iterations=cap)
+        _RUNS[key] = plan(dataclasses.replace(problem, optimizer=opt))
+    return _RUNS[key]
+
+
 def nominal_table() -> str:
     """The nominal cost and peak of the thesis configs, beside the thesis."""
     rows = [
@@ -37,18 +60,72 @@ def nominal_table() -> str:
         "|---|---|---:|---:|---:|---:|---:|",
     ]
     for name, (label, table, cost, peak) in THESIS.items():
-        result = plan(build(load_config(ROOT / "configs" / f"{name}.yaml")))
-        c = result.nominal_cost
+        c = run(name).nominal_cost
         rows.append(
             f"| `{name}` ({label}) | {table} | {cost} | {c.cost:.0f} | {peak} | {c.peak:.0f} "
-            f"| {len(result.windows)} |"
+            f"| {len(run(name).windows)} |"
         )
+    return "\n".join(rows)
+
+
+def _pct(a: float, b: float) -> str:
+    return f"{100 * (1 - b / a):.0f}%"
+
+
+def optimizer_table() -> str:
+    """Nominal and optimized cost and peak, thesis beside mjplan, both objectives."""
+    rows = [
+        "| run | source | nominal cost | optimized cost | removed | nominal peak "
+        "| optimized peak | removed |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, (label, table, cost, peak) in THESIS.items():
+        oc, op = THESIS_OPT[name]
+        rows.append(
+            f"| `{name}` | thesis ({table}) | {cost} | {oc} | {_pct(cost, oc)} | {peak} | {op} "
+            f"| {_pct(peak, op)} |"
+        )
+        for objective in ("norm", "squared"):
+            r = run(name, objective)
+            n, p = r.nominal_cost, r.plan_cost
+            rows.append(
+                f"| | mjplan `{objective}` | {n.cost:.0f} | {p.cost:.0f} | {_pct(n.cost, p.cost)} "
+                f"| {n.peak:.0f} | {p.peak:.0f} | {_pct(n.peak, p.peak)} |"
+            )
+    return "\n".join(rows)
+
+
+def solver_table() -> str:
+    """Per window of rrrrr_constrained (Tables 5.3, 5.6), uncapped and capped at 4."""
+    rows = [
+        "| window | t0 [s] | tf [s] | z | mesh it. | time [s] | cost evals | capped: mesh it. "
+        "| capped: time [s] | capped: cost evals |",
+        "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    full, capped = run("rrrrr_constrained"), run("rrrrr_constrained", cap=4)
+    for i, (a, b) in enumerate(zip(full.window_results, capped.window_results, strict=True)):
+        rows.append(
+            f"| {i} | {a.t0:.3f} | {a.tf:.3f} | {', '.join(a.z_joints)} | {len(a.iterations)} "
+            f"| {a.solve_s:.2f} | {a.evaluations} | {len(b.iterations)} | {b.solve_s:.2f} "
+            f"| {b.evaluations} |"
+        )
+    tot = [sum(r.evaluations for r in x.window_results) for x in (full, capped)]
+    rows.append(
+        f"| all | | | | | {full.timings['optimize_s']:.2f} (wall) | {tot[0]} | "
+        f"| {capped.timings['optimize_s']:.2f} (wall) | {tot[1]} |"
+    )
+    rows.append(f"| cost | | | | | | {full.plan_cost.cost:.0f} | | | {capped.plan_cost.cost:.0f} |")
     return "\n".join(rows)
 
 
 def render(text: str) -> str:
     """Replace every generated section of the README text."""
-    sections = {"config-keys": reference_table(), "nominal-table": nominal_table()}
+    sections = {
+        "config-keys": reference_table(),
+        "nominal-table": nominal_table(),
+        "optimizer-table": optimizer_table(),
+        "solver-table": solver_table(),
+    }
     for name, body in sections.items():
         pattern = re.compile(rf"(<!-- BEGIN {name} -->\n).*?(<!-- END {name} -->)", re.S)
         if not pattern.search(text):

@@ -118,31 +118,37 @@ def _socp_step(
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
     B, n = ev.qddd.shape
     nz = problem.nz
-    c = problem.quad_weights
     sQ = np.sqrt(problem.Q)
     a = sQ[None, :] * ev.qddd  # (B, n)
     M = sQ[None, :, None] * ev.G  # (B, n, nz)
-    # variables x = [d (nz), s (B)]
+    c = problem.quad_weights
+    current = float(c @ np.linalg.norm(a, axis=1))
+    # Clarabel sees O(1) data: jerk in units of its largest value, cost in units of the
+    # current cost, step in units of its natural size |a| / |M|; the minimizer is unchanged
+    sa = max(float(np.max(np.abs(a))), 1e-12)
+    sd = sa / max(float(np.max(np.abs(M))), 1e-12)
+    cs = c * sa / max(current, 1e-300)
+    a_s, M_s = a / sa, M * (sd / sa)
+    prox = sd**2 / (t_prox * max(current, 1e-300))
+    # variables x = [d / sd (nz), s (B)]
     P = sparse.block_diag(
-        [sparse.identity(nz, format="csc") / t_prox, sparse.csc_matrix((B, B))], format="csc"
+        [prox * sparse.identity(nz, format="csc"), sparse.csc_matrix((B, B))], format="csc"
     )
-    qv = np.concatenate([np.zeros(nz), c])
-    Aeq = sparse.hstack([problem.A, sparse.csc_matrix((problem.A.shape[0], B))], format="csc")
+    qv = np.concatenate([np.zeros(nz), cs])
+    Aeq = sparse.hstack([problem.A * sd, sparse.csc_matrix((problem.A.shape[0], B))], format="csc")
     beq = problem.F - problem.A @ z
-    # cone b: slack = (s_b, a_b + M_b d) = b - A x  =>  rows: (-e_b, 0), (0, -M_b)
-    rows_A, rows_b = [], []
+    # each cone: slack (s_b, a_b + M_b d) = b - A x, so its rows are (-e_b, 0) and (0, -M_b)
+    blocks = []
     for k in range(B):
         top = sparse.csc_matrix(([-1.0], ([0], [nz + k])), shape=(1, nz + B))
-        body = sparse.hstack([sparse.csc_matrix(-M[k]), sparse.csc_matrix((n, B))], format="csc")
-        rows_A += [top, body]
-        rows_b += [np.zeros(1), a[k]]
-    A = sparse.vstack([Aeq, *rows_A], format="csc")
-    b = np.concatenate([beq, *rows_b])
+        body = sparse.hstack([sparse.csc_matrix(-M_s[k]), sparse.csc_matrix((n, B))])
+        blocks += [top, body]
+    A = sparse.vstack([Aeq, *blocks], format="csc")
+    b = np.concatenate([beq, *[np.concatenate([[0.0], a_s[k]]) for k in range(B)]])
     cones = [clarabel.ZeroConeT(problem.A.shape[0])] + [clarabel.SecondOrderConeT(n + 1)] * B
     x = _solve_conic(P, qv, A, b, cones)
-    d = x[:nz]
+    d = x[:nz] * sd
     model = float(c @ np.linalg.norm(a + M @ d, axis=1))
-    current = float(c @ np.linalg.norm(a, axis=1))
     return d, current - model
 
 
@@ -168,13 +174,24 @@ def solve(
     result = SolveResult(z=z, cost=ev.cost, status="max_iter", history=[ev.cost])
     squared = problem.objective == "squared"
     radius = max(1e-3, 0.1 * float(np.max(np.abs(z)) + 1.0))
-    t_prox = 1.0  # prox weight 1/(2t) on ||d||^2 [rad^-2]; adapted by the ratio test
+    t_prox = 1.0  # prox weight: 1/(2t) ||d||^2 relative to the cost; adapted by the ratio
+    failures = 0
     for _ in range(max_iter):
         result.iterations += 1
-        if squared:
-            d, predicted = _gn_step(problem, ev, z, radius)
-        else:
-            d, predicted = _socp_step(problem, ev, z, t_prox)
+        try:
+            if squared:
+                d, predicted = _gn_step(problem, ev, z, radius)
+            else:
+                d, predicted = _socp_step(problem, ev, z, t_prox)
+        except SolverError as e:
+            # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
+            result.qp_solves += 1
+            radius, t_prox = 0.25 * radius, 0.25 * t_prox
+            failures += 1
+            if failures > 5:
+                result.status = f"stopped: {e}"
+                break
+            continue
         result.qp_solves += 1
         if predicted <= tol * max(ev.cost, 1e-12):
             result.status = "converged"

@@ -79,7 +79,7 @@ def optimizer_table() -> str:
         "| optimized peak | removed |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, (label, table, cost, peak) in THESIS.items():
+    for name, (_label, table, cost, peak) in THESIS.items():
         oc, op = THESIS_OPT[name]
         rows.append(
             f"| `{name}` | thesis ({table}) | {cost} | {oc} | {_pct(cost, oc)} | {peak} | {op} "

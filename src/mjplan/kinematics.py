@@ -97,39 +97,77 @@ def _as_batch(robot: Robot, arrays: tuple[ArrayLike, ...]) -> FloatArray:
     return np.stack(stacked)
 
 
+@dataclass(frozen=True)
+class _JointConstants:
+    """Per-joint constants of the chain, computed once per robot."""
+
+    Rf: FloatArray  # fixed rotation of the joint frame in its parent
+    pf: FloatArray  # fixed translation
+    RfU: FloatArray  # Rf [axis]x, for revolute joints
+    RfU2: FloatArray  # Rf [axis]x^2
+    RfI: FloatArray  # Rf (I + [axis]x^2): the value-order part of Rf exp([axis]x q)
+    Rf_axis: FloatArray  # Rf axis, for prismatic joints
+
+
+def _constants(robot: Robot) -> tuple[_JointConstants, ...]:
+    """The chain's constants, kept on the robot (a Robot's chain never changes)."""
+    cached = getattr(robot, "_jet_constants", None)
+    if cached is None:
+        out = []
+        for joint in robot.chain:
+            Rf, pf = joint.placement[:3, :3].copy(), joint.placement[:3, 3].copy()
+            U = jets.skew(joint.axis)
+            U2 = U @ U
+            out.append(
+                _JointConstants(Rf, pf, Rf @ U, Rf @ U2, Rf @ (np.eye(3) + U2), Rf @ joint.axis)
+            )
+        cached = tuple(out)
+        robot._jet_constants = cached
+    return cached
+
+
 def chain_jets(robot: Robot, qjet: FloatArray) -> ChainJets:
     """Propagate jets of the joint motion to jets of the tool placement and Jacobian.
 
     Args:
         robot: The robot.
-        qjet: Joint jets ``(q, q', q'', q''')``, shape (4, B, n) [rad or m per s^k].
+        qjet: Joint jets ``(q, q', q'', q''')``, shape (K+1, B, n) [rad or m per s^k].
 
     Returns:
         The jets of the tool placement and its world-aligned Jacobian.
     """
     k1, batch, n = qjet.shape
-    eye = np.zeros((k1, batch, 3, 3))
-    eye[0] = np.eye(3)
-    zero3 = np.zeros((k1, batch, 3))
+    consts = _constants(robot)
+    # sin and cos of every joint at once: cheaper than joint by joint
+    s_all, c_all = jets.sin_cos(qjet)
     rots: list[FloatArray] = []
     poss: list[FloatArray] = []
     axes = np.zeros((k1, batch, n, 3))
     for i, joint in enumerate(robot.chain):
-        Rp, pp = (eye, zero3) if joint.parent < 0 else (rots[joint.parent], poss[joint.parent])
-        Rf, pf = joint.placement[:3, :3], joint.placement[:3, 3]
+        k = consts[i]
         if joint.kind == "revolute":
-            s, c = jets.sin_cos(qjet[:, :, i])
-            U = jets.skew(joint.axis)
-            U2 = U @ U
-            Rj = s[..., None, None] * U - c[..., None, None] * U2
-            Rj[0] += np.eye(3) + U2
-            Ri = jets.matmul(Rp, Rf @ Rj)
-            pi = pp + Rp @ pf
+            # Rf exp([u]x q) = Rf (I + s [u]x + (1 - c) [u]x^2), as a jet
+            A = s_all[:, :, i, None, None] * k.RfU - c_all[:, :, i, None, None] * k.RfU2
+            A[0] += k.RfI
+            if joint.parent < 0:  # the world frame is constant: no Leibniz sum needed
+                Ri = A
+                pi = np.zeros((k1, batch, 3))
+                pi[0] = k.pf
+            else:
+                Rp, pp = rots[joint.parent], poss[joint.parent]
+                Ri = jets.matmul(Rp, A)
+                pi = pp + Rp @ k.pf
         else:
-            Ri = Rp @ Rf
-            v = (Rf @ joint.axis) * qjet[:, :, i, None]
-            v[0] += pf
-            pi = pp + jets.matmul(Rp, v[..., None])[..., 0]
+            v = k.Rf_axis * qjet[:, :, i, None]
+            v[0] += k.pf
+            if joint.parent < 0:
+                Ri = np.zeros((k1, batch, 3, 3))
+                Ri[0] = k.Rf
+                pi = v
+            else:
+                Rp, pp = rots[joint.parent], poss[joint.parent]
+                Ri = Rp @ k.Rf
+                pi = pp + jets.matmul(Rp, v[..., None])[..., 0]
         rots.append(Ri)
         poss.append(pi)
         axes[:, :, i] = Ri @ joint.axis
@@ -143,6 +181,21 @@ def chain_jets(robot: Robot, qjet: FloatArray) -> ChainJets:
     Jv = np.where(revolute[None, None, :, None], lever, axes)
     Jw = np.where(revolute[None, None, :, None], axes, 0.0)
     return ChainJets(R=R, p=p, Jv=np.swapaxes(Jv, 2, 3), Jw=np.swapaxes(Jw, 2, 3))
+
+
+def jacobian_jets(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray:
+    """Return the jet of the task Jacobian along joint jets of any order <= 3.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        qjet: Joint jets, shape (K+1, B, n).
+
+    Returns:
+        ``J^(i)`` for i = 0..K, shape (K+1, B, m, n).
+    """
+    cj = chain_jets(robot, qjet)
+    return task.jacobian_jet(cj.Jv, cj.Jw, cj.R)
 
 
 def task_kinematics(

@@ -188,6 +188,8 @@ class TaskSpace:
             return np.concatenate([Jv, Jw], axis=2)
         # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis.
         u = R[:, :, :, 0]  # (K+1, B, 3)
+        if not np.any(u[:, :, 2]):  # a planar robot: the tool x axis stays in the plane
+            return np.concatenate([Jv[:, :, :2, :], Jw[:, :, 2:3, :]], axis=2)
         ux, uy, uz = (u[:, :, i, None] for i in range(3))
         num = jets.mul(ux, Jw[:, :, 0, :]) + jets.mul(uy, Jw[:, :, 1, :])
         den = jets.mul(ux, ux) + jets.mul(uy, uy)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError
-from mjplan.kinematics import task_kinematics
+from mjplan.kinematics import jacobian_jets, task_kinematics
 from mjplan.projection import weight_factor
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -143,12 +143,18 @@ def close(
         return np.einsum("bij,bj->bi", A, v)
 
     q[1][:, mi] = solve(x_dot[0] - mv(Jz, zjet[1]))
-    k1 = task_kinematics(robot, task, q[0], q[1], zeros, zeros, partials=False)
-    J1 = k1.J[1]
-    q[2][:, mi] = solve(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
-    k2 = task_kinematics(robot, task, q[0], q[1], q[2], zeros, partials=False)
-    J2 = k2.J[2]
-    q[3][:, mi] = solve(x_dot[2] - 2 * mv(J1, q[2]) - mv(J2, q[1]) - mv(Jz, zjet[3]))
+    if task.integrable.all():
+        # x = f(q): dJ/dq(a) b = dJ/dq(b) a, so J'' q' = d2J(q', q') q' + J' q'' and one
+        # pass along (q, q', 0) gives both J' and d2J(q', q')
+        Jj = jacobian_jets(robot, task, np.stack([q[0], q[1], zeros]))
+        J1, D2 = Jj[1], Jj[2]
+        q[2][:, mi] = solve(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
+        q[3][:, mi] = solve(x_dot[2] - 3 * mv(J1, q[2]) - mv(D2, q[1]) - mv(Jz, zjet[3]))
+    else:
+        J1 = jacobian_jets(robot, task, np.stack([q[0], q[1]]))[1]
+        q[2][:, mi] = solve(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
+        J2 = jacobian_jets(robot, task, q[:3])[2]
+        q[3][:, mi] = solve(x_dot[2] - 2 * mv(J1, q[2]) - mv(J2, q[1]) - mv(Jz, zjet[3]))
     if not sensitivity:
         return Closure(q=q, S=None)
     k3 = task_kinematics(robot, task, q[0], q[1], q[2], q[3], partials=True)

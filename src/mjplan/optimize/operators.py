@@ -43,12 +43,21 @@ class Operators:
 
         Derivatives are with respect to tau; divide by (h/2)^d for time.
         """
-        V = np.zeros((np.size(tau), self.n + 1))
-        for k in range(self.n + 1):
-            c = np.zeros(self.n + 1)
-            c[k] = 1.0
-            V[:, k] = leg.legval(tau, leg.legder(c, derivative) if derivative else c)
-        return V @ self.Linv
+        V = leg.legvander(np.atleast_1d(tau), self.n)
+        return V @ _derivative_of_coefficients(self.n, derivative) @ self.Linv
+
+
+@cache
+def _derivative_of_coefficients(n: int, d: int) -> FloatArray:
+    """Matrix taking Legendre coefficients to those of the d-th derivative."""
+    eye = np.eye(n + 1)
+    if d == 0:
+        return eye
+    out = np.zeros((n + 1, n + 1))
+    for k in range(n + 1):
+        c = leg.legder(eye[k], d)
+        out[: c.size, k] = c
+    return out
 
 
 @cache

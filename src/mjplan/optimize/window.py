@@ -8,6 +8,7 @@ cost, evaluation and solve counts, timings, and the joint samples to splice.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +21,7 @@ from mjplan.optimize.manifold import choose_z
 from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import Objective, WindowProblem
-from mjplan.optimize.solver import solve
+from mjplan.optimize.solver import SolveResult, solve
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
@@ -121,6 +122,7 @@ def optimize_window(
     reference: tuple[FloatArray, FloatArray],
     Q: FloatArray,
     settings: OptimizerSettings,
+    nlp: Callable[..., SolveResult] = solve,
 ) -> WindowResult:
     """Optimize one window (Algorithm 3.1) and sample the result at the window's samples.
 
@@ -132,6 +134,8 @@ def optimize_window(
         reference: The nominal's ``(t, q)`` samples (warm starts for the closure).
         Q: Joint weight diagonal.
         settings: Optimizer settings.
+        nlp: The NLP solver for one mesh, ``nlp(problem, z0, tol=, max_iter=)``; the
+            benchmarks pass the thesis's way (SLSQP with finite differences) here.
 
     Returns:
         The result; on failure its status says why and ``samples`` is None.
@@ -172,7 +176,7 @@ def optimize_window(
                 (ts, qs),
             )
             z0 = problem.initial_guess() if z is None else problem.project_onto_constraints(z)
-            sol = solve(problem, z0, tol=settings.sqp_tol, max_iter=settings.sqp_max_iter)
+            sol = nlp(problem, z0, tol=settings.sqp_tol, max_iter=settings.sqp_max_iter)
             z = sol.z
             ev = problem.evaluate(z, gradient=False)
             checked = [

@@ -31,7 +31,11 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """Settings of the segment optimizer (see the README's configuration table)."""
+    """Settings of the segment optimizer (see the README's configuration table).
+
+    ``confirm``: besides eq. 3.3.29 on every element, require the optimum to move by less
+    than ``eps`` (relative) when the whole mesh is refined once more.
+    """
 
     objective: Objective = "squared"
     eps: float = 1e-3
@@ -42,6 +46,7 @@ class OptimizerSettings:
     max_elements: int = 60
     sqp_tol: float = 1e-5
     sqp_max_iter: int = 60
+    confirm: bool = True
 
 
 @dataclass(frozen=True)
@@ -161,6 +166,7 @@ def optimize_window(
     best: tuple[float, WindowProblem, FloatArray] | None = None
     z: FloatArray | None = None
     cap = settings.max_mesh_iterations or 1000
+    previous: float | None = None
     try:
         for it in range(cap):
             problem = WindowProblem(
@@ -202,13 +208,21 @@ def optimize_window(
             result.qp_solves += sol.qp_solves
             if best is None or sum(checked) < best[0]:
                 best = (float(sum(checked)), problem, z)
-            if all(ok):
+            total = float(sum(checked))
+            settled = previous is not None and abs(previous - total) <= settings.eps * abs(total)
+            if all(ok) and (not settings.confirm or settled):
                 result.status = "converged"
                 break
             if it + 1 == cap:
                 result.status = f"capped at {cap} mesh iterations"
                 break
-            new_mesh = _remesh(problem, z, ok, settings)
+            previous = total
+            if all(ok):
+                # eq. 3.3.29 checks the quadrature of this z, not whether the mesh can hold
+                # the optimum: refine everything once and require the optimum to stay put
+                new_mesh = _refine_all(mesh, settings)
+            else:
+                new_mesh = _remesh(problem, z, ok, settings)
             if len(new_mesh) > settings.max_elements:
                 result.status = f"stopped at {len(mesh)} elements (limit {settings.max_elements})"
                 break
@@ -225,6 +239,19 @@ def optimize_window(
             result.samples = None
     result.solve_s = time.perf_counter() - start
     return result
+
+
+def _refine_all(mesh: list[Element], settings: OptimizerSettings) -> list[Element]:
+    """Raise every element's order by one step; split those already at the maximum."""
+    out: list[Element] = []
+    for el in mesh:
+        if el.order + settings.order_step <= settings.max_order:
+            out.append(Element(el.t0, el.t1, el.order + settings.order_step, el.blend))
+        else:
+            mid = 0.5 * (el.t0 + el.t1)
+            half = max(3, (el.order + 1) // 2)
+            out += [Element(el.t0, mid, half, el.blend), Element(mid, el.t1, half, el.blend)]
+    return out
 
 
 def _interpolate(problem: WindowProblem, z: FloatArray, mesh: list[Element]) -> FloatArray:

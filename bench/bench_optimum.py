@@ -1,0 +1,99 @@
+"""Is the optimum real? Default settings against much tighter ones, window by window.
+
+Run: python bench/bench_optimum.py [--configs rrrtt_constrained ...] [--norm-window 2]
+
+* `squared`: for every window of the four thesis configs, the converged objective (the
+  transcribed cost checked two orders higher, eq. 3.3.29's I_{n+2}) with the default
+  settings against eps = 1e-6, no iteration cap and maximum order 12. Prints the relative
+  gap; the claim is that it stays within 1 %.
+* `norm`: for one window, the integral and peak of the spliced samples (five-point
+  measure) at each refinement level (maximum order 4 .. 12): the norm objective keeps
+  lowering its integral by concentrating jerk, so it depends on the mesh limits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from mjplan.config import load_config
+from mjplan.metrics import instantaneous_cost, jerk_cost
+from mjplan.optimize.window import optimize_window
+from mjplan.planner import build, plan
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS = ["rrrtt_unconstrained", "rrrtt_constrained", "rrrrr_unconstrained", "rrrrr_constrained"]
+
+
+def window_objective(result) -> float:
+    return min(it.checked_cost for it in result.iterations) if result.iterations else float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--configs", nargs="*", default=THESIS)
+    ap.add_argument("--norm-config", default="rrrtt_constrained")
+    ap.add_argument("--norm-window", type=int, default=2)
+    args = ap.parse_args()
+    print("squared: default settings against eps = 1e-6, no cap, max order 12")
+    print(
+        f"{'config':22s} {'window':>6s} {'t0':>7s} {'tf':>7s} {'default':>12s} {'tight':>12s} {'gap':>8s}"
+    )
+    worst = 0.0
+    for name in args.configs:
+        problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
+        base = plan(problem, optimize=False)
+        Q = np.array(problem.settings.Q)
+        ref = (base.nominal.t, base.nominal.q)
+        default = dataclasses.replace(problem.optimizer, objective="squared")
+        tight = dataclasses.replace(
+            default, eps=1e-6, max_mesh_iterations=None, max_order=12, max_elements=200
+        )
+        for i, w in enumerate(base.windows):
+            a = optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, default)
+            b = optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, tight)
+            fa, fb = window_objective(a), window_objective(b)
+            gap = (fa - fb) / max(abs(fb), 1e-12)
+            worst = max(worst, gap)
+            print(
+                f"{name:22s} {i:6d} {w.t0:7.3f} {w.tf:7.3f} {fa:12.5g} {fb:12.5g} {100 * gap:7.3f}%"
+            )
+    print(f"largest gap: {100 * worst:.3f}%")
+
+    print(f"\nnorm: {args.norm_config}, window {args.norm_window}, by maximum order")
+    problem = build(load_config(ROOT / "configs" / f"{args.norm_config}.yaml"))
+    base = plan(problem, optimize=False)
+    Q = np.array(problem.settings.Q)
+    T = problem.settings.period
+    w = base.windows[args.norm_window]
+    print(
+        f"window {w.t0:.3f} .. {w.tf:.3f} s: nominal integral {w.nominal.cost:.1f}, peak {w.nominal.peak:.1f}"
+    )
+    print(f"{'max order':>9s} {'integral':>10s} {'peak':>10s} {'elements':>9s} {'status':s}")
+    for order in (4, 6, 8, 10, 12):
+        s = dataclasses.replace(
+            problem.optimizer, objective="norm", max_order=order, max_elements=200
+        )
+        r = optimize_window(
+            problem.robot,
+            problem.task,
+            problem.trajectory,
+            w,
+            (base.nominal.t, base.nominal.q),
+            Q,
+            s,
+        )
+        if r.samples is None:
+            print(f"{order:9d} {'-':>10s} {'-':>10s} {r.elements:9d} {r.status}")
+            continue
+        q = base.nominal.q.copy()
+        q[w.i0 : w.i_f + 1] = r.samples
+        c = jerk_cost(instantaneous_cost(q, T, Q), T, slice(w.i0, w.i_f + 1))
+        print(f"{order:9d} {c.cost:10.1f} {c.peak:10.1f} {r.elements:9d} {r.status}")
+
+
+if __name__ == "__main__":
+    main()

@@ -39,9 +39,8 @@ def main() -> None:
     ap.add_argument("--norm-window", type=int, default=2)
     args = ap.parse_args()
     print("squared: default settings against eps = 1e-6, no cap, max order 12")
-    print(
-        f"{'config':22s} {'window':>6s} {'t0':>7s} {'tf':>7s} {'default':>12s} {'tight':>12s} {'gap':>8s}"
-    )
+    cols = f"{'window':>6s} {'t0':>7s} {'tf':>7s} {'default':>12s} {'tight':>12s} {'gap':>8s}"
+    print(f"{'config':22s} {cols}")
     worst = 0.0
     for name in args.configs:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
@@ -69,9 +68,8 @@ def main() -> None:
     Q = np.array(problem.settings.Q)
     T = problem.settings.period
     w = base.windows[args.norm_window]
-    print(
-        f"window {w.t0:.3f} .. {w.tf:.3f} s: nominal integral {w.nominal.cost:.1f}, peak {w.nominal.peak:.1f}"
-    )
+    nominal = f"nominal integral {w.nominal.cost:.1f}, peak {w.nominal.peak:.1f}"
+    print(f"window {w.t0:.3f} .. {w.tf:.3f} s: {nominal}")
     print(f"{'max order':>9s} {'integral':>10s} {'peak':>10s} {'elements':>9s} {'status':s}")
     for order in (4, 6, 8, 10, 12):
         s = dataclasses.replace(

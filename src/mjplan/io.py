@@ -84,6 +84,7 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                         "free_variables": it.free_variables,
                         "estimated_cost": it.estimated_cost,
                         "checked_cost": it.checked_cost,
+                        "actual_cost": it.actual_cost,
                         "converged_elements": it.converged_elements,
                     }
                     for it in res.iterations

@@ -193,12 +193,18 @@ class WindowProblem:
                 out[d, sel] = ops.evaluation(tau, d) * (2.0 / el.h) ** d @ Z[self.element_slice(i)]
         return out
 
-    def joint_motion(self, z: FloatArray, t: FloatArray) -> FloatArray:
-        """Return the joint jets (q, q', q'', q''') at times ``t`` on the manifold, (4, N, n)."""
+    def joint_motion(
+        self, z: FloatArray, t: FloatArray, q_guess: FloatArray | None = None
+    ) -> FloatArray:
+        """Return the joint jets (q, q', q'', q''') at times ``t`` on the manifold, (4, N, n).
+
+        ``q_guess`` (N, n) warm-starts the closure; default: the reference samples.
+        """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         zj = self.z_at(z, tt)
         target = self.trajectory.sample(tt)
-        guess = self._reference_q(tt)[:, list(self.par.m)]
+        ref = self._reference_q(tt) if q_guess is None else q_guess
+        guess = ref[:, list(self.par.m)]
         cl = close(
             self.robot, self.task, self.par, zj, target.value, target.xd, guess, sensitivity=False
         )

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError
 from mjplan.kinematics import task_kinematics
-from mjplan.metrics import Window
+from mjplan.metrics import Window, instantaneous_cost
 from mjplan.optimize.manifold import choose_z
 from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
 from mjplan.optimize.operators import operators
@@ -58,6 +58,8 @@ class MeshIteration:
         free_variables: Unknowns minus constraints.
         estimated_cost: Sum of element costs at their orders (what the SQP minimized).
         checked_cost: Sum at orders n + 2 (eq. 3.3.29's I_{n+2}).
+        actual_cost: The five-point measure of the window's samples, with the nominal's
+            around them (Table 5.4's actual cost; the measure the report uses).
         converged_elements: How many elements passed the test.
         evaluations: Cost evaluations in this pass. qp_solves: Clarabel solves.
     """
@@ -66,6 +68,7 @@ class MeshIteration:
     free_variables: int
     estimated_cost: float
     checked_cost: float
+    actual_cost: float
     converged_elements: int
     evaluations: int
     qp_solves: int
@@ -163,10 +166,13 @@ def optimize_window(
         window.t0, window.tf, trajectory.breakpoints, lambda t: trajectory.kind_at(t) == "blend"
     )
     mesh = _ensure_freedom(mesh, r, settings.max_order)
-    best: tuple[float, WindowProblem, FloatArray] | None = None
+    # best so far by the measured cost of its samples (the five-point measure of the
+    # report): the transcribed cost of a coarse mesh underestimates the true integral
+    best: tuple[float, FloatArray, float] | None = None
     z: FloatArray | None = None
     cap = settings.max_mesh_iterations or 1000
     previous: float | None = None
+    last: FloatArray | None = None  # the previous iteration's samples: closure warm start
     try:
         for it in range(cap):
             problem = WindowProblem(
@@ -192,12 +198,19 @@ def optimize_window(
                 converged(a, b, settings.eps)
                 for a, b in zip(ev.element_costs, checked, strict=True)
             ]
+            try:
+                samples, exact_peak = _splice_samples(problem, z, window, reference, last)
+                last = samples
+                actual = _measured_cost(samples, window, reference, Q)
+            except MjplanError:
+                samples, exact_peak, actual = None, 0.0, float("inf")
             result.iterations.append(
                 MeshIteration(
                     elements=[(e.t0, e.t1, e.order) for e in mesh],
                     free_variables=problem.degrees_of_freedom,
                     estimated_cost=ev.cost,
                     checked_cost=float(sum(checked)),
+                    actual_cost=actual,
                     converged_elements=int(sum(ok)),
                     evaluations=problem.n_evaluations,
                     qp_solves=sol.qp_solves,
@@ -206,8 +219,8 @@ def optimize_window(
             result.evaluations += problem.n_evaluations
             result.gradients += problem.n_gradients
             result.qp_solves += sol.qp_solves
-            if best is None or sum(checked) < best[0]:
-                best = (float(sum(checked)), problem, z)
+            if samples is not None and (best is None or actual < best[0]):
+                best = (actual, samples, exact_peak)
             total = float(sum(checked))
             settled = previous is not None and abs(previous - total) <= settings.eps * abs(total)
             if all(ok) and (not settings.confirm or settled):
@@ -231,12 +244,7 @@ def optimize_window(
     except MjplanError as e:
         result.status = f"failed: {e}"
     if best is not None:
-        _, problem, zb = best
-        try:
-            result.samples, result.exact_peak = _splice_samples(problem, zb, window, reference)
-        except MjplanError as e:
-            result.status = f"failed when sampling: {e}"
-            result.samples = None
+        _, result.samples, result.exact_peak = best
     result.solve_s = time.perf_counter() - start
     return result
 
@@ -296,6 +304,7 @@ def _splice_samples(
     z: FloatArray,
     window: Window,
     reference: tuple[FloatArray, FloatArray],
+    q_guess: FloatArray | None = None,
     ramp: float = 0.05,
 ) -> tuple[FloatArray, float]:
     """Sample the optimized window at the nominal's sample times, ready to splice.
@@ -313,7 +322,7 @@ def _splice_samples(
     ts, qs = reference
     t = ts[window.i0 : window.i_f + 1]
     q_nom = qs[window.i0 : window.i_f + 1]
-    motion = problem.joint_motion(z, t)
+    motion = problem.joint_motion(z, t, q_guess)
     out = motion[0]
     peak = float(np.sqrt(np.einsum("bn,n,bn->b", motion[3], problem.Q, motion[3])).max())
     length = min(ramp, 0.25 * (window.tf - window.t0))
@@ -349,3 +358,20 @@ def close_positions(
         sensitivity=False,
     )
     return cl.q[0]
+
+
+def _measured_cost(
+    samples: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    Q: FloatArray,
+) -> float:
+    """Five-point integral over the window and the stencil's reach, nominal around it."""
+    ts, qs = reference
+    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
+    local = qs[lo:hi].copy()
+    local[window.i0 - lo : window.i_f + 1 - lo] = samples
+    T = float(ts[1] - ts[0])
+    inst = instantaneous_cost(local, T, Q)
+    a, b = max(window.i0 - 2, 2) - lo, min(window.i_f + 3, len(ts) - 2) - lo
+    return float(T * inst[a:b].sum())

@@ -282,13 +282,21 @@ class WindowProblem:
             raise RuntimeError("no gradient")
         return g
 
-    def element_cost_at_order(self, z: FloatArray, i: int, order: int) -> float:
-        """Element i's cost by Gauss quadrature of ``order`` points, z interpolated."""
-        el = self.mesh[i]
-        ops = operators(order)
-        t = el.times(ops.nodes[1:])
+    def element_costs_at_higher_order(self, z: FloatArray, step: int = 2) -> list[float]:
+        """Every element's cost by Gauss quadrature ``step`` orders higher, z interpolated.
+
+        This is eq. 3.3.29's :math:`I_{n+2}`; all elements are closed in one batch.
+        """
+        rules = [operators(el.order + step) for el in self.mesh]
+        t = np.concatenate(
+            [el.times(op.nodes[1:]) for el, op in zip(self.mesh, rules, strict=True)]
+        )
         phi, _ = self._phi(self.joint_motion(z, t)[3])
-        return float(0.5 * el.h * ops.weights @ phi)
+        out, start = [], 0
+        for el, op in zip(self.mesh, rules, strict=True):
+            out.append(float(0.5 * el.h * op.weights @ phi[start : start + op.n]))
+            start += op.n
+        return out
 
     # ------------------------------------------------------------------ initial guess
     def initial_guess(self) -> FloatArray:

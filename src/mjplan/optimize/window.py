@@ -191,9 +191,7 @@ def optimize_window(
             sol = nlp(problem, z0, tol=settings.sqp_tol, max_iter=settings.sqp_max_iter)
             z = sol.z
             ev = problem.evaluate(z, gradient=False)
-            checked = [
-                problem.element_cost_at_order(z, i, el.order + 2) for i, el in enumerate(mesh)
-            ]
+            checked = problem.element_costs_at_higher_order(z, 2)
             ok = [
                 converged(a, b, settings.eps)
                 for a, b in zip(ev.element_costs, checked, strict=True)
@@ -271,31 +269,36 @@ def _interpolate(problem: WindowProblem, z: FloatArray, mesh: list[Element]) -> 
 def _remesh(
     problem: WindowProblem, z: FloatArray, ok: list[bool], settings: OptimizerSettings
 ) -> list[Element]:
-    """Algorithm 3.4 on every non-converged element."""
-    new: list[Element] = []
-    for i, el in enumerate(problem.mesh):
-        if ok[i]:
-            new.append(el)
-            continue
+    """Algorithm 3.4 on every non-converged element (their costs closed in one batch)."""
+    todo = [i for i, good in enumerate(ok) if not good]
+    plans = []
+    for i in todo:
+        el = problem.mesh[i]
         ops = operators(el.order)
-        node_t = el.times(ops.nodes)
         mid_tau = np.concatenate(
             [0.5 * (ops.nodes[:-1] + ops.nodes[1:]), [0.5 * (ops.nodes[-1] + 1)]]
         )
-        mid_t = el.times(mid_tau)
-        phi_nodes = problem.instantaneous_cost(z, node_t)
-        phi_mid = problem.instantaneous_cost(z, mid_t)
+        plans.append((el, ops, mid_tau, el.times(ops.nodes), el.times(mid_tau)))
+    times = np.concatenate([np.concatenate([p[3], p[4]]) for p in plans]) if plans else None
+    phi = problem.instantaneous_cost(z, times) if times is not None else np.zeros(0)
+    refined: dict[int, list[Element]] = {}
+    start = 0
+    for i, (el, ops, mid_tau, node_t, mid_t) in zip(todo, plans, strict=True):
+        phi_nodes = phi[start : start + node_t.size]
+        phi_mid = phi[start + node_t.size : start + node_t.size + mid_t.size]
+        start += node_t.size + mid_t.size
         interp = ops.evaluation(mid_tau, 0) @ phi_nodes
-        new.extend(
-            refine(
-                el,
-                np.abs(phi_mid - interp),
-                mid_t,
-                settings.rho,
-                settings.order_step,
-                settings.max_order,
-            )
+        refined[i] = refine(
+            el,
+            np.abs(phi_mid - interp),
+            mid_t,
+            settings.rho,
+            settings.order_step,
+            settings.max_order,
         )
+    new: list[Element] = []
+    for i, el in enumerate(problem.mesh):
+        new.extend(refined.get(i, [el]))
     return new
 
 

@@ -25,9 +25,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from mjplan.config import load_config
-from mjplan.optimize import window as window_mod
 from mjplan.optimize.problem import WindowProblem
-from mjplan.optimize.solver import SolveResult
+from mjplan.optimize.solver import SolveResult, solve
 from mjplan.planner import build, plan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,24 +53,12 @@ def slsqp(problem: WindowProblem, z0: np.ndarray, *, tol: float, max_iter: int) 
     )
 
 
-def run(problem, cap, objective, nlp=None):
+def run(problem, cap, objective, nlp=solve):
     opt = dataclasses.replace(problem.optimizer, max_mesh_iterations=cap, objective=objective)
     p = dataclasses.replace(problem, optimizer=opt, workers=1)
-    if nlp is None:
-        t0 = time.perf_counter()
-        result = plan(p)
-        return time.perf_counter() - t0, result
-    original = window_mod.solve
-    try:
-        window_mod.solve = nlp  # the default argument was bound at import: pass explicitly
-        saved = window_mod.optimize_window.__defaults__
-        window_mod.optimize_window.__defaults__ = (nlp,)
-        t0 = time.perf_counter()
-        result = plan(p)
-        return time.perf_counter() - t0, result
-    finally:
-        window_mod.solve = original
-        window_mod.optimize_window.__defaults__ = saved
+    t0 = time.perf_counter()
+    result = plan(p, nlp=nlp)
+    return time.perf_counter() - t0, result
 
 
 def evaluations(result) -> int:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
@@ -20,6 +21,7 @@ from mjplan.config import RunConfig
 from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
 from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
+from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
@@ -240,13 +242,21 @@ def check_reachable(problem: Problem) -> FloatArray:
     return np.stack(poses)
 
 
-def plan(problem: Problem, *, optimize: bool = True, progress=None) -> PlanResult:
+def plan(
+    problem: Problem,
+    *,
+    optimize: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+    nlp: Callable[..., SolveResult] = solve,
+) -> PlanResult:
     """Run the pipeline: nominal, jerk, windows, and (by default) the segment optimizer.
 
     Args:
         problem: The built problem.
         optimize: Optimize the high-jerk windows (Algorithm 3.1) and splice them in.
         progress: Called as ``progress(done, total)`` after each window (for the CLI).
+        nlp: The NLP solver of each mesh (default: mjplan's SQP on Clarabel); the
+            benchmarks pass the thesis's way here. Must be picklable for the pool.
     """
     t_start = time.perf_counter()
     check_reachable(problem)
@@ -260,7 +270,7 @@ def plan(problem: Problem, *, optimize: bool = True, progress=None) -> PlanResul
     inst = instantaneous_cost(nominal.q, T, Q)
     windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
     t1 = time.perf_counter()
-    results = _optimize_windows(problem, nominal, windows, progress) if optimize else []
+    results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
     q = nominal.q.copy()
     costs: list[tuple[JerkCost, JerkCost]] = []
     for w, res in zip(windows, results, strict=False):  # no results without optimize
@@ -300,8 +310,10 @@ def plan(problem: Problem, *, optimize: bool = True, progress=None) -> PlanResul
     )
 
 
-def _window_job(args: tuple[Problem, NominalTrajectory, Window]) -> WindowResult:
-    problem, nominal, window = args
+def _window_job(
+    args: tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]],
+) -> WindowResult:
+    problem, nominal, window, nlp = args
     return optimize_window(
         problem.robot,
         problem.task,
@@ -310,15 +322,20 @@ def _window_job(args: tuple[Problem, NominalTrajectory, Window]) -> WindowResult
         (nominal.t, nominal.q),
         np.array(problem.settings.Q),
         problem.optimizer,
+        nlp,
     )
 
 
 def _optimize_windows(
-    problem: Problem, nominal: NominalTrajectory, windows: list[Window], progress
+    problem: Problem,
+    nominal: NominalTrajectory,
+    windows: list[Window],
+    progress: Callable[[int, int], None] | None,
+    nlp: Callable[..., SolveResult],
 ) -> list[WindowResult]:
     """Optimize independent windows, in a process pool when more than one worker is asked."""
     workers = problem.workers or os.cpu_count() or 1
-    jobs = [(problem, nominal, w) for w in windows]
+    jobs = [(problem, nominal, w, nlp) for w in windows]
     results: list[WindowResult] = []
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:

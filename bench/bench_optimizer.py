@@ -25,6 +25,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from mjplan.config import load_config
+from mjplan.optimize.manifold import ClosureError
 from mjplan.optimize.problem import WindowProblem
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.planner import build, plan
@@ -36,8 +37,16 @@ def slsqp(problem: WindowProblem, z0: np.ndarray, *, tol: float, max_iter: int) 
     """The thesis's way: SQP with finite-difference gradients (SLSQP for SNOPT)."""
     start = time.perf_counter()
     A = problem.A.toarray()
+    big = 1e3 * problem.cost(z0)
+
+    def cost(z: np.ndarray) -> float:
+        try:
+            return problem.cost(z)
+        except ClosureError:  # a trial step left the manifold chart: reject it by value
+            return big
+
     res = minimize(
-        problem.cost,
+        cost,
         z0,
         method="SLSQP",
         constraints=[{"type": "eq", "fun": lambda z: A @ z - problem.F, "jac": lambda z: A}],

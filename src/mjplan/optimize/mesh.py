@@ -6,8 +6,14 @@ of two ways (after Darby, Hager and Rao): the instantaneous cost at the midpoint
 its nodes (and its ends) is compared with the polynomial interpolating the cost at the
 nodes; the errors, normalized by their mean, stay within :math:`\rho` when the error is
 smooth, and the order is raised by ``order_step`` (up to ``max_order``); otherwise the
-element is split at the worst midpoint, each part keeping the nodes on its side (at least
-order 3). An element already at the maximum order whose error is smooth is split in two.
+element is split at the worst midpoint. An element already at the maximum order whose error
+is smooth is split in two.
+
+The thesis gives each part the nodes on its own side (at least order 3). mjplan gives both
+parts the parent's order instead: the thesis's rule can drop a part to a cubic, the split
+mesh then cannot hold the motion the parent had, and the solver restarts far from it and
+settles in a worse local minimum (seen on the `norm` objective, where a window's cost rose
+by a third after such a split and stayed there; `bench/bench_optimum.py` shows the levels).
 """
 
 from __future__ import annotations
@@ -115,9 +121,8 @@ def refine(
     t_cut = float(midpoint_times[cut_index])
     if not element.t0 < t_cut < element.t1:
         t_cut = 0.5 * (element.t0 + element.t1)
-    # each part keeps the nodes on its side: midpoint i lies after node i
-    left = max(MIN_ORDER, cut_index + 1)
-    right = max(MIN_ORDER, element.order + 1 - (cut_index + 1))
+    # both parts keep the parent's order (see the module docstring)
+    left = right = max(MIN_ORDER, element.order)
     return [
         Element(element.t0, t_cut, min(left, max_order), element.blend),
         Element(t_cut, element.t1, min(right, max_order), element.blend),

@@ -17,14 +17,14 @@ from numpy.typing import NDArray
 from mjplan.exceptions import MjplanError
 from mjplan.kinematics import task_kinematics
 from mjplan.metrics import Window, instantaneous_cost
-from mjplan.optimize.manifold import choose_z
+from mjplan.optimize.manifold import choose_z, close
 from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import Objective, WindowProblem
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
-from mjplan.trajectory import TaskTrajectory
+from mjplan.trajectory import TaskSample, TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -112,7 +112,7 @@ class WindowResult:
         return self.iterations[-1].free_variables if self.iterations else 0
 
 
-def _ensure_freedom(mesh: list[Element], r: int, max_order: int) -> list[Element]:
+def _ensure_freedom(mesh: list[Element], max_order: int) -> list[Element]:
     """Raise orders until the mesh leaves at least one free variable per z joint."""
     mesh = list(mesh)
     while sum(e.order + 1 for e in mesh) - 3 * (len(mesh) + 1) < 1:
@@ -165,7 +165,7 @@ def optimize_window(
     mesh = initial_mesh(
         window.t0, window.tf, trajectory.breakpoints, lambda t: trajectory.kind_at(t) == "blend"
     )
-    mesh = _ensure_freedom(mesh, r, settings.max_order)
+    mesh = _ensure_freedom(mesh, settings.max_order)
     # best so far by the measured cost of its samples (the five-point measure of the
     # report): the transcribed cost of a coarse mesh underestimates the true integral
     best: tuple[float, FloatArray, float] | None = None
@@ -337,19 +337,17 @@ def _splice_samples(
     target = problem.trajectory.sample(t[near])
     zjet = np.zeros((4, int(near.sum()), len(zi)))
     zjet[0] = q_nom[near][:, zi]
-    closed = close_positions(problem, zjet, target, q_nom[near])
+    closed = _close_positions(problem, zjet, target, q_nom[near])
     d = q_nom[near] - closed
     w = 1.0 - u[near] ** 3 * (10.0 - 15.0 * u[near] + 6.0 * u[near] ** 2)
     out[near] += w[:, None] * d
     return out, peak
 
 
-def close_positions(
-    problem: WindowProblem, zjet: FloatArray, target, q_guess: FloatArray
+def _close_positions(
+    problem: WindowProblem, zjet: FloatArray, target: TaskSample, q_guess: FloatArray
 ) -> FloatArray:
     """Positions on the manifold for given z (derivatives of z are irrelevant here)."""
-    from mjplan.optimize.manifold import close
-
     cl = close(
         problem.robot,
         problem.task,

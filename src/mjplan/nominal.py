@@ -80,26 +80,34 @@ class JointLimitPenalty:
             if not lo < hi:
                 raise ShapeError(f"penalty stroke of joint index {i} is [{lo}, {hi}]; need lo < hi")
 
-    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        idx = np.array(self.indices, dtype=int)
-        lo, hi = np.array(self.lower), np.array(self.upper)
-        c, s = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        d = q[..., idx] - c
-        over = np.maximum(np.abs(d) - 0.5 * s, 0.0)
-        return idx, d, over / s
+    def terms(self) -> tuple[tuple[int, float, float, float], ...]:
+        """Per joint: (index, centre c, dead-zone half-width s/2, slope 4/s^2).
+
+        With ``over = max(|q_i - c| - s/2, 0)``: ``H_i = slope * over^2 / 2`` and
+        ``dH/dq_i = slope * over * sign(q_i - c)``. The planner's hot loop uses these.
+        """
+        out = []
+        for i, lo, hi in zip(self.indices, self.lower, self.upper, strict=True):
+            s = 0.5 * (hi - lo)
+            out.append((i, 0.5 * (lo + hi), 0.5 * s, 4.0 / s**2))
+        return tuple(out)
+
+    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        idx, c, half, slope = (np.array(v) for v in zip(*self.terms(), strict=True))
+        d = q[..., idx.astype(int)] - c
+        return idx.astype(int), d, np.maximum(np.abs(d) - half, 0.0), slope
 
     def value(self, q: ArrayLike) -> FloatArray:
         """Return H(q) (summed over the penalty joints); q may be (n,) or (N, n)."""
-        _, _, r = self._parts(np.asarray(q, dtype=float))
-        return np.asarray(2.0 * np.sum(r * r, axis=-1), dtype=float)
+        _, _, over, slope = self._parts(np.asarray(q, dtype=float))
+        return np.asarray(np.sum(0.5 * slope * over * over, axis=-1), dtype=float)
 
     def gradient(self, q: ArrayLike) -> FloatArray:
         """Return the gradient of H at q, shape like q."""
         qq = np.asarray(q, dtype=float)
-        idx, d, r = self._parts(qq)
-        s = 0.5 * (np.array(self.upper) - np.array(self.lower))
+        idx, d, over, slope = self._parts(qq)
         g = np.zeros_like(qq)
-        g[..., idx] = 4.0 * r * np.sign(d) / s
+        g[..., idx] = slope * over * np.sign(d)
         return g
 
 
@@ -199,10 +207,7 @@ def plan_nominal(
     penalty = settings.penalty if K > 0 else None
     if penalty is not None:
         # the penalty gradient, unrolled here because it runs at every sample
-        p_terms = [
-            (i, 0.5 * (lo + hi), 0.25 * (hi - lo), -K * 4.0 / (0.5 * (hi - lo)) ** 2)
-            for i, lo, hi in zip(penalty.indices, penalty.lower, penalty.upper, strict=True)
-        ]
+        p_terms = [(i, c, half, -K * slope) for i, c, half, slope in penalty.terms()]
     error_and_jacobian = _kernel(task)
 
     N = t.size

@@ -37,3 +37,8 @@ optimizer:
   rho: 3.0
   order_step: 2
   max_order: 8
+compensator:
+  # Table 6.1: joint angle offsets q1..q5 [rad] and link lengths 1..4 [m]; the tool sits on
+  # joint 5's axis, so the fifth link has no length to disturb.
+  offset_std: [0.001, 0.001, 0.003, 0.003, 0.003]
+  length_std: [0.02, 0.02, 0.002, 0.002, 0.0]

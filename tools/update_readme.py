@@ -22,6 +22,11 @@ import dataclasses  # noqa: E402
 
 from mjplan.config import load_config, reference_table  # noqa: E402
 from mjplan.planner import PlanResult, build, plan  # noqa: E402
+from mjplan.study import CompensationSettings, StudyResult, compensation_study  # noqa: E402
+
+# Table 6.3: five disturbed runs, (nominal, optimized) realized cost
+THESIS_6_3 = [(4233, 3760), (4121, 3636), (4085, 3595), (4367, 3881), (4091, 3600)]
+THESIS_6_2 = (4010, 3509)  # undisturbed
 
 # Optimal cost and peak the thesis reports, beside the nominal ones below
 THESIS_OPT = {
@@ -118,14 +123,110 @@ def solver_table() -> str:
     return "\n".join(rows)
 
 
-def render(text: str) -> str:
-    """Replace every generated section of the README text."""
-    sections = {
-        "config-keys": reference_table(),
-        "nominal-table": nominal_table(),
-        "optimizer-table": optimizer_table(),
-        "solver-table": solver_table(),
-    }
+def _study(settings: CompensationSettings, runs: int) -> StudyResult:
+    res = run("rrrrr_constrained")
+    p = res.problem
+    return compensation_study(
+        p.robot,
+        p.task,
+        p.settings.period,
+        p.settings.Q,
+        res.nominal.q,
+        res.q,
+        settings,
+        runs=runs,
+        seed=0,
+        x_task=res.nominal.x,
+    )
+
+
+def compensator_table() -> str:
+    """Tables 6.2 and 6.3: five seeded disturbed runs, Algorithm 6.1 as printed and ours."""
+    base = run("rrrrr_constrained").problem.compensation
+    assert base is not None
+    thesis = _study(dataclasses.replace(base, rate_time_constant=None), 5)
+    ours = _study(base, 5)
+    rows = [
+        "| run | thesis nominal | thesis optimized | thesis impr. | Alg. 6.1 nominal | "
+        "Alg. 6.1 optimized | Alg. 6.1 impr. | Alg. 6.1 max error | mjplan nominal | "
+        "mjplan optimized | mjplan impr. | mjplan max error |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    nom, opt = thesis.undisturbed
+    t_imp = 1 - THESIS_6_2[1] / THESIS_6_2[0]
+    rows.append(
+        f"| undisturbed | {THESIS_6_2[0]} | {THESIS_6_2[1]} | {100 * t_imp:.1f}% | "
+        f"{nom.cost:.0f} | {opt.cost:.0f} | {100 * thesis.undisturbed_improvement:.1f}% | | "
+        f"{nom.cost:.0f} | {opt.cost:.0f} | {100 * ours.undisturbed_improvement:.1f}% | |"
+    )
+    for (tn, to), a, b in zip(THESIS_6_3, thesis.runs, ours.runs, strict=True):
+        ea = max(a.nominal.max_error, a.optimized.max_error)
+        eb = max(b.nominal.max_error, b.optimized.max_error)
+        rows.append(
+            f"| {a.index} | {tn} | {to} | {100 * (1 - to / tn):.1f}% | {a.nominal.cost.cost:.0f} | "
+            f"{a.optimized.cost.cost:.0f} | {100 * a.improvement:.1f}% | {ea:.2e} | "
+            f"{b.nominal.cost.cost:.0f} | {b.optimized.cost.cost:.0f} | {100 * b.improvement:.1f}% "
+            f"| {eb:.2e} |"
+        )
+    return "\n".join(rows)
+
+
+def compensator_noise_table() -> str:
+    """Run 1 of the study with sensor noise, delay and softer poles."""
+    base = run("rrrrr_constrained").problem.compensation
+    assert base is not None
+    soft = (0.95, 0.95, 0.95)
+    cases = [
+        ("perfect sensor (default settings)", {}),
+        ("noise 1e-6", {"noise_std": (1e-6,) * 3}),
+        ("noise 1e-6, task poles 0.95", {"noise_std": (1e-6,) * 3, "task_poles": soft}),
+        ("noise 1e-5, task poles 0.95", {"noise_std": (1e-5,) * 3, "task_poles": soft}),
+        (
+            "noise 1e-5, task poles 0.95, no rate estimate",
+            {"noise_std": (1e-5,) * 3, "task_poles": soft, "rate_time_constant": None},
+        ),
+        ("delay 3", {"delay": 3}),
+        ("delay 10", {"delay": 10}),
+        ("delay 3, no predictor", {"delay": 3, "predict": False}),
+        (
+            "delay 3, noise 1e-6, task poles 0.95",
+            {"delay": 3, "noise_std": (1e-6,) * 3, "task_poles": soft},
+        ),
+    ]
+    rows = [
+        "| sensor and compensator | max error | RMS error | nominal cost | optimized cost | "
+        "improvement | stable |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for label, kw in cases:
+        r = _study(dataclasses.replace(base, **kw), 1).runs[0]
+        err = max(r.nominal.max_error, r.optimized.max_error)
+        rms = max(r.nominal.rms_error, r.optimized.rms_error)
+        stable = "yes" if err < 1e-2 else "no: diverges"
+        rows.append(
+            f"| {label} | {err:.2e} | {rms:.2e} | {r.nominal.cost.cost:.4g} | "
+            f"{r.optimized.cost.cost:.4g} | {100 * r.improvement:.1f}% | {stable} |"
+        )
+    return "\n".join(rows)
+
+
+SECTIONS = {
+    "config-keys": reference_table,
+    "nominal-table": nominal_table,
+    "optimizer-table": optimizer_table,
+    "solver-table": solver_table,
+    "compensator-table": compensator_table,
+    "compensator-noise-table": compensator_noise_table,
+}
+
+
+def render(text: str, only: list[str] | None = None) -> str:
+    """Replace the generated sections of the README text (all, or those named)."""
+    names = only or list(SECTIONS)
+    unknown = sorted(set(names) - set(SECTIONS))
+    if unknown:
+        raise SystemExit(f"unknown section(s) {unknown}; sections are {list(SECTIONS)}")
+    sections = {name: SECTIONS[name]() for name in names}
     for name, body in sections.items():
         pattern = re.compile(rf"(<!-- BEGIN {name} -->\n).*?(<!-- END {name} -->)", re.S)
         if not pattern.search(text):
@@ -138,10 +239,11 @@ def main() -> int:
     """Rewrite or check README.md."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--check", action="store_true")
+    parser.add_argument("--only", nargs="+", help="regenerate only these sections")
     args = parser.parse_args()
     readme = ROOT / "README.md"
     old = readme.read_text()
-    new = render(old)
+    new = render(old, args.only)
     if args.check:
         if new != old:
             sys.stderr.write("README.md is out of date: run python tools/update_readme.py\n")

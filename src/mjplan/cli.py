@@ -1,4 +1,4 @@
-"""The ``mjplan`` command line: ``mjplan run CONFIG --out DIR`` and ``mjplan keys``.
+"""The ``mjplan`` command line: ``run``, ``compensate`` and ``keys``.
 
 Only this module prints. Errors from mjplan are reported as one line on stderr with exit
 status 2; nothing is left half-written.
@@ -13,8 +13,9 @@ from pathlib import Path
 
 from mjplan.config import load_config, reference_table
 from mjplan.exceptions import MjplanError
-from mjplan.io import write_run
+from mjplan.io import config_digest, read_run, write_compensation, write_run
 from mjplan.planner import PlanResult, build, plan
+from mjplan.study import StudyResult, compensation_study
 
 
 def summary(result: PlanResult) -> str:
@@ -78,6 +79,82 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def compensation_summary(study: StudyResult) -> str:
+    """Return the table of a compensation study (Tables 6.2 and 6.3)."""
+    g = study.gains
+    nom, opt = study.undisturbed
+    lines = [
+        f"gains      K_xp {g.task[0]:.4g}  K_xv {g.task[1]:.4g}  K_xa {g.task[2]:.4g}  "
+        f"K_v {g.self_motion[0]:.4g}  K_a {g.self_motion[1]:.4g}",
+        "",
+        f"{'':12s} {'nominal':>9s} {'optimized':>10s} {'improvement':>12s} {'max error':>10s}",
+        f"{'undisturbed':12s} {nom.cost:9.1f} {opt.cost:10.1f} "
+        f"{100 * study.undisturbed_improvement:11.1f}%",
+    ]
+    for r in study.runs:
+        err = max(r.nominal.max_error, r.optimized.max_error)
+        lines.append(
+            f"{'run ' + str(r.index):12s} {r.nominal.cost.cost:9.1f} {r.optimized.cost.cost:10.1f} "
+            f"{100 * r.improvement:11.1f}% {err:10.2e}"
+        )
+    return "\n".join(lines)
+
+
+def _compensate(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    problem = build(cfg)
+    out = Path(args.out)
+    digest = config_digest(args.config)
+    reused = False
+    if (out / "report.json").is_file():
+        try:
+            run = read_run(out)
+            reused = run["report"].get("config_sha256") == digest
+        except (OSError, ValueError):
+            reused = False
+    if not reused:
+        result = plan(build(cfg))
+        write_run(out, result, config_path=str(Path(args.config)))
+        run = read_run(out)
+    if args.runs < 1:
+        raise MjplanError(f"--runs {args.runs}: need at least 1 run")
+    assert problem.compensation is not None
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+
+        def progress(done: int, total: int) -> None:
+            print(f"\rcompensating: run {done}/{total}", end="", file=sys.stderr, flush=True)
+            if done == total:
+                print(file=sys.stderr)
+
+    study = compensation_study(
+        problem.robot,
+        problem.task,
+        problem.settings.period,
+        problem.settings.Q,
+        run["nominal"][:, 1:],
+        run["plan"][:, 1:],
+        problem.compensation,
+        runs=args.runs,
+        seed=args.seed,
+        x_task=run["task"][:, 1:],
+        progress=progress,
+    )
+    folder = write_compensation(
+        out,
+        study,
+        run["nominal"][:, 0],
+        problem.robot.joint_names,
+        problem.task.name,
+        config_path=str(Path(args.config)),
+    )
+    if not args.quiet:
+        print(f"plan {'reused from' if reused else 'written to'} {out}")
+        print(compensation_summary(study))
+        print(f"\nwrote {folder}/compensate.json and {2 * args.runs} run CSVs")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mjplan`` command."""
     parser = argparse.ArgumentParser(
@@ -90,12 +167,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--out", required=True, help="output folder (replaced when complete)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success")
     run.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
+    comp = sub.add_parser(
+        "compensate", help="run the plans through the compensator on disturbed robots"
+    )
+    comp.add_argument("config", help="run configuration (YAML)")
+    comp.add_argument("--out", required=True, help="run folder (a plan there is reused)")
+    comp.add_argument("--runs", type=int, default=5, help="disturbed robots (default 5)")
+    comp.add_argument("--seed", type=int, default=0, help="seed of the disturbances")
+    comp.add_argument("--quiet", action="store_true", help="print nothing on success")
     sub.add_parser("keys", help="print the reference of every configuration key")
     args = parser.parse_args(argv)
     try:
         if args.command == "keys":
             print(reference_table())
             return 0
+        if args.command == "compensate":
+            return _compensate(args)
         return _run(args)
     except MjplanError as e:
         print(f"mjplan: error: {e}", file=sys.stderr)

@@ -96,6 +96,37 @@ class OptimizerConfig:
 
 
 @dataclass(frozen=True)
+class CompensatorConfig:
+    """Section ``compensator`` (chapter 6: Algorithm 6.1 and the disturbance study)."""
+
+    offset_std: tuple[float, ...] | None = _doc(
+        "std. deviation of each chain joint's offset [rad or m] (default: 0.001 each)", None
+    )
+    length_std: tuple[float, ...] | None = _doc(
+        "std. deviation of the length of the link after each chain joint [m] (default: 0.002 "
+        "each, 0 on links of zero length)",
+        None,
+    )
+    sensor_noise: tuple[float, ...] | None = _doc(
+        "sensor noise std. deviation per task velocity component [m or rad] (default: none)",
+        None,
+    )
+    sensor_delay: int = _doc("sensor delay [periods]", 0)
+    predict_delay: bool = _doc("bring delayed readings forward (Smith predictor)", True)
+    rate_time_constant: float | None = _doc(
+        "time constant of the disturbance-rate estimate [s] (none: the thesis's algorithm)", 0.01
+    )
+    task_poles: tuple[float, float, float] = _doc(
+        "closed-loop poles of the task-space error, each in (-1, 1)", (0.0, 0.0, 0.0)
+    )
+    omega_n: float | None = _doc(
+        "self-motion natural frequency [rad/s] (default: pi / (100 T))", None
+    )
+    zeta: float = _doc("self-motion damping ratio", 0.7)
+    align: bool = _doc("start each run with the disturbed tool tracking the plan's start", True)
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """A whole run: robot, task space, trajectory, planner and optimizer settings.
 
@@ -108,6 +139,9 @@ class RunConfig:
     trajectory: TrajectoryConfig = _doc("the task trajectory")
     planner: PlannerConfig = _doc("the nominal planner", default_factory=PlannerConfig)
     optimizer: OptimizerConfig = _doc("the segment optimizer", default_factory=OptimizerConfig)
+    compensator: CompensatorConfig = _doc(
+        "the real-time compensator and its disturbance study", default_factory=CompensatorConfig
+    )
     name: str | None = _doc("run name (default: the file name)", None)
     path: Path | None = field(default=None, metadata={"internal": True})
 

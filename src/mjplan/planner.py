@@ -18,6 +18,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from mjplan.config import RunConfig
+from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
 from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
@@ -25,6 +26,7 @@ from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
+from mjplan.study import CompensationSettings
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
 
@@ -64,6 +66,7 @@ class Problem:
     lead: float
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     workers: int | None = None
+    compensation: CompensationSettings | None = None
 
 
 @dataclass(frozen=True)
@@ -191,7 +194,51 @@ def build(cfg: RunConfig) -> Problem:
         max_order=oc.max_order,
         max_mesh_iterations=oc.max_mesh_iterations,
     )
-    return Problem(robot, task, trajectory, settings, seed, oc.threshold, oc.lead, opt, oc.workers)
+    comp = _compensation(cfg, robot, task)
+    return Problem(
+        robot, task, trajectory, settings, seed, oc.threshold, oc.lead, opt, oc.workers, comp
+    )
+
+
+def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> CompensationSettings:
+    cc = cfg.compensator
+    n = robot.nq
+    offsets = cc.offset_std if cc.offset_std is not None else (0.001,) * n
+    if cc.length_std is not None:
+        lengths = cc.length_std
+    else:
+        lengths = tuple(0.002 if ell > 1e-12 else 0.0 for ell in link_lengths(robot))
+    for key, vals, count in (
+        ("offset_std", offsets, n),
+        ("length_std", lengths, n),
+        ("sensor_noise", cc.sensor_noise, task.m),
+    ):
+        if vals is not None and (len(vals) != count or any(not v >= 0 for v in vals)):
+            raise ShapeError(
+                f"compensator.{key} = {list(vals)} must have {count} entries >= 0 (one per "
+                f"{'chain joint ' + str(robot.joint_names) if count == n else 'task component'})"
+            )
+    if cc.sensor_delay < 0:
+        raise ShapeError(f"compensator.sensor_delay = {cc.sensor_delay} must be >= 0 periods")
+    settings = CompensationSettings(
+        offset_std=tuple(offsets),
+        length_std=tuple(lengths),
+        noise_std=cc.sensor_noise,
+        delay=cc.sensor_delay,
+        predict=cc.predict_delay,
+        rate_time_constant=cc.rate_time_constant,
+        task_poles=tuple(complex(p) for p in cc.task_poles),
+        omega_n=cc.omega_n,
+        zeta=cc.zeta,
+        align=cc.align,
+    )
+    settings.gains(cfg.planner.period)  # refuse unstable poles now, not after planning
+    if cc.rate_time_constant is not None and cc.rate_time_constant < cfg.planner.period:
+        raise ShapeError(
+            f"compensator.rate_time_constant = {cc.rate_time_constant} s must be at least one "
+            f"period ({cfg.planner.period} s), or null for the thesis's algorithm"
+        )
+    return settings
 
 
 def check_reachable(problem: Problem) -> FloatArray:

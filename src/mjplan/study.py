@@ -1,0 +1,311 @@
+"""The kinematic-error study of chapter 6.3: plans run through the compensator.
+
+:func:`simulate` runs one plan on one (disturbed) robot through the compensator;
+:func:`compensation_study` does it for the nominal and the optimized plan on N seeded
+disturbed robots and measures what the thesis reports in Tables 6.2 and 6.3: the
+following error and the realized cost of each plan, and the optimized plan's
+improvement over the nominal.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mjplan.compensator import (
+    Compensator,
+    CompensatorGains,
+    PlanReference,
+    compensator_gains,
+    plan_reference,
+    self_motion_poles,
+)
+from mjplan.disturbance import KinematicErrors, Sensor, disturbed_robot, perturb, sample_errors
+from mjplan.kinematics import jacobian_jets
+from mjplan.metrics import JerkCost, instantaneous_cost, jerk_cost
+from mjplan.projection import project_to_task
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CompensationSettings:
+    """Settings of the compensator and of the simulated disturbance.
+
+    Attributes:
+        offset_std: Joint offset deviations [rad or m], one per chain joint.
+        length_std: Link length deviations [m], one per chain joint.
+        noise_std: Sensor noise per task velocity component [m or rad]; None: perfect.
+        delay: Sensor delay [periods].
+        predict: Smith predictor for the delay.
+        task_poles: Poles of the task-space error dynamics.
+        omega_n: Self-motion natural frequency [rad/s]; None: pi / (100 T).
+        zeta: Self-motion damping ratio.
+        align: Start each run with the disturbed robot's tool on the first task value
+            (a correction at rest found by projection), as a cell would approach the
+            path's start before running it. Without it the start's offset is removed by
+            the dead-beat loop in three periods, a jerk that dwarfs the rest.
+    """
+
+    offset_std: tuple[float, ...]
+    length_std: tuple[float, ...]
+    noise_std: tuple[float, ...] | None = None
+    delay: int = 0
+    predict: bool = True
+    rate_time_constant: float | None = None
+    task_poles: tuple[complex, ...] = (0.0, 0.0, 0.0)
+    omega_n: float | None = None
+    zeta: float = 0.7
+    align: bool = True
+
+    def gains(self, period: float) -> CompensatorGains:
+        """Return the gains these settings place at period ``period``."""
+        return compensator_gains(
+            period, self.task_poles, self_motion_poles(period, self.omega_n, self.zeta)
+        )
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """One plan run through the compensator on one robot.
+
+    Attributes:
+        q_command: The commanded joints ``q + q_c``, shape (N, n).
+        error: Following error ``f(q)^-1 (x) x_true`` of the true tool against the
+            plan's nominal forward kinematics, shape (N, m).
+        task_error: True tool against the desired task value, shape (N, m); None when
+            no task samples were given.
+        cost: Realized integral cost and peak (5-point measure on ``q_command``).
+        max_error: Largest following error norm.
+        rms_error: RMS of the following error norm.
+        max_correction: Largest |q_c| over the run [rad or m].
+    """
+
+    q_command: FloatArray
+    error: FloatArray
+    task_error: FloatArray | None
+    cost: JerkCost
+    max_error: float
+    rms_error: float
+    max_correction: float
+
+
+def simulate(
+    robot: Robot,
+    true_robot: Robot,
+    task: TaskSpace,
+    reference: PlanReference,
+    gains: CompensatorGains,
+    Q: ArrayLike,
+    *,
+    sensor: Sensor | None = None,
+    predict: bool = True,
+    rate_time_constant: float | None = None,
+    align: bool = True,
+    x_task: FloatArray | None = None,
+) -> SimulationResult:
+    """Run a plan on ``true_robot`` with the compensator closing the loop.
+
+    Args:
+        robot: The nominal robot (the model the plan and the compensator use).
+        true_robot: The robot that moves (e.g. :func:`disturbed_robot`).
+        task: The task space.
+        reference: The plan's side (:func:`plan_reference`).
+        gains: The compensator's gains.
+        Q: Joint weight of the cost [per joint].
+        sensor: The sensor on ``true_robot``; default perfect, no delay.
+        predict: Smith predictor for the sensor delay.
+        rate_time_constant: Time constant of the disturbance-rate estimate [s]; None
+            for the thesis's algorithm (see :class:`~mjplan.compensator.Compensator`).
+        align: Start with the true tool on the plan's first value (see
+            :class:`CompensationSettings`).
+        x_task: The desired task values, shape (N, len(value_names)), to report
+            ``task_error``.
+    """
+    sensor = sensor if sensor is not None else Sensor(true_robot, task)
+    N, n = reference.q.shape
+    comp = Compensator(
+        task,
+        gains,
+        reference,
+        delay=sensor.delay,
+        predict=predict,
+        rate_time_constant=rate_time_constant,
+    )
+    if align:
+        state, rate = _steady_start(
+            robot, true_robot, task, reference, gains, Q, rate_time_constant is not None
+        )
+        comp.reset(state, rate if rate_time_constant is not None else None)
+    else:
+        comp.reset()
+    q_cmd = np.empty((N, n))
+    err = np.empty((N, task.m))
+    terr = np.empty((N, task.m)) if x_task is not None else None
+    for k in range(N):
+        c = comp.command()
+        q_cmd[k] = c
+        x_true = sensor.true_value(c)
+        err[k] = task.error(reference.x[k], x_true)
+        if terr is not None and x_task is not None:
+            terr[k] = task.error(x_task[k], x_true)
+        comp.update(sensor.read(c) if sensor.delay or sensor.noise is not None else x_true)
+    norms = np.linalg.norm(err, axis=1)
+    inst = instantaneous_cost(q_cmd, gains.period, Q)
+    return SimulationResult(
+        q_command=q_cmd,
+        error=err,
+        task_error=terr,
+        cost=jerk_cost(inst, gains.period),
+        max_error=float(norms.max()),
+        rms_error=float(np.sqrt(np.mean(norms**2))),
+        max_correction=float(np.max(np.abs(q_cmd - reference.q))),
+    )
+
+
+def _steady_start(
+    robot: Robot,
+    true_robot: Robot,
+    task: TaskSpace,
+    reference: PlanReference,
+    gains: CompensatorGains,
+    Q: ArrayLike,
+    estimate_rate: bool,
+) -> tuple[FloatArray, FloatArray]:
+    """Return the correction state (4, n) and disturbance rate (m,) of a running loop.
+
+    The plan starts moving; on the true robot the same joint velocity moves the tool at a
+    different speed, ``v_d = (J_true - J) q'``. A loop that has been running holds
+    ``J q_c' = -v_d`` and, by its own control law with ``e_a = 0``, the lag
+    ``e_p = -(K_xv / K_xp) (J q_c' + v_hat)``, with ``v_hat = v_d`` when the loop estimates
+    the disturbance rate and 0 when it does not. Starting there rather than at rest spares the first
+    periods a dead-beat catch-up whose jerk would dwarf the plan's.
+    """
+    T = gains.period
+    q0, qd0 = reference.q[0], (reference.q[1] - reference.q[0]) / T
+    kxp, kxv, _ = gains.task
+    state = np.zeros((4, q0.size))
+    lag = np.zeros(task.m)
+    v_d = np.zeros(task.m)
+    for _ in range(3):  # the lag and the velocity depend on each other only weakly
+        target = perturb(task, reference.x[0], lag)
+        start = project_to_task(true_robot, task, q0 + state[0], target, Q=Q, tol=1e-13)
+        c0 = start.q
+        # the same jets as the plan's side, so an undisturbed robot gives v_d = 0 exactly
+        Jt = jacobian_jets(true_robot, task, c0[None, None, :])[0, 0]
+        v_d = Jt @ qd0 - reference.J[0, 0] @ qd0
+        state[0] = c0 - q0
+        state[1] = reference.pinv[0] @ (-v_d)
+        seen = reference.J[0, 0] @ state[1] + (v_d if estimate_rate else 0.0)
+        lag = -(kxv / kxp) * seen
+    return state, v_d
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One disturbed robot, both plans.
+
+    Attributes:
+        index: Run number (1-based). errors: The kinematic errors drawn.
+        nominal: The nominal plan's run. optimized: The optimized plan's run.
+    """
+
+    index: int
+    errors: KinematicErrors
+    nominal: SimulationResult
+    optimized: SimulationResult
+
+    @property
+    def improvement(self) -> float:
+        """Realized cost removed by the optimized plan, as a fraction of the nominal's."""
+        return 1.0 - self.optimized.cost.cost / self.nominal.cost.cost
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """The whole study.
+
+    Attributes:
+        settings: The settings used. gains: The gains placed. seed: The seed.
+        undisturbed: (nominal, optimized) costs of the plans as planned.
+        runs: One entry per disturbed robot.
+    """
+
+    settings: CompensationSettings
+    gains: CompensatorGains
+    seed: int
+    undisturbed: tuple[JerkCost, JerkCost]
+    runs: list[StudyRun] = field(default_factory=list)
+
+    @property
+    def undisturbed_improvement(self) -> float:
+        """Cost removed by the optimized plan before any disturbance."""
+        nom, opt = self.undisturbed
+        return 1.0 - opt.cost / nom.cost
+
+
+def compensation_study(
+    robot: Robot,
+    task: TaskSpace,
+    period: float,
+    Q: Sequence[float],
+    q_nominal: FloatArray,
+    q_optimized: FloatArray,
+    settings: CompensationSettings,
+    *,
+    runs: int = 5,
+    seed: int = 0,
+    x_task: FloatArray | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> StudyResult:
+    """Run the nominal and the optimized plan on ``runs`` seeded disturbed robots.
+
+    Run i draws its kinematic errors from ``numpy.random.default_rng([seed, i])``, so a
+    run is reproducible on its own and independent of how many runs are asked for.
+    """
+    gains = settings.gains(period)
+    Qa = np.asarray(Q, dtype=float)
+    refs = {
+        "nominal": plan_reference(robot, task, q_nominal, period, None),
+        "optimized": plan_reference(robot, task, q_optimized, period, None),
+    }
+    undisturbed = (
+        jerk_cost(instantaneous_cost(q_nominal, period, Qa), period),
+        jerk_cost(instantaneous_cost(q_optimized, period, Qa), period),
+    )
+    result = StudyResult(settings=settings, gains=gains, seed=seed, undisturbed=undisturbed)
+    for i in range(1, runs + 1):
+        rng = np.random.default_rng([seed, i])
+        errors = sample_errors(robot, settings.offset_std, settings.length_std, rng)
+        true_robot = disturbed_robot(robot, errors)
+        sims = {}
+        for name, ref in refs.items():
+            sensor = Sensor(
+                true_robot,
+                task,
+                noise_std=settings.noise_std,
+                delay=settings.delay,
+                rng=np.random.default_rng([seed, i, 1]),  # the same noise for both plans
+            )
+            sims[name] = simulate(
+                robot,
+                true_robot,
+                task,
+                ref,
+                gains,
+                Qa,
+                sensor=sensor,
+                predict=settings.predict,
+                rate_time_constant=settings.rate_time_constant,
+                align=settings.align,
+                x_task=x_task,
+            )
+        result.runs.append(StudyRun(i, errors, sims["nominal"], sims["optimized"]))
+        if progress is not None:
+            progress(i, runs)
+    return result

@@ -62,6 +62,9 @@ class MeshIteration:
             around them (Table 5.4's actual cost; the measure the report uses).
         converged_elements: How many elements passed the test.
         evaluations: Cost evaluations in this pass. qp_solves: Clarabel solves.
+        z_trace: This pass's z joints at every 10th sample of the window, shape (K, r)
+            (empty when its samples could not be made), for Fig. 5.16.
+        z_times: The times of ``z_trace`` [s].
     """
 
     elements: list[tuple[float, float, int]]
@@ -72,6 +75,8 @@ class MeshIteration:
     converged_elements: int
     evaluations: int
     qp_solves: int
+    z_trace: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    z_times: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -202,6 +207,7 @@ def optimize_window(
                 actual = _measured_cost(samples, window, reference, Q)
             except MjplanError:
                 samples, exact_peak, actual = None, 0.0, float("inf")
+            trace_idx = np.arange(0, window.i_f + 1 - window.i0, 10)
             result.iterations.append(
                 MeshIteration(
                     elements=[(e.t0, e.t1, e.order) for e in mesh],
@@ -212,6 +218,10 @@ def optimize_window(
                     converged_elements=int(sum(ok)),
                     evaluations=problem.n_evaluations,
                     qp_solves=sol.qp_solves,
+                    z_trace=(
+                        samples[trace_idx][:, par.z] if samples is not None else np.zeros((0, r))
+                    ),
+                    z_times=ts[window.i0 + trace_idx] if samples is not None else np.zeros(0),
                 )
             )
             result.evaluations += problem.n_evaluations

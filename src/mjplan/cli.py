@@ -1,4 +1,4 @@
-"""The ``mjplan`` command line: ``run``, ``compensate`` and ``keys``.
+"""The ``mjplan`` command line: ``run``, ``compensate``, ``plot``, ``replay`` and ``keys``.
 
 Only this module prints. Errors from mjplan are reported as one line on stderr with exit
 status 2; nothing is left half-written.
@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from mjplan.config import load_config, reference_table
 from mjplan.exceptions import MjplanError
-from mjplan.io import config_digest, read_run, write_compensation, write_run
+from mjplan.io import config_digest, load_run, read_run, write_compensation, write_run
 from mjplan.planner import PlanResult, build, plan
 from mjplan.study import StudyResult, compensation_study
 
@@ -76,7 +77,47 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summary(result))
         print(f"\nwrote {out}/task.csv, nominal.csv, plan.csv, report.json")
+    if args.plots:
+        _plot_folder(out, args.config, args.quiet)
     return 0
+
+
+def _plot_folder(folder: Path, config: str | None, quiet: bool) -> None:
+    from mjplan.viz.figures import write_figures  # matplotlib: only when asked for
+
+    files = write_figures(load_run(folder, config))
+    if not quiet:
+        print(f"wrote {len(files)} figures to {files[0].parent}")
+
+
+def _plot(args: argparse.Namespace) -> int:
+    _plot_folder(Path(args.dir), args.config, args.quiet)
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from mjplan.viz import replay  # meshcat: only when asked for
+
+    run = load_run(args.dir, args.config)
+    if args.html:
+        out = replay.write_html(run, args.html, show_nominal=not args.no_nominal, fps=args.fps)
+        print(f"wrote {out} (open it in a browser; add #t=SECONDS to its address to pause there)")
+        return 0
+    viewer = replay.new_viewer()
+    try:
+        scene = replay.build_scene(
+            run, viewer=viewer, show_nominal=not args.no_nominal, fps=args.fps
+        )
+        print(f"meshcat viewer: {viewer.url()}")
+        print(f"playing {scene.duration:.2f} s of motion ({scene.frames} frames); Ctrl-C to stop")
+        if not args.no_browser:
+            viewer.open()
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        replay.close_viewer(viewer)
 
 
 def compensation_summary(study: StudyResult) -> str:
@@ -167,6 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--out", required=True, help="output folder (replaced when complete)")
     run.add_argument("--quiet", action="store_true", help="print nothing on success")
     run.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
+    run.add_argument("--plots", action="store_true", help="also draw the figures (DIR/figures)")
     comp = sub.add_parser(
         "compensate", help="run the plans through the compensator on disturbed robots"
     )
@@ -175,6 +217,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     comp.add_argument("--runs", type=int, default=5, help="disturbed robots (default 5)")
     comp.add_argument("--seed", type=int, default=0, help="seed of the disturbances")
     comp.add_argument("--quiet", action="store_true", help="print nothing on success")
+    plot_p = sub.add_parser("plot", help="draw the figures of a run into DIR/figures")
+    plot_p.add_argument("dir", help="a run folder written by `mjplan run`")
+    plot_p.add_argument("--config", help="the run's config (default: the one it names)")
+    plot_p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    rep = sub.add_parser("replay", help="replay a run in meshcat, or write it as HTML")
+    rep.add_argument("dir", help="a run folder written by `mjplan run`")
+    rep.add_argument("--html", help="write a standalone HTML replay to this file instead")
+    rep.add_argument("--no-nominal", action="store_true", help="show the plan only")
+    rep.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    rep.add_argument("--config", help="the run's config (default: the one it names)")
+    rep.add_argument("--no-browser", action="store_true", help="print the URL, open nothing")
     sub.add_parser("keys", help="print the reference of every configuration key")
     args = parser.parse_args(argv)
     try:
@@ -183,6 +236,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         if args.command == "compensate":
             return _compensate(args)
+        if args.command == "plot":
+            return _plot(args)
+        if args.command == "replay":
+            return _replay(args)
         return _run(args)
     except MjplanError as e:
         print(f"mjplan: error: {e}", file=sys.stderr)

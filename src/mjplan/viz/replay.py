@@ -1,0 +1,241 @@
+"""Replay a plan in meshcat: the robot's visual geometry, animated, with the tool trace.
+
+:func:`build_scene` loads the robot's URDF visuals through Pinocchio's meshcat
+visualizer, records the plan as a meshcat animation at real time (and the nominal beside
+it, translated so the two do not overlap), and draws the tool's path as a line.
+:func:`write_html` saves the scene as one standalone HTML file that plays offline: the
+viewer's JavaScript, the geometry and the animation are all inside it.
+
+Open the file with ``#t=SECONDS`` after its name to show the motion paused at that time
+(what the browser test does); without it, the animation plays from the start.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import meshcat
+import meshcat.animation
+import meshcat.geometry as mg
+import meshcat.transformations as mtf
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+from pinocchio.visualize import MeshcatVisualizer
+
+from mjplan.exceptions import MjplanError
+from mjplan.io import RunData
+from mjplan.robot import Robot
+
+FloatArray = NDArray[np.float64]
+
+# Pauses the animation at #t=SECONDS once the embedded commands (fetched data: URIs,
+# asynchronous) have loaded it, and says so in the page title for a test to see.
+_SEEK_SCRIPT = """
+<script>
+(function () {
+  var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
+  var tries = 0;
+  function ready() {
+    return typeof viewer !== "undefined" && viewer.animator &&
+           viewer.animator.actions.length > 0;
+  }
+  function go() {
+    if (!ready()) {
+      if (++tries < 400) { setTimeout(go, 25); }
+      return;
+    }
+    if (m) {
+      var t = parseFloat(m[1]);
+      viewer.animator.pause();
+      viewer.animator.seek(t);
+      viewer.set_dirty();
+      document.title = "mjplan replay t=" + t;
+    } else {
+      document.title = "mjplan replay";
+    }
+  }
+  go();
+})();
+</script>
+"""
+
+
+class ReplayError(MjplanError):
+    """A replay that cannot be made (bad frame rate, an unwritable output path)."""
+
+
+@dataclass(frozen=True)
+class ReplayScene:
+    """What :func:`build_scene` put in the viewer.
+
+    Attributes:
+        viewer: The meshcat visualizer (its server runs until the process ends).
+        frames: Animation frames. fps: Frame rate [1/s]. duration: Motion length [s].
+        nominal_offset: Translation of the nominal's copy [m], or None if not shown.
+    """
+
+    viewer: meshcat.Visualizer
+    frames: int
+    fps: float
+    duration: float
+    nominal_offset: FloatArray | None
+
+
+def new_viewer() -> meshcat.Visualizer:
+    """Start a local meshcat server and return a viewer on it (its URL: ``viewer.url()``)."""
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we do not
+        return meshcat.Visualizer()
+
+
+def close_viewer(viewer: meshcat.Visualizer) -> None:
+    """Stop the meshcat server that :func:`new_viewer` started."""
+    proc = getattr(viewer.window, "server_proc", None)
+    if proc is not None:
+        proc.kill()
+        proc.wait()
+
+
+def _full_q(robot: Robot, q: FloatArray) -> FloatArray:
+    """Chain joints into the full model's configuration (locked joints at their values)."""
+    full = robot.full_model
+    out = np.array(robot.q_locked if robot.q_locked is not None else pin.neutral(full))
+    for name, value in zip(robot.joint_names, q, strict=True):
+        out[full.joints[full.getJointId(name)].idx_q] = value
+    return out
+
+
+def _visualizer(robot: Robot, viewer: meshcat.Visualizer, root: str) -> MeshcatVisualizer:
+    dirs = [str(p) for p in robot.package_dirs]
+    model = robot.full_model
+    visual = pin.buildGeomFromUrdf(
+        model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
+    )
+    collision = pin.buildGeomFromUrdf(
+        model, str(robot.urdf_path), pin.GeometryType.COLLISION, package_dirs=dirs
+    )
+    viz = MeshcatVisualizer(model, collision, visual)
+    with contextlib.redirect_stdout(io.StringIO()):
+        viz.initViewer(viewer=viewer)
+        viz.loadViewerModel(rootNodeName=root)
+    return viz
+
+
+def _tool_points(robot: Robot, q: FloatArray) -> FloatArray:
+    return np.array([robot.placement(qk).translation for qk in q]).T  # (3, K)
+
+
+def _aim_camera(vis: meshcat.Visualizer, size: float) -> None:
+    """Look at the origin (the orbit controls' target) from above and a little in front."""
+    # the camera's frame is three.js's (y up, z toward the viewer): world (0, -0.4, 0.75) * size
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [0.0, 0.75 * size, 0.4 * size]
+    )
+    vis["/Axes"].set_property("visible", False)  # the world axes would hide the base joint
+
+
+def build_scene(
+    run: RunData,
+    *,
+    viewer: meshcat.Visualizer | None = None,
+    show_nominal: bool = True,
+    fps: float = 30.0,
+) -> ReplayScene:
+    """Put the run's plan (and nominal) in a meshcat viewer as a real-time animation.
+
+    Args:
+        run: The run, read back by :func:`mjplan.io.load_run`.
+        viewer: A viewer to draw into; default a new one (starts a local meshcat server).
+        show_nominal: Also animate the nominal, translated beside the plan.
+        fps: Animation frames per second of motion.
+    """
+    if not (np.isfinite(fps) and 1.0 <= fps <= 240.0):
+        raise ReplayError(f"replay frame rate {fps} is out of range; use 1 to 240 frames/s")
+    robot = run.problem.robot
+    vis = viewer if viewer is not None else new_viewer()
+    vis.delete()
+    T = run.problem.settings.period
+    duration = float(run.t[-1] - run.t[0])
+    n_frames = int(np.floor(duration * fps)) + 1
+    idx = np.minimum(np.round(np.arange(n_frames) / fps / T).astype(int), run.t.size - 1)
+    trace = _tool_points(robot, run.q_plan[:: max(1, run.t.size // 4000)])
+    ntrace = _tool_points(robot, run.q_nominal[:: max(1, run.t.size // 4000)])
+    # Centre the scene on the origin, where the viewer's orbit controls look: the plan on
+    # the left, the nominal on its right.
+    lo = np.minimum(trace.min(axis=1), 0.0)
+    hi = np.maximum(trace.max(axis=1), 0.0)
+    center = (lo + hi) / 2
+    width = float(hi[0] - lo[0]) + 0.5
+    shift = {"plan": -center}
+    offset = None
+    if show_nominal:
+        offset = np.array([width, 0.0, 0.0])
+        shift = {"plan": -center - offset / 2, "nominal": -center + offset / 2}
+    vizs = {}
+    for name, pts, color in (("plan", trace, 0x1F5FBF), ("nominal", ntrace, 0x7F7F7F)):
+        if name not in shift:
+            continue
+        vizs[name] = _visualizer(robot, vis, name)
+        vis[name].set_transform(mtf.translation_matrix(shift[name]))
+        vis[f"{name}_trace"].set_transform(mtf.translation_matrix(shift[name]))
+        vis[f"{name}_trace"].set_object(
+            mg.Line(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=color, linewidth=2))
+        )
+    plan_viz, nom_viz = vizs["plan"], vizs.get("nominal")
+    _aim_camera(vis, float(np.max(hi - lo)) + (width if show_nominal else 0.0))
+    anim = meshcat.animation.Animation(default_framerate=fps)
+    for f, k in enumerate(idx):
+        with anim.at_frame(vis, f) as frame:
+            for viz, q in ((plan_viz, run.q_plan), (nom_viz, run.q_nominal)):
+                if viz is None:
+                    continue
+                viz.viewer = frame  # record the placements into the animation frame
+                viz.display(_full_q(robot, q[k]))
+                viz.viewer = vis
+    plan_viz.display(_full_q(robot, run.q_plan[0]))
+    if nom_viz is not None:
+        nom_viz.display(_full_q(robot, run.q_nominal[0]))
+    vis.set_animation(anim, play=True, repetitions=1)
+    return ReplayScene(vis, n_frames, fps, duration, offset)
+
+
+def write_html(
+    run: RunData,
+    path: str | Path,
+    *,
+    show_nominal: bool = True,
+    fps: float = 30.0,
+) -> Path:
+    """Write a standalone HTML replay of the run (plays offline; see the module docs).
+
+    The file is written beside its place and renamed into it when complete.
+
+    Returns:
+        The file.
+    """
+    out = Path(path).resolve()
+    if out.is_dir():
+        raise ReplayError(f"{str(out)!r} is a folder; give the HTML file's name")
+    if not out.parent.is_dir():
+        raise ReplayError(f"folder {str(out.parent)!r} of the HTML file does not exist")
+    scene = build_scene(run, show_nominal=show_nominal, fps=fps)
+    try:
+        html = scene.viewer.static_html()
+    finally:
+        close_viewer(scene.viewer)
+    html = html.replace("</body>", _SEEK_SCRIPT + "</body>", 1)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(html)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a replay is for sharing
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out

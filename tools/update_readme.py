@@ -180,6 +180,7 @@ def compensator_noise_table() -> str:
         ("perfect sensor (default settings)", {}),
         ("noise 1e-6", {"noise_std": (1e-6,) * 3}),
         ("noise 1e-6, task poles 0.95", {"noise_std": (1e-6,) * 3, "task_poles": soft}),
+        ("noise 1e-5, task poles 0.8", {"noise_std": (1e-5,) * 3, "task_poles": (0.8,) * 3}),
         ("noise 1e-5, task poles 0.95", {"noise_std": (1e-5,) * 3, "task_poles": soft}),
         (
             "noise 1e-5, task poles 0.95, no rate estimate",
@@ -210,6 +211,32 @@ def compensator_noise_table() -> str:
     return "\n".join(rows)
 
 
+def readme_figures() -> str:
+    """Draw the constrained RRRRR run's figures; keep two for the README in docs/figures."""
+    import shutil
+    import tempfile
+
+    from mjplan.io import load_run, write_run
+    from mjplan.viz.figures import write_figures
+
+    res = run("rrrrr_constrained")
+    dest = ROOT / "docs" / "figures"
+    dest.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = ROOT / "configs" / "rrrrr_constrained.yaml"
+        folder = write_run(Path(tmp) / "run", res, config_path=str(cfg))
+        write_figures(load_run(folder))
+        for name in ("cost.png", "path.png"):
+            shutil.copy(folder / "figures" / name, dest / f"rrrrr_constrained_{name}")
+    return (
+        "![Instantaneous jerk cost of the constrained RRRRR run, nominal dashed, optimized "
+        "solid, windows shaded, with a zoom on the worst window]"
+        "(docs/figures/rrrrr_constrained_cost.png)\n\n"
+        "![Tool path, wrist trace and via points of the same run]"
+        "(docs/figures/rrrrr_constrained_path.png)"
+    )
+
+
 SECTIONS = {
     "config-keys": reference_table,
     "nominal-table": nominal_table,
@@ -217,6 +244,7 @@ SECTIONS = {
     "solver-table": solver_table,
     "compensator-table": compensator_table,
     "compensator-noise-table": compensator_noise_table,
+    "readme-figures": readme_figures,
 }
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import derivative, random_state, rel_err
 
-from mjplan.kinematics import task_kinematics
+from mjplan.kinematics import task_kinematics, task_value_jacobian
 from mjplan.tasks import TaskSpace
 
 TOL = 1e-6
@@ -46,6 +46,10 @@ def test_value_and_jacobian_match_pinocchio(robots, robot_name, task_name, seed)
     J_pin = task.jacobian(robot.frame_jacobian(state[0]), M.rotation)
     assert rel_err(kin.J[0, 0], J_pin) <= 1e-12
     assert rel_err(kin.xd[0, 0], J_pin @ state[1]) <= 1e-12
+    # the order-0 jets the Newton iterations use give the same value and Jacobian
+    value, J = task_value_jacobian(robot, task, state[0][None])
+    assert rel_err(value[0], task.value(M)) <= 1e-12
+    assert rel_err(J[0], J_pin) <= 1e-12
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -198,6 +198,26 @@ def jacobian_jets(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray
     return task.jacobian_jet(cj.Jv, cj.Jw, cj.R)
 
 
+def task_value_jacobian(
+    robot: Robot, task: TaskSpace, q: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Return task values and Jacobians at a batch of positions, without derivatives.
+
+    The jets of order 0: what a Newton iteration on positions needs, at a fraction of the
+    cost of :func:`task_kinematics` (whose Leibniz products grow with the order squared).
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        q: Joint positions, shape (B, n) [rad or m].
+
+    Returns:
+        Values, shape (B, len(value_names)), and Jacobians, shape (B, m, n).
+    """
+    cj = chain_jets(robot, np.asarray(q, dtype=float)[None])
+    return task.values_from_jets(cj.R[0], cj.p[0]), task.jacobian_jet(cj.Jv, cj.Jw, cj.R)[0]
+
+
 def task_kinematics(
     robot: Robot,
     task: TaskSpace,

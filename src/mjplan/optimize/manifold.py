@@ -20,12 +20,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import combinations
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError
-from mjplan.kinematics import jacobian_jets, task_kinematics
+from mjplan.kinematics import jacobian_jets, task_kinematics, task_value_jacobian
 from mjplan.projection import weight_factor
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -86,6 +87,63 @@ class Closure:
     S: FloatArray | None
 
 
+def _newton(
+    robot: Robot,
+    task: TaskSpace,
+    par: Parametrization,
+    z: FloatArray,
+    x_value: FloatArray,
+    qm_guess: FloatArray,
+    tol: float,
+    max_iter: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Newton on q_m with z fixed; return the positions (B, n) and their Jacobians."""
+    mi = list(par.m)
+    q = np.zeros((z.shape[0], robot.nq))
+    q[:, list(par.z)] = z
+    q[:, mi] = qm_guess
+    for _ in range(max_iter):
+        value, J = task_value_jacobian(robot, task, q)
+        e = task.error_batch(value, x_value)
+        if np.max(np.abs(e)) <= tol:
+            return q, J
+        q[:, mi] += np.linalg.solve(J[:, :, mi], e[..., None])[..., 0]
+    worst = float(np.max(np.linalg.norm(e, axis=1)))
+    raise ClosureError(f"closure of q_m did not converge: task error {worst:.2e}")
+
+
+def close_positions(
+    robot: Robot,
+    task: TaskSpace,
+    par: Parametrization,
+    z: FloatArray,
+    x_value: FloatArray,
+    qm_guess: FloatArray,
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 30,
+) -> FloatArray:
+    """Close q_m on the task for given z at a batch of states: positions only.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        par: The parametrization.
+        z: z at the states, shape (B, r).
+        x_value: Desired task values, shape (B, len(value_names)).
+        qm_guess: Warm start for q_m, shape (B, m).
+        tol: Newton tolerance on the task error norm.
+        max_iter: Newton iteration cap.
+
+    Returns:
+        The joint positions, shape (B, n).
+
+    Raises:
+        ClosureError: Newton did not converge at some state.
+    """
+    return _newton(robot, task, par, z, x_value, qm_guess, tol, max_iter)[0]
+
+
 def close(
     robot: Robot,
     task: TaskSpace,
@@ -121,23 +179,13 @@ def close(
     n = robot.nq
     q = np.zeros((4, B, n))
     q[:, :, zi] = zjet
-    q[0][:, mi] = qm_guess
+    q[0], J = _newton(robot, task, par, zjet[0], x_value, qm_guess, tol, max_iter)
     zeros = np.zeros((B, n))
-    for _ in range(max_iter):
-        kin = task_kinematics(robot, task, q[0], zeros, zeros, zeros, partials=False)
-        e = task.error_batch(kin.value, x_value)
-        if np.max(np.abs(e)) <= tol:
-            break
-        Jm = kin.J[0][:, :, mi]
-        q[0][:, mi] += np.linalg.solve(Jm, e[..., None])[..., 0]
-    else:
-        worst = float(np.max(np.linalg.norm(e, axis=1)))
-        raise ClosureError(f"closure of q_m did not converge: task error {worst:.2e}")
-    J = kin.J[0]
-    Jz, Jm = J[:, :, zi], J[:, :, mi]
+    Jz: FloatArray = J[:, :, zi]
+    Jm: FloatArray = J[:, :, mi]
 
     def solve(rhs: FloatArray) -> FloatArray:
-        return np.linalg.solve(Jm, rhs[..., None])[..., 0]
+        return cast(FloatArray, np.linalg.solve(Jm, rhs[..., None])[..., 0])
 
     def mv(A: FloatArray, v: FloatArray) -> FloatArray:
         return np.einsum("bij,bj->bi", A, v)
@@ -219,13 +267,12 @@ def project_batch(
     L = weight_factor(Q, robot.nq)
     Linv_t = np.linalg.inv(L).T
     qq = q.copy()
-    zeros = np.zeros_like(qq)
     for _ in range(max_iter):
-        kin = task_kinematics(robot, task, qq, zeros, zeros, zeros, partials=False)
-        e = task.error_batch(kin.value, x_value)
+        value, J = task_value_jacobian(robot, task, qq)
+        e = task.error_batch(value, x_value)
         if np.max(np.abs(e)) <= tol:
             return qq
-        JL = kin.J[0] @ Linv_t
+        JL = J @ Linv_t
         step = np.einsum("ij,bjk,bk->bi", Linv_t, np.linalg.pinv(JL), e)
         qq += step
     worst = float(np.max(np.linalg.norm(e, axis=1)))

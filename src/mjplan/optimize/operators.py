@@ -46,6 +46,20 @@ class Operators:
         V = leg.legvander(np.atleast_1d(tau), self.n)
         return V @ _derivative_of_coefficients(self.n, derivative) @ self.Linv
 
+    def evaluations(self, tau: FloatArray, count: int = 4) -> list[FloatArray]:
+        """Return :meth:`evaluation` for derivatives 0 .. count-1 (one Vandermonde)."""
+        V = leg.legvander(np.atleast_1d(tau), self.n)
+        return [V @ (_derivative_of_coefficients(self.n, d) @ self.Linv) for d in range(count)]
+
+    def end_row(self, tau: float, derivative: int) -> FloatArray:
+        """Row of :meth:`evaluation` at a single point (cached: the element ends recur)."""
+        return _end_row(self.n, float(tau), derivative)
+
+
+@cache
+def _end_row(n: int, tau: float, d: int) -> FloatArray:
+    return operators(n).evaluation(np.array([tau]), d)[0]
+
 
 @cache
 def _derivative_of_coefficients(n: int, d: int) -> FloatArray:

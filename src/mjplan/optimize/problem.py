@@ -102,7 +102,9 @@ class WindowProblem:
         for i, el in enumerate(self.mesh):
             ops = operators(el.order)
             gauss = ops.nodes[1:]
-            self._E.append([ops.evaluation(gauss, d) * (2.0 / el.h) ** d for d in range(4)])
+            self._E.append(
+                [E_d * (2.0 / el.h) ** d for d, E_d in enumerate(ops.evaluations(gauss))]
+            )
             weights.append(0.5 * el.h * ops.weights)
             times.append(el.times(gauss))
             owner.append(np.full(el.order, i))
@@ -141,7 +143,7 @@ class WindowProblem:
 
         def put(row: int, el: int, tau: float, d: int, sign: float, coord: int) -> None:
             e = self.mesh[el]
-            w = operators(e.order).evaluation(np.array([tau]), d)[0] * (2.0 / e.h) ** d
+            w = operators(e.order).end_row(tau, d) * (2.0 / e.h) ** d
             base = int(self._offsets[el])
             for j, v in enumerate(w):
                 if v != 0.0:
@@ -188,9 +190,9 @@ class WindowProblem:
             sel = idx == i
             el = self.mesh[i]
             tau = np.clip(2.0 * (tt[sel] - el.t0) / el.h - 1.0, -1.0, 1.0)
-            ops = operators(el.order)
-            for d in range(4):
-                out[d, sel] = ops.evaluation(tau, d) * (2.0 / el.h) ** d @ Z[self.element_slice(i)]
+            Zi = Z[self.element_slice(i)]
+            for d, E_d in enumerate(operators(el.order).evaluations(tau)):
+                out[d, sel] = E_d * (2.0 / el.h) ** d @ Zi
         return out
 
     def joint_motion(

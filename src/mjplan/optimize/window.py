@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError
-from mjplan.kinematics import task_kinematics
+from mjplan.kinematics import task_value_jacobian
 from mjplan.metrics import Window, instantaneous_cost
-from mjplan.optimize.manifold import choose_z, close
+from mjplan.optimize.manifold import choose_z, close_positions
 from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import Objective, WindowProblem
@@ -155,8 +155,7 @@ def optimize_window(
     """
     start = time.perf_counter()
     r = robot.nq - task.m
-    zero = np.zeros(robot.nq)
-    J0 = task_kinematics(robot, task, window.start.q, zero, zero, zero, partials=False).J[0, 0]
+    J0 = task_value_jacobian(robot, task, window.start.q[None])[1][0]
     par = choose_z(J0, r)
     result = WindowResult(
         t0=window.t0,
@@ -173,7 +172,8 @@ def optimize_window(
     mesh = _ensure_freedom(mesh, settings.max_order)
     # best so far by the measured cost of its samples (the five-point measure of the
     # report): the transcribed cost of a coarse mesh underestimates the true integral
-    best: tuple[float, FloatArray, float] | None = None
+    best: tuple[float, FloatArray, WindowProblem, FloatArray] | None = None
+    fade: _Fade | None = None  # the nominal's offset at the ends: the same every pass
     z: FloatArray | None = None
     cap = settings.max_mesh_iterations or 1000
     previous: float | None = None
@@ -202,11 +202,13 @@ def optimize_window(
                 for a, b in zip(ev.element_costs, checked, strict=True)
             ]
             try:
-                samples, exact_peak = _splice_samples(problem, z, window, reference, last)
+                if fade is None:
+                    fade = _nominal_offset(problem, window, reference)
+                samples = _splice_samples(problem, z, window, reference, fade, last)
                 last = samples
                 actual = _measured_cost(samples, window, reference, Q)
             except MjplanError:
-                samples, exact_peak, actual = None, 0.0, float("inf")
+                samples, actual = None, float("inf")
             trace_idx = np.arange(0, window.i_f + 1 - window.i0, 10)
             result.iterations.append(
                 MeshIteration(
@@ -228,7 +230,7 @@ def optimize_window(
             result.gradients += problem.n_gradients
             result.qp_solves += sol.qp_solves
             if samples is not None and (best is None or actual < best[0]):
-                best = (actual, samples, exact_peak)
+                best = (actual, samples, problem, z)
             total = float(sum(checked))
             settled = previous is not None and abs(previous - total) <= settings.eps * abs(total)
             if all(ok) and (not settings.confirm or settled):
@@ -252,7 +254,15 @@ def optimize_window(
     except MjplanError as e:
         result.status = f"failed: {e}"
     if best is not None:
-        _, result.samples, result.exact_peak = best
+        _, result.samples, best_problem, best_z = best
+        try:
+            t = ts[window.i0 : window.i_f + 1]
+            qddd = best_problem.joint_motion(best_z, t, result.samples)[3]
+            result.exact_peak = float(
+                np.sqrt(np.einsum("bn,n,bn->b", qddd, best_problem.Q, qddd)).max()
+            )
+        except MjplanError:  # pragma: no cover - these samples closed a moment ago
+            result.exact_peak = float("nan")
     result.solve_s = time.perf_counter() - start
     return result
 
@@ -312,15 +322,22 @@ def _remesh(
     return new
 
 
-def _splice_samples(
+@dataclass(frozen=True)
+class _Fade:
+    """Where and how much of the nominal's offset from the manifold to add back."""
+
+    near: NDArray[np.bool_]
+    weight: FloatArray
+    offset: FloatArray
+
+
+def _nominal_offset(
     problem: WindowProblem,
-    z: FloatArray,
     window: Window,
     reference: tuple[FloatArray, FloatArray],
-    q_guess: FloatArray | None = None,
     ramp: float = 0.05,
-) -> tuple[FloatArray, float]:
-    """Sample the optimized window at the nominal's sample times, ready to splice.
+) -> _Fade:
+    """Return the nominal's offset from the manifold near the window's ends, and its fade.
 
     The nominal filter sits off the task by a few 1e-6 (it steps with the velocity at the
     start of each period), while the closed window sits on it exactly; left alone, that
@@ -328,47 +345,50 @@ def _splice_samples(
     near each end the nominal's offset from the manifold, ``d = q_nom - closure(z_nom)``, is
     added back and faded out with a C2 smoothstep over ``ramp`` seconds: the spliced plan
     joins the nominal C2 and the fade adds a jerk of order ``|d| / ramp^3``.
-
-    Returns:
-        The samples and the largest exact jerk norm of the optimized motion among them.
     """
     ts, qs = reference
     t = ts[window.i0 : window.i_f + 1]
     q_nom = qs[window.i0 : window.i_f + 1]
-    motion = problem.joint_motion(z, t, q_guess)
-    out = motion[0]
-    peak = float(np.sqrt(np.einsum("bn,n,bn->b", motion[3], problem.Q, motion[3])).max())
     length = min(ramp, 0.25 * (window.tf - window.t0))
     u = np.minimum(t - window.t0, window.tf - t) / length
     near = u < 1.0
     if not near.any():
-        return out, peak
-    zi = list(problem.par.z)
-    target = problem.trajectory.sample(t[near])
-    zjet = np.zeros((4, int(near.sum()), len(zi)))
-    zjet[0] = q_nom[near][:, zi]
-    closed = _close_positions(problem, zjet, target, q_nom[near])
-    d = q_nom[near] - closed
+        return _Fade(near, np.zeros(0), np.zeros((0, q_nom.shape[1])))
+    z_nom = q_nom[near][:, list(problem.par.z)]
+    closed = _close_positions(problem, z_nom, problem.trajectory.sample(t[near]), q_nom[near])
     w = 1.0 - u[near] ** 3 * (10.0 - 15.0 * u[near] + 6.0 * u[near] ** 2)
-    out[near] += w[:, None] * d
-    return out, peak
+    return _Fade(near, w, q_nom[near] - closed)
+
+
+def _splice_samples(
+    problem: WindowProblem,
+    z: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    fade: _Fade,
+    q_guess: FloatArray | None = None,
+) -> FloatArray:
+    """Sample the optimized window's positions at the nominal's sample times, to splice.
+
+    Positions only: the five-point measure and the splice need no more. The nominal's
+    offset (:func:`_nominal_offset`) is faded in at the ends.
+    """
+    ts, qs = reference
+    t = ts[window.i0 : window.i_f + 1]
+    z_t = problem.z_at(z, t)[0]
+    guess = q_guess if q_guess is not None else qs[window.i0 : window.i_f + 1]
+    out = _close_positions(problem, z_t, problem.trajectory.sample(t), guess)
+    out[fade.near] += fade.weight[:, None] * fade.offset
+    return out
 
 
 def _close_positions(
-    problem: WindowProblem, zjet: FloatArray, target: TaskSample, q_guess: FloatArray
+    problem: WindowProblem, z: FloatArray, target: TaskSample, q_guess: FloatArray
 ) -> FloatArray:
-    """Positions on the manifold for given z (derivatives of z are irrelevant here)."""
-    cl = close(
-        problem.robot,
-        problem.task,
-        problem.par,
-        zjet,
-        target.value,
-        target.xd,
-        q_guess[:, list(problem.par.m)],
-        sensitivity=False,
+    """Positions on the manifold for given z, shape (B, r) (warm-started at ``q_guess``)."""
+    return close_positions(
+        problem.robot, problem.task, problem.par, z, target.value, q_guess[:, list(problem.par.m)]
     )
-    return cl.q[0]
 
 
 def _measured_cost(

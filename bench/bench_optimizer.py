@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import time
 from pathlib import Path
@@ -62,12 +63,33 @@ def slsqp(problem: WindowProblem, z0: np.ndarray, *, tol: float, max_iter: int) 
     )
 
 
-def run(problem, cap, objective, nlp=solve):
+def run(problem, cap, objective, nlp=solve, workers=1):
     opt = dataclasses.replace(problem.optimizer, max_mesh_iterations=cap, objective=objective)
-    p = dataclasses.replace(problem, optimizer=opt, workers=1)
+    p = dataclasses.replace(problem, optimizer=opt, workers=workers)
     t0 = time.perf_counter()
     result = plan(p, nlp=nlp)
     return time.perf_counter() - t0, result
+
+
+def _spin(n: int = 3_000_000) -> float:
+    t = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i
+    return time.perf_counter() - t
+
+
+def cores_available() -> float:
+    """How many cores' worth of CPU this shared machine gives right now (1 .. cores)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    cores = os.cpu_count() or 1
+    one = min(_spin() for _ in range(3))
+    with ProcessPoolExecutor(cores) as pool:
+        start = time.perf_counter()
+        list(pool.map(_spin, [3_000_000] * cores))
+        many = time.perf_counter() - start
+    return cores * one / many
 
 
 def evaluations(result) -> int:
@@ -84,6 +106,7 @@ def main() -> None:
     args = ap.parse_args()
     problem = build(load_config(args.config))
     print(f"config {Path(args.config).name}, objective {args.objective}, serial (workers = 1)")
+    print(f"cores available now: {cores_available():.2f} of {os.cpu_count()} (shared machine)")
     print(f"{'solver':28s} {'cap':>5s} {'time [s]':>9s} {'evals':>8s} {'cost':>9s} {'peak':>9s}")
     rows = {}
     for cap in (None, 4):
@@ -101,6 +124,14 @@ def main() -> None:
         print(
             f"{'':28s} slowest window solves in {slowest.solve_s / (slowest.tf - slowest.t0):.2f}"
             " x its traversal time"
+        )
+    cores = os.cpu_count() or 1
+    for cap in (None, 4):
+        times = [run(problem, cap, args.objective, workers=cores)[0] for _ in range(args.repeat)]
+        print(
+            f"{'mjplan, pool of ' + str(cores) + ' workers':28s} {cap or '-':>5} "
+            f"{statistics.median(times):9.2f}   (whole plan, nominal included; median of "
+            f"{args.repeat}: {', '.join(f'{t:.2f}' for t in sorted(times))})"
         )
     if not args.skip_slsqp:
         for cap in [None, 4] if args.slsqp_uncapped else [4]:

@@ -7,10 +7,11 @@ returns a :class:`PlanResult`. The segment optimizer plugs in after the windows.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -357,10 +358,12 @@ def plan(
     )
 
 
-def _window_job(
-    args: tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]],
-) -> WindowResult:
-    problem, nominal, window, nlp = args
+_Job = tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]]
+_FORKED_JOBS: list[_Job] = []  # set before a fork pool starts: workers inherit, not unpickle
+
+
+def _window_job(job: _Job | int) -> WindowResult:
+    problem, nominal, window, nlp = _FORKED_JOBS[job] if isinstance(job, int) else job
     return optimize_window(
         problem.robot,
         problem.task,
@@ -382,17 +385,28 @@ def _optimize_windows(
 ) -> list[WindowResult]:
     """Optimize independent windows, in a process pool when more than one worker is asked."""
     workers = problem.workers or os.cpu_count() or 1
-    jobs = [(problem, nominal, w, nlp) for w in windows]
-    results: list[WindowResult] = []
+    jobs: list[_Job] = [(problem, nominal, w, nlp) for w in windows]
     if workers <= 1 or len(jobs) <= 1:
+        results: list[WindowResult] = []
         for job in jobs:
             results.append(_window_job(job))
             if progress is not None:
                 progress(len(results), len(jobs))
         return results
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        for res in pool.map(_window_job, jobs):
-            results.append(res)
-            if progress is not None:
-                progress(len(results), len(jobs))
-    return results
+    # Longest windows first, so the last to start are short ones and the workers finish
+    # together; with fork, the workers inherit the jobs instead of unpickling megabytes each.
+    order = sorted(range(len(jobs)), key=lambda i: windows[i].tf - windows[i].t0, reverse=True)
+    fork = mp.get_start_method(allow_none=False) == "fork"
+    _FORKED_JOBS[:] = jobs if fork else []
+    done: dict[int, WindowResult] = {}
+    try:
+        ctx = mp.get_context("fork") if fork else None
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+            futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
+            for fut in as_completed(futures):
+                done[futures[fut]] = fut.result()
+                if progress is not None:
+                    progress(len(done), len(jobs))
+    finally:
+        _FORKED_JOBS.clear()
+    return [done[i] for i in range(len(jobs))]

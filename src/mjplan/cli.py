@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mjplan.config import load_config, reference_table
@@ -62,16 +62,22 @@ def summary(result: PlanResult) -> str:
     return "\n".join(lines)
 
 
+def _progress(label: str, quiet: bool) -> Callable[[int, int], None] | None:
+    """A progress line on stderr, only when it is a terminal and not ``--quiet``."""
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def progress(done: int, total: int) -> None:
+        print(f"\r{label}: {done}/{total}", end="", file=sys.stderr, flush=True)
+        if done == total:
+            print(file=sys.stderr)
+
+    return progress
+
+
 def _run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    progress = None
-    if not args.quiet and sys.stderr.isatty():
-
-        def progress(done: int, total: int) -> None:
-            print(f"\roptimizing windows: {done}/{total}", end="", file=sys.stderr, flush=True)
-            if done == total:
-                print(file=sys.stderr)
-
+    progress = _progress("optimizing windows", args.quiet)
     result = plan(build(cfg), optimize=not args.nominal_only, progress=progress)
     out = write_run(args.out, result, config_path=str(Path(args.config)))
     if not args.quiet:
@@ -154,20 +160,13 @@ def _compensate(args: argparse.Namespace) -> int:
         except (OSError, ValueError):
             reused = False
     if not reused:
-        result = plan(build(cfg))
+        result = plan(problem, progress=_progress("optimizing windows", args.quiet))
         write_run(out, result, config_path=str(Path(args.config)))
         run = read_run(out)
     if args.runs < 1:
         raise MjplanError(f"--runs {args.runs}: need at least 1 run")
     assert problem.compensation is not None
-    progress = None
-    if not args.quiet and sys.stderr.isatty():
-
-        def progress(done: int, total: int) -> None:
-            print(f"\rcompensating: run {done}/{total}", end="", file=sys.stderr, flush=True)
-            if done == total:
-                print(file=sys.stderr)
-
+    progress = _progress("compensating runs", args.quiet)
     study = compensation_study(
         problem.robot,
         problem.task,

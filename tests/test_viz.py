@@ -70,7 +70,7 @@ def test_mesh_and_z_figures_come_from_the_report(short_run: Path) -> None:
     # the z traces are the plan's z joints where the final iteration was spliced
     run = load_run(short_run)
     w = max(wins, key=lambda w: w["nominal_cost"])
-    best = min(w["iterations"], key=lambda it: it["actual_cost"])
+    best = min(w["iterations"], key=lambda it: it["measured_objective"])
     cols = [run.problem.robot.joint_names.index(j) for j in w["z_joints"]]
     idx = np.searchsorted(run.t, np.array(best["z_times"]) - 1e-9)
     np.testing.assert_allclose(run.q_plan[idx][:, cols], np.array(best["z"]), atol=1e-12)

@@ -99,6 +99,7 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                         "estimated_cost": it.estimated_cost,
                         "checked_cost": it.checked_cost,
                         "actual_cost": it.actual_cost,
+                        "measured_objective": it.measured_objective,
                         "converged_elements": it.converged_elements,
                         "bounds": [e[0] for e in it.elements] + [it.elements[-1][1]],
                         "z_times": it.z_times.tolist(),

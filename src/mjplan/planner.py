@@ -330,12 +330,20 @@ def plan(
             continue
         trial = q.copy()
         trial[w.i0 : w.i_f + 1] = res.samples
-        after = jerk_cost(instantaneous_cost(trial[lo - 2 : hi + 2], T, Q), T, slice(2, -2))
-        if after.cost < before.cost:
+        inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
+        after = jerk_cost(inst_after, T)
+        # "better" in the objective that was minimized, measured the same way on samples
+        squared = problem.optimizer.objective == "squared"
+        obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
+        obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
+        if obj_after < obj_before:
             q = trial
             costs.append((before, after))
         else:
-            res.status = f"kept nominal: optimized cost {after.cost:.4g} >= {before.cost:.4g}"
+            res.status = (
+                f"kept nominal: optimized {problem.optimizer.objective} measure "
+                f"{obj_after:.4g} >= {obj_before:.4g}"
+            )
             res.samples = None
             costs.append((before, before))
     inst_plan = instantaneous_cost(q, T, Q)

@@ -60,6 +60,9 @@ class MeshIteration:
         checked_cost: Sum at orders n + 2 (eq. 3.3.29's I_{n+2}).
         actual_cost: The five-point measure of the window's samples, with the nominal's
             around them (Table 5.4's actual cost; the measure the report uses).
+        measured_objective: The same samples measured by the objective (the integral of
+            the jerk norm for ``norm``, of its square for ``squared``): the iteration
+            kept is the one lowest in it.
         converged_elements: How many elements passed the test.
         evaluations: Cost evaluations in this pass. qp_solves: Clarabel solves.
         z_trace: This pass's z joints at every 10th sample of the window, shape (K, r)
@@ -72,6 +75,7 @@ class MeshIteration:
     estimated_cost: float
     checked_cost: float
     actual_cost: float
+    measured_objective: float
     converged_elements: int
     evaluations: int
     qp_solves: int
@@ -206,9 +210,11 @@ def optimize_window(
                     fade = _nominal_offset(problem, window, reference)
                 samples = _splice_samples(problem, z, window, reference, fade, last)
                 last = samples
-                actual = _measured_cost(samples, window, reference, Q)
+                actual, objective = _measured_cost(
+                    samples, window, reference, Q, settings.objective
+                )
             except MjplanError:
-                samples, actual = None, float("inf")
+                samples, actual, objective = None, float("inf"), float("inf")
             trace_idx = np.arange(0, window.i_f + 1 - window.i0, 10)
             result.iterations.append(
                 MeshIteration(
@@ -217,6 +223,7 @@ def optimize_window(
                     estimated_cost=ev.cost,
                     checked_cost=float(sum(checked)),
                     actual_cost=actual,
+                    measured_objective=objective,
                     converged_elements=int(sum(ok)),
                     evaluations=problem.n_evaluations,
                     qp_solves=sol.qp_solves,
@@ -229,8 +236,9 @@ def optimize_window(
             result.evaluations += problem.n_evaluations
             result.gradients += problem.n_gradients
             result.qp_solves += sol.qp_solves
-            if samples is not None and (best is None or actual < best[0]):
-                best = (actual, samples, problem, z)
+            # judged by what is minimized: a squared optimum may measure worse in the norm
+            if samples is not None and (best is None or objective < best[0]):
+                best = (objective, samples, problem, z)
             total = float(sum(checked))
             settled = previous is not None and abs(previous - total) <= settings.eps * abs(total)
             if all(ok) and (not settings.confirm or settled):
@@ -396,8 +404,13 @@ def _measured_cost(
     window: Window,
     reference: tuple[FloatArray, FloatArray],
     Q: FloatArray,
-) -> float:
-    """Five-point integral over the window and the stencil's reach, nominal around it."""
+    objective: str,
+) -> tuple[float, float]:
+    """Five-point integrals over the window and the stencil's reach, nominal around it.
+
+    Returns:
+        The integral of the jerk norm, and the integral of the objective's integrand.
+    """
     ts, qs = reference
     lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
     local = qs[lo:hi].copy()
@@ -405,4 +418,6 @@ def _measured_cost(
     T = float(ts[1] - ts[0])
     inst = instantaneous_cost(local, T, Q)
     a, b = max(window.i0 - 2, 2) - lo, min(window.i_f + 3, len(ts) - 2) - lo
-    return float(T * inst[a:b].sum())
+    part = inst[a:b]
+    integrand = part**2 if objective == "squared" else part
+    return float(T * part.sum()), float(T * integrand.sum())

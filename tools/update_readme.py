@@ -248,19 +248,23 @@ SECTIONS = {
 }
 
 
-def render(text: str, only: list[str] | None = None) -> str:
-    """Replace the generated sections of the README text (all, or those named)."""
-    names = only or list(SECTIONS)
-    unknown = sorted(set(names) - set(SECTIONS))
-    if unknown:
-        raise SystemExit(f"unknown section(s) {unknown}; sections are {list(SECTIONS)}")
-    sections = {name: SECTIONS[name]() for name in names}
-    for name, body in sections.items():
+def render(text: str, bodies: dict[str, str]) -> str:
+    """Replace the named generated sections of the README text."""
+    for name, body in bodies.items():
         pattern = re.compile(rf"(<!-- BEGIN {name} -->\n).*?(<!-- END {name} -->)", re.S)
         if not pattern.search(text):
             raise SystemExit(f"README.md has no section {name!r}")
         text = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
     return text
+
+
+def compute(only: list[str] | None = None) -> dict[str, str]:
+    """Compute the bodies of the generated sections (all, or those named)."""
+    names = only or list(SECTIONS)
+    unknown = sorted(set(names) - set(SECTIONS))
+    if unknown:
+        raise SystemExit(f"unknown section(s) {unknown}; sections are {list(SECTIONS)}")
+    return {name: SECTIONS[name]() for name in names}
 
 
 def main() -> int:
@@ -270,8 +274,9 @@ def main() -> int:
     parser.add_argument("--only", nargs="+", help="regenerate only these sections")
     args = parser.parse_args()
     readme = ROOT / "README.md"
-    old = readme.read_text()
-    new = render(old, args.only)
+    bodies = compute(args.only)  # minutes of planning: read the README only afterwards,
+    old = readme.read_text()  # so edits made meanwhile outside the sections survive
+    new = render(old, bodies)
     if args.check:
         if new != old:
             sys.stderr.write("README.md is out of date: run python tools/update_readme.py\n")

@@ -73,7 +73,7 @@ def main() -> None:
     print(f"{'max order':>9s} {'integral':>10s} {'peak':>10s} {'elements':>9s} {'status':s}")
     for order in (4, 6, 8, 10, 12):
         s = dataclasses.replace(
-            problem.optimizer, objective="norm", max_order=order, max_elements=200
+            problem.optimizer, objective="norm", max_order=order, max_elements=200, line_order=3
         )
         r = optimize_window(
             problem.robot,

@@ -54,6 +54,8 @@ def run(name: str, objective: str = "squared", cap: int | None = None) -> PlanRe
     if key not in _RUNS:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
         opt = dataclasses.replace(problem.optimizer, objective=objective, max_mesh_iterations=cap)
+        if objective == "norm":  # the thesis's mesh settings: lines start as cubics
+            opt = dataclasses.replace(opt, line_order=3)
         _RUNS[key] = plan(dataclasses.replace(problem, optimizer=opt))
     return _RUNS[key]
 

@@ -91,6 +91,9 @@ class OptimizerConfig:
     rho: float = _doc("midpoint residual ratio that splits an element", 3.0)
     order_step: int = _doc("orders added when an element is refined", 2)
     max_order: int = _doc("largest polynomial order before splitting", 8)
+    line_order: int = _doc(
+        "starting order of the first mesh's elements off the blends (the thesis: 3)", 5
+    )
     max_mesh_iterations: int | None = _doc("cap on mesh iterations (none: to convergence)", None)
     workers: int | None = _doc("processes for independent windows (default: cores)", None)
 

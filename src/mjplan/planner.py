@@ -178,6 +178,11 @@ def build(cfg: RunConfig) -> Problem:
     )
     seed = robot.check_q(pc.seed if pc.seed is not None else robot.neutral(), "planner.seed")
     oc = cfg.optimizer
+    if not 3 <= oc.line_order <= oc.max_order:
+        raise ShapeError(
+            f"optimizer.line_order = {oc.line_order} must be between 3 and max_order "
+            f"({oc.max_order})"
+        )
     if oc.order_step < 1 or oc.max_order < 3 or oc.eps <= 0 or oc.rho <= 0:
         raise ShapeError(
             f"optimizer settings order_step={oc.order_step} (>= 1), max_order={oc.max_order} "
@@ -193,6 +198,7 @@ def build(cfg: RunConfig) -> Problem:
         rho=oc.rho,
         order_step=oc.order_step,
         max_order=oc.max_order,
+        line_order=oc.line_order,
         max_mesh_iterations=oc.max_mesh_iterations,
     )
     comp = _compensation(cfg, robot, task)

@@ -55,12 +55,17 @@ class Element:
 
 
 def initial_mesh(
-    t0: float, tf: float, breakpoints: FloatArray, is_blend, min_length: float = 1e-3
+    t0: float,
+    tf: float,
+    breakpoints: FloatArray,
+    is_blend,
+    min_length: float = 1e-3,
+    line_order: int = MIN_ORDER,
 ) -> list[Element]:
     """The first mesh: element boundaries at the task primitives' boundaries in (t0, tf).
 
-    Blend elements start at order 5, the others at order 3 (section 3.3). Breakpoints
-    closer than ``min_length`` [s] to a neighbour are skipped.
+    Blend elements start at order 5, the others at ``line_order`` (section 3.3: 3).
+    Breakpoints closer than ``min_length`` [s] to a neighbour are skipped.
 
     Args:
         t0: Window start [s].
@@ -68,7 +73,10 @@ def initial_mesh(
         breakpoints: Primitive boundary times [s].
         is_blend: Function of a time telling whether it lies on a blend.
         min_length: Shortest element [s].
+        line_order: Starting order of the elements off the blends, at least 3.
     """
+    if line_order < MIN_ORDER:
+        raise ValueError(f"line_order must be >= {MIN_ORDER}; got {line_order}")
     cuts = [t0]
     for b in breakpoints:
         if t0 + min_length < b < tf - min_length and b - cuts[-1] >= min_length:
@@ -77,7 +85,7 @@ def initial_mesh(
     elements = []
     for a, b in pairwise(cuts):
         blend = bool(is_blend(0.5 * (a + b)))
-        elements.append(Element(a, b, 5 if blend else MIN_ORDER, blend))
+        elements.append(Element(a, b, 5 if blend else line_order, blend))
     return elements
 
 

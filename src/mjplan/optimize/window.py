@@ -33,6 +33,11 @@ FloatArray = NDArray[np.float64]
 class OptimizerSettings:
     """Settings of the segment optimizer (see the README's configuration table).
 
+    ``line_order``: starting order of the first mesh's elements off the blends. The thesis
+    starts them at 3; a cubic there can hold the first solve in a worse local minimum that
+    later refinement does not leave (one RRRRR window settled 6 % above the optimum that
+    tight settings find), so the default is 5.
+
     ``confirm``: besides eq. 3.3.29 on every element, require the optimum to move by less
     than ``eps`` (relative) when the whole mesh is refined once more.
     """
@@ -42,6 +47,7 @@ class OptimizerSettings:
     rho: float = 3.0
     order_step: int = 2
     max_order: int = 8
+    line_order: int = 5
     max_mesh_iterations: int | None = None
     max_elements: int = 60
     sqp_tol: float = 1e-5
@@ -171,7 +177,11 @@ def optimize_window(
     )
     ts, qs = reference
     mesh = initial_mesh(
-        window.t0, window.tf, trajectory.breakpoints, lambda t: trajectory.kind_at(t) == "blend"
+        window.t0,
+        window.tf,
+        trajectory.breakpoints,
+        lambda t: trajectory.kind_at(t) == "blend",
+        line_order=settings.line_order,
     )
     mesh = _ensure_freedom(mesh, settings.max_order)
     # best so far by the measured cost of its samples (the five-point measure of the

@@ -5,7 +5,9 @@ Run: python bench/bench_optimum.py [--configs rrrtt_constrained ...] [--norm-win
 * `squared`: for every window of the four thesis configs, the converged objective (the
   transcribed cost checked two orders higher, eq. 3.3.29's I_{n+2}) with the default
   settings against eps = 1e-6, no iteration cap and maximum order 12. Prints the relative
-  gap; the claim is that it stays within 1 %.
+  gap; the claim is that it stays within 1 %. For information, also against the tight
+  settings started from cubic lines (line_order = 3, the thesis's first mesh): the SQP
+  finds local minima, and a different start can find a different one.
 * `norm`: for one window, the integral and peak of the spliced samples (five-point
   measure) at each refinement level (maximum order 4 .. 12): the norm objective keeps
   lowering its integral by concentrating jerk, so it depends on the mesh limits.
@@ -39,7 +41,12 @@ def main() -> None:
     ap.add_argument("--norm-window", type=int, default=2)
     args = ap.parse_args()
     print("squared: default settings against eps = 1e-6, no cap, max order 12")
-    cols = f"{'window':>6s} {'t0':>7s} {'tf':>7s} {'default':>12s} {'tight':>12s} {'gap':>8s}"
+    print("(and, for information, the tight settings started from cubic lines, line_order = 3:")
+    print(" a different start can reach a different local minimum)")
+    cols = (
+        f"{'window':>6s} {'t0':>7s} {'tf':>7s} {'default':>12s} {'tight':>12s} {'gap':>8s} "
+        f"{'tight, l3':>12s} {'gap':>8s}"
+    )
     print(f"{'config':22s} {cols}")
     worst = 0.0
     for name in args.configs:
@@ -51,14 +58,18 @@ def main() -> None:
         tight = dataclasses.replace(
             default, eps=1e-6, max_mesh_iterations=None, max_order=12, max_elements=200
         )
+        tight3 = dataclasses.replace(tight, line_order=3)
         for i, w in enumerate(base.windows):
             a = optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, default)
             b = optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, tight)
-            fa, fb = window_objective(a), window_objective(b)
+            c = optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, tight3)
+            fa, fb, fc = window_objective(a), window_objective(b), window_objective(c)
             gap = (fa - fb) / max(abs(fb), 1e-12)
+            gap3 = (fa - fc) / max(abs(fc), 1e-12)
             worst = max(worst, gap)
             print(
-                f"{name:22s} {i:6d} {w.t0:7.3f} {w.tf:7.3f} {fa:12.5g} {fb:12.5g} {100 * gap:7.3f}%"
+                f"{name:22s} {i:6d} {w.t0:7.3f} {w.tf:7.3f} {fa:12.5g} {fb:12.5g} "
+                f"{100 * gap:7.3f}% {fc:12.5g} {100 * gap3:7.3f}%"
             )
     print(f"largest gap: {100 * worst:.3f}%")
 

@@ -177,12 +177,12 @@ def test_zero_disturbance_gives_zero_correction(nominal_plan: tuple[Robot, np.nd
     robot, q = nominal_plan
     ref = plan_reference(robot, PLANAR, q, 0.001)
     gains = compensator_gains(0.001)
-    sim = simulate(robot, robot, PLANAR, ref, gains, Q5, rate_time_constant=0.01)
+    sim = simulate(robot, PLANAR, ref, gains, Q5, rate_time_constant=0.01)
     assert sim.max_correction == 0.0  # exactly: the sensor reads what the model predicts
     np.testing.assert_array_equal(sim.q_command, q)
     # a disturbed copy with zero errors differs from the model by rounding only
     same = disturbed_robot(robot, KinematicErrors.zero(5))
-    sim = simulate(robot, same, PLANAR, ref, gains, Q5, rate_time_constant=0.01)
+    sim = simulate(same, PLANAR, ref, gains, Q5, rate_time_constant=0.01)
     assert sim.max_correction < 1e-12
 
 
@@ -196,7 +196,7 @@ def test_corrected_command_puts_the_disturbed_tool_on_the_task(
     )
     bad = disturbed_robot(robot, errors)
     ref = plan_reference(robot, PLANAR, q, 0.001)
-    sim = simulate(robot, bad, PLANAR, ref, compensator_gains(0.001), Q5, rate_time_constant=rate)
+    sim = simulate(bad, PLANAR, ref, compensator_gains(0.001), Q5, rate_time_constant=rate)
     # checked independently: Pinocchio on the disturbed model at the commanded joints
     planned = np.array([PLANAR.value(robot.placement(qk)) for qk in q])
     reached = np.array([PLANAR.value(bad.placement(c)) for c in sim.q_command])
@@ -222,7 +222,7 @@ def test_delayed_sensor_is_stable_with_the_predictor_only(
     out = {}
     for predict in (True, False):
         sensor = Sensor(bad, PLANAR, delay=3)
-        sim = simulate(robot, bad, PLANAR, ref, gains, Q5, sensor=sensor, predict=predict)
+        sim = simulate(bad, PLANAR, ref, gains, Q5, sensor=sensor, predict=predict)
         out[predict] = sim
     assert out[True].max_error < 1e-3
     assert out[False].max_error > 1e-2  # dead-beat gains with a 3-period delay diverge

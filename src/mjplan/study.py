@@ -96,7 +96,6 @@ class SimulationResult:
 
 
 def simulate(
-    robot: Robot,
     true_robot: Robot,
     task: TaskSpace,
     reference: PlanReference,
@@ -112,7 +111,6 @@ def simulate(
     """Run a plan on ``true_robot`` with the compensator closing the loop.
 
     Args:
-        robot: The nominal robot (the model the plan and the compensator use).
         true_robot: The robot that moves (e.g. :func:`disturbed_robot`).
         task: The task space.
         reference: The plan's side (:func:`plan_reference`).
@@ -139,7 +137,7 @@ def simulate(
     )
     if align:
         state, rate = _steady_start(
-            robot, true_robot, task, reference, gains, Q, rate_time_constant is not None
+            true_robot, task, reference, gains, Q, rate_time_constant is not None
         )
         comp.reset(state, rate if rate_time_constant is not None else None)
     else:
@@ -154,6 +152,7 @@ def simulate(
         err[k] = task.error(reference.x[k], x_true)
         if terr is not None and x_task is not None:
             terr[k] = task.error(x_task[k], x_true)
+        # a perfect, prompt sensor reads x_true: spare it a second forward kinematics
         comp.update(sensor.read(c) if sensor.delay or sensor.noise is not None else x_true)
     norms = np.linalg.norm(err, axis=1)
     inst = instantaneous_cost(q_cmd, gains.period, Q)
@@ -169,7 +168,6 @@ def simulate(
 
 
 def _steady_start(
-    robot: Robot,
     true_robot: Robot,
     task: TaskSpace,
     reference: PlanReference,
@@ -293,7 +291,6 @@ def compensation_study(
                 rng=np.random.default_rng([seed, i, 1]),  # the same noise for both plans
             )
             sims[name] = simulate(
-                robot,
                 true_robot,
                 task,
                 ref,

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.kinematics import chain_jets
+from mjplan.kinematics import jacobian_jets
 from mjplan.projection import weight_factor
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -260,9 +260,12 @@ def plan_reference(
     x = np.empty((N, len(task.value_names)))
     for s in range(0, N, chunk):
         sl = slice(s, min(N, s + chunk))
-        cj = chain_jets(robot, np.stack([qq[sl], qd[sl], qdd[sl]]))
-        J[sl] = np.swapaxes(task.jacobian_jet(cj.Jv, cj.Jw, cj.R), 0, 1)
-        x[sl] = task.values_from_jets(cj.R[0], cj.p[0])
+        Jj = jacobian_jets(robot, task, np.stack([qq[sl], qd[sl], qdd[sl]]))
+        J[sl] = np.swapaxes(Jj, 0, 1)
+    # f(q) by the same forward kinematics a sensor model uses (Pinocchio), so that a robot
+    # without disturbance reads exactly what the plan predicts and gets no correction
+    for k in range(N):
+        x[k] = task.value(robot.placement(qq[k]))
     JL = J[:, 0] @ Linv_t
     pinv = Linv_t @ np.linalg.pinv(JL, rcond=1e-12)
     null = np.eye(n) - pinv @ J[:, 0]

@@ -163,8 +163,6 @@ def _compensate(args: argparse.Namespace) -> int:
         result = plan(problem, progress=_progress("optimizing windows", args.quiet))
         write_run(out, result, config_path=str(Path(args.config)))
         run = read_run(out)
-    if args.runs < 1:
-        raise MjplanError(f"--runs {args.runs}: need at least 1 run")
     assert problem.compensation is not None
     progress = _progress("compensating runs", args.quiet)
     study = compensation_study(
@@ -195,6 +193,16 @@ def _compensate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mjplan`` command."""
     parser = argparse.ArgumentParser(
@@ -213,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     comp.add_argument("config", help="run configuration (YAML)")
     comp.add_argument("--out", required=True, help="run folder (a plan there is reused)")
-    comp.add_argument("--runs", type=int, default=5, help="disturbed robots (default 5)")
+    comp.add_argument("--runs", type=_positive_int, default=5, help="disturbed robots (default 5)")
     comp.add_argument("--seed", type=int, default=0, help="seed of the disturbances")
     comp.add_argument("--quiet", action="store_true", help="print nothing on success")
     plot_p = sub.add_parser("plot", help="draw the figures of a run into DIR/figures")

@@ -349,9 +349,8 @@ def load_run(run_dir: str | Path, config: str | Path | None = None) -> RunData:
             f"config {str(cfg_path)!r} plans for joints {problem.robot.joint_names}, but run "
             f"{str(d)!r} has {report.get('joints')}"
         )
-    task = read_csv(d / "task.csv")[1]
-    nom = read_csv(d / "nominal.csv")[1]
-    pl = read_csv(d / "plan.csv")[1]
+    files = read_run(d)
+    task, nom, pl = files["task"], files["nominal"], files["plan"]
     return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:])
 
 

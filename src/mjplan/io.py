@@ -8,11 +8,13 @@ See the README's "Outputs" section for the format.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -127,9 +129,7 @@ def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None =
         The output folder.
     """
     out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_folder(out) as tmp:
         nom = result.nominal
         t = nom.t[:, None]
         task_names = list(result.problem.task.value_names)
@@ -139,11 +139,23 @@ def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None =
         _write_csv(tmp / "plan.csv", joints, np.hstack([t, result.q]))
         report = report_dict(result, config_path)
         (tmp / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-        _replace_dir(tmp, out)
+    return out
+
+
+@contextlib.contextmanager
+def atomic_folder(target: Path) -> Iterator[Path]:
+    """Yield a fresh folder beside ``target``; on success it replaces ``target`` whole.
+
+    On any error the temporary folder is removed and ``target`` is left as it was.
+    """
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        yield tmp
+        _replace_dir(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return out
 
 
 def _replace_dir(new: Path, target: Path) -> None:
@@ -264,9 +276,7 @@ def write_compensation(
         The ``compensate`` folder.
     """
     out = Path(run_dir).resolve() / "compensate"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".compensate.", dir=out.parent))
-    try:
+    with atomic_folder(out) as tmp:
         for r in study.runs:
             for name, sim in (("nominal", r.nominal), ("optimized", r.optimized)):
                 header = ["t", *joints, *error_names(sim.error.shape[1], task_name)]
@@ -274,10 +284,6 @@ def write_compensation(
                 _write_csv(tmp / f"run_{r.index:02d}_{name}.csv", header, cols)
         data = compensation_dict(study, config_path, joints)
         (tmp / "compensate.json").write_text(json.dumps(data, indent=2) + "\n")
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 

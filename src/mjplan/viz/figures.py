@@ -18,8 +18,6 @@ The figures are written into a temporary folder and moved into place when all ex
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +31,7 @@ import pinocchio as pin
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from mjplan.io import RunData, _replace_dir
+from mjplan.io import RunData, atomic_folder
 from mjplan.metrics import instantaneous_cost
 from mjplan.robot import Robot
 
@@ -250,9 +248,7 @@ def write_figures(run: RunData, out_dir: str | Path | None = None) -> list[Path]
     """
     out = Path(out_dir) if out_dir is not None else run.folder / "figures"
     out = out.resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_folder(out) as tmp:
         for draw in (
             _path_figure,
             _robot_figure,
@@ -262,10 +258,6 @@ def write_figures(run: RunData, out_dir: str | Path | None = None) -> list[Path]
             _z_figure,
         ):
             draw(run, tmp)
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return [out / f for f in FIGURES]
 
 

@@ -203,7 +203,11 @@ class Sensor:
 
     def read(self, q_command: FloatArray) -> FloatArray:
         """Return the reading that arrives this period (see the class docstring)."""
-        x = self.true_value(q_command)
+        return self.observe(self.true_value(q_command))
+
+    def observe(self, x_true: FloatArray) -> FloatArray:
+        """:meth:`read` for a tool value already computed by :meth:`true_value`."""
+        x = x_true
         if self.noise is not None:
             x = perturb(self.task, x, self.rng.normal(0.0, 1.0, self.task.m) * self.noise)
         if not self._queue:

@@ -152,8 +152,7 @@ def simulate(
         err[k] = task.error(reference.x[k], x_true)
         if terr is not None and x_task is not None:
             terr[k] = task.error(x_task[k], x_true)
-        # a perfect, prompt sensor reads x_true: spare it a second forward kinematics
-        comp.update(sensor.read(c) if sensor.delay or sensor.noise is not None else x_true)
+        comp.update(sensor.observe(x_true))
     norms = np.linalg.norm(err, axis=1)
     inst = instantaneous_cost(q_cmd, gains.period, Q)
     return SimulationResult(

@@ -161,9 +161,13 @@ def test_gradient_against_finite_differences(problems, name, objective):
     assert prob.r == {"rrrtt": 2, "rrrrr": 2, "panda": 1, "planar6": 3}[name]
     rng = np.random.default_rng(0)
     # a generic point: the guess is nearly jerk-free on straight parts, where the norm
-    # objective has its kink; 1e-3 rad of noise gives every node a jerk of order 1e3
-    z = prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz)
-    jerk = prob.evaluate(z, gradient=False).qddd
+    # objective has its kink; 1e-3 rad of noise gives the nodes a jerk of order 1e3, and
+    # a draw that leaves some node near zero jerk is drawn again
+    for _ in range(10):
+        z = prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz)
+        jerk = prob.evaluate(z, gradient=False).qddd
+        if np.sqrt(np.einsum("bn,n,bn->b", jerk, prob.Q, jerk)).min() > 10.0:
+            break
     assert np.sqrt(np.einsum("bn,n,bn->b", jerk, prob.Q, jerk)).min() > 10.0
     g = prob.gradient(z)
     for i in rng.choice(prob.nz, size=min(12, prob.nz), replace=False):

@@ -141,11 +141,13 @@ def test_unreachable_via_point(tmp_path):
     p = _config(tmp_path, trajectory__via=via, trajectory__speeds=[1, 1, 1])
     with pytest.raises(
         UnreachableError,
-        match=r"via point 2 \[8\.0, 1\.5, 0\.0\] is out of reach.*"
-        r"joint4 = 6 \(limits \[-3, 3\]\).*task error stays",
+        match=r"via point 2 \[8\.0, 1\.5, 0\.0\] is out of reach.*within its joint limits.*"
+        r"task error of 1\.98\de\+00 with \['joint4', 'joint5'\] at their limits",
     ) as e:
         _plan(p)
-    assert e.value.index == 2 and e.value.residual > 0.1
+    # 2 m of arm and both 3 m strokes at their ends reach 2 + 3 sqrt(2) = 6.24 m of 8.14 m
+    assert e.value.index == 2 and e.value.residual > 1.9
+    assert e.value.pinned == ("joint4", "joint5")
     # beyond any joint values: the projection itself fails
     via = [[3.0, 0.0, 0.0], [10.0, 0.0, 0.0]]
     p = _config(tmp_path, name="rrrrr_unconstrained", trajectory__via=via, trajectory__speeds=[1.0])
@@ -192,7 +194,8 @@ def test_singularity_is_named(tmp_path):
         planner__seed=[0.3, -0.6, 0.3, 0.0, 0.0],
     )
     with pytest.raises(
-        SingularityError, match=r"singularity at t = \d+\.\d+ s: smallest singular value"
+        SingularityError,
+        match=r"singularity at t = \d+\.\d+ s \(the blend at via point 1\): smallest singular",
     ) as e:
         _plan(p)
     assert 1.0 < e.value.time < 1.5 and 0.2 < e.value.sigma_min < 0.3

@@ -27,7 +27,11 @@ def summary(result: PlanResult) -> str:
         f"robot      {p.robot.name} ({p.robot.nq} joints, tool frame {p.robot.tool_frame!r}, "
         f"task {p.task.name}, r = {p.task.redundancy(p.robot.nq)})",
         f"trajectory {nom.t[-1]:.3f} s, {nom.t.size} samples at T = {p.settings.period:g} s, "
-        f"tracking error {nom.tracking_error:.2e}",
+        f"tracking error {nom.tracking_error:.2e} (nominal), "
+        f"{result.plan_tracking_error:.2e} (plan) [m or rad]",
+        f"start      {_vector(nom.q_start)} [rad or m]",
+        f"limits     plan uses {_usage(result)}"
+        + (f"; nominal held at a limit on {nom.saturated} samples" if nom.saturated else ""),
         "",
         f"{'':10s} {'cost':>12s} {'peak':>12s}",
         f"{'nominal':10s} {result.nominal_cost.cost:12.1f} {result.nominal_cost.peak:12.1f}",
@@ -60,6 +64,21 @@ def summary(result: PlanResult) -> str:
         f"total {tm['total_s']:.3f} s"
     )
     return "\n".join(lines)
+
+
+def _vector(q: object) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in list(q)) + ")"  # type: ignore[call-overload]
+
+
+def _usage(result: PlanResult) -> str:
+    """The largest fraction of each kind of limit the plan uses, and the joint using it."""
+    parts = []
+    for kind, worst in result.usage_plan.worst.items():
+        if worst is None:
+            parts.append(f"{kind} -")
+        else:
+            parts.append(f"{kind} {100 * worst.ratio:.0f}% ({worst.name})")
+    return ", ".join(parts)
 
 
 def _progress(label: str, quiet: bool) -> Callable[[int, int], None] | None:

@@ -72,9 +72,36 @@ class PlannerConfig:
         "joint-limit penalty H: joint name -> stroke [lower, upper]", default_factory=dict
     )
     seed: tuple[float, ...] | None = _doc(
-        "seed pose, projected onto the first via point (default: neutral)", None
+        "preferred start pose: the start is the pose on the first via point nearest to it "
+        "inside the limits (default: the middle of each stroke, or the penalty's dead zone)",
+        None,
     )
     sigma_min: float = _doc("smallest admissible singular value of the task Jacobian", 1e-4)
+    track_tol: float = _doc(
+        "largest task error of any written sample [m or rad]; a larger one is an error", 1e-5
+    )
+    ramp: float = _doc("time over which the null-space term fades in from zero [s]", 0.1)
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Section ``limits``: joint limits beyond (or tighter than) the URDF's."""
+
+    position: dict[str, tuple[float, float]] = _doc(
+        "joint name -> [lower, upper] [rad or m], inside the URDF's range (default: the URDF)",
+        default_factory=dict,
+    )
+    velocity: dict[str, float] = _doc(
+        "joint name -> largest speed [rad/s or m/s], at most the URDF's (default: the URDF)",
+        default_factory=dict,
+    )
+    acceleration: dict[str, float] = _doc(
+        "joint name -> largest acceleration [rad/s^2 or m/s^2] (default: none)",
+        default_factory=dict,
+    )
+    jerk: dict[str, float] = _doc(
+        "joint name -> largest jerk [rad/s^3 or m/s^3] (default: none)", default_factory=dict
+    )
 
 
 @dataclass(frozen=True)
@@ -141,6 +168,7 @@ class RunConfig:
     task_space: Literal["planar", "position", "pose"] = _doc("`planar`, `position` or `pose`")
     trajectory: TrajectoryConfig = _doc("the task trajectory")
     planner: PlannerConfig = _doc("the nominal planner", default_factory=PlannerConfig)
+    limits: LimitsConfig = _doc("joint limits", default_factory=LimitsConfig)
     optimizer: OptimizerConfig = _doc("the segment optimizer", default_factory=OptimizerConfig)
     compensator: CompensatorConfig = _doc(
         "the real-time compensator and its disturbance study", default_factory=CompensatorConfig

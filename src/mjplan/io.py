@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from mjplan.config import load_config
 from mjplan.exceptions import MjplanError
+from mjplan.limits import JointLimits, LimitUsage
 from mjplan.planner import PlanResult, Problem, build
 from mjplan.study import SimulationResult, StudyResult
 
@@ -59,15 +60,49 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
         "Q": list(p.settings.Q),
         "samples": int(result.nominal.t.size),
         "duration": float(result.nominal.t[-1]),
+        "limits": limits_dict(p.settings.limits_of(p.robot)),
+        "q_start": result.nominal.q_start.tolist(),
         "nominal": {
             "cost": result.nominal_cost.cost,
             "peak": result.nominal_cost.peak,
             "tracking_error": result.nominal.tracking_error,
+            "filter_error": result.nominal.filter_error,
+            "saturated_samples": result.nominal.saturated,
+            "limit_fractions": usage_dict(result.usage_nominal, p.robot.joint_names),
         },
-        "optimized": {"cost": result.plan_cost.cost, "peak": result.plan_cost.peak},
+        "optimized": {
+            "cost": result.plan_cost.cost,
+            "peak": result.plan_cost.peak,
+            "tracking_error": result.plan_tracking_error,
+            "limit_fractions": usage_dict(result.usage_plan, p.robot.joint_names),
+        },
         "objective": p.optimizer.objective,
         "windows": [_window_dict(result, i) for i in range(len(result.windows))],
         "timings": dict(result.timings),
+    }
+
+
+def _finite_or_none(values: Any) -> list[float | None]:
+    """JSON has no infinity: a missing limit is written as null."""
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(values, dtype=float)]
+
+
+def limits_dict(limits: JointLimits) -> dict[str, list[float | None]]:
+    """The joint limits in force, per kind in joint order (null: no limit)."""
+    return {
+        "lower": _finite_or_none(limits.lower),
+        "upper": _finite_or_none(limits.upper),
+        "velocity": _finite_or_none(limits.velocity),
+        "acceleration": _finite_or_none(limits.acceleration),
+        "jerk": _finite_or_none(limits.jerk),
+    }
+
+
+def usage_dict(usage: LimitUsage, joints: list[str]) -> dict[str, dict[str, float | None]]:
+    """Per limit kind, the largest fraction of the limit each joint uses (null: no limit)."""
+    return {
+        kind: dict(zip(joints, _finite_or_none(frac), strict=True))
+        for kind, frac in usage.fraction.items()
     }
 
 

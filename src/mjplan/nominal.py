@@ -10,21 +10,33 @@ with :math:`J_Q^+` the Q-weighted pseudo-inverse (:mod:`mjplan.projection`) and 
 unweighted null-space projector, as Algorithm 4.1 writes them. READING-NOTES note 4: the
 start velocity is :math:`q'_0 = J_Q^+ x'_0`. The sign of the error term makes the filter
 pull the tool back onto the task (the printed ``x' - e/T`` uses the opposite sign for e).
-With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner. The
-null-space term is applied from the first sample on: Algorithm 4.1 starts from
-:math:`J^+ x'_0` alone, which, when the penalty is already active at the start pose, makes
-the null-space velocity jump at k = 1, an impulsive jerk in the first samples that no
-window can remove (its boundary states would straddle the jump).
+With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner.
 
-The filter sits off the task by about :math:`T^2 |x''| / 2` after each step, since it
-steps with the velocity at the start of the period.
+What mjplan adds, so that the nominal is a motion the robot can execute:
+
+* **The start** is found, not supplied: a pose on the first via point inside the joint
+  limits, nearest the seed or the middle of each stroke (:mod:`mjplan.ik`).
+* **The null-space term fades in** with a C2 smoothstep over ``ramp`` seconds. Applied in
+  full from k = 0 (or from k = 1, as the printed algorithm does) a penalty that is active
+  at the start makes the null-space velocity jump, an impulsive jerk in the first samples
+  that no window can remove.
+* **Limits held at every sample.** A joint whose next step would leave its position range
+  or pass its speed limit is held at that bound, and the task is solved again on the other
+  joints: saturation in the null space (Flacco, De Luca and Khatib, 2012). The path and its
+  time law are kept; when the free joints cannot carry the task the path is refused with
+  the time, the place, the joint and the limit (:class:`~mjplan.limits.LimitError`).
+* **Samples on the task.** The explicit step sits off the task by about
+  :math:`T^2 |x''| / 2` (it steps with the velocity at the start of the period), 4e-5 on a
+  fast, tight blend. Each written sample is the filter's state moved onto the task by one
+  weighted Newton step, :math:`q_k + J_Q^+ e_k`, which the filter computes anyway
+  (:math:`T q'_k` contains it), so the samples stay smooth and the filter is unchanged.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -32,13 +44,19 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.projection import project_to_task
+from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
+from mjplan.kinematics import task_value_jacobian
+from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 _PLANAR_ROWS = np.array([0, 1, 5])
+#: The speed limits the filter holds are this fraction below the limits, so that the
+#: finite differences of the written samples (which average two commands and include the
+#: Newton step onto the task) stay inside them.
+SPEED_MARGIN = 1e-3
 
 
 class SingularityError(MjplanError):
@@ -121,6 +139,10 @@ class NominalSettings:
         gain: Null-space gain K (0: the "unconstrained" planner).
         penalty: The joint-limit penalty, or None.
         sigma_min: Smallest admissible singular value of the task Jacobian.
+        limits: Joint limits held at every sample (position and speed) and checked on
+            the plan (acceleration and jerk); None: the robot's URDF limits.
+        track_tol: Largest task error of a written sample [m or rad].
+        ramp: Time over which the null-space term fades in [s] (0: from the first sample).
     """
 
     period: float
@@ -128,6 +150,9 @@ class NominalSettings:
     gain: float = 0.0
     penalty: JointLimitPenalty | None = None
     sigma_min: float = 1e-4
+    limits: JointLimits | None = None
+    track_tol: float = 1e-5
+    ramp: float = 0.1
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0):
@@ -136,6 +161,14 @@ class NominalSettings:
             raise ShapeError(f"Q = {list(self.Q)} must have finite entries > 0")
         if not np.isfinite(self.gain) or self.gain < 0:
             raise ShapeError(f"gain K = {self.gain} must be >= 0")
+        if not (np.isfinite(self.track_tol) and self.track_tol > 0):
+            raise ShapeError(f"track_tol = {self.track_tol} must be > 0 [m or rad]")
+        if not (np.isfinite(self.ramp) and self.ramp >= 0):
+            raise ShapeError(f"ramp = {self.ramp} must be >= 0 [s]")
+
+    def limits_of(self, robot: Robot) -> JointLimits:
+        """The limits in force for ``robot``: the configured ones, or its URDF's."""
+        return self.limits if self.limits is not None else JointLimits.of_robot(robot)
 
 
 @dataclass(frozen=True)
@@ -144,11 +177,14 @@ class NominalTrajectory:
 
     Attributes:
         t: Sample times [s], shape (N,).
-        q: Joint positions, shape (N, n) [rad or m].
+        q: Joint positions, shape (N, n) [rad or m]: the filter's state moved onto the task.
         qd: Joint velocity commands of the filter, shape (N, n).
         x: Desired task values at the samples, shape (N, len(value_names)).
-        tracking_error: Largest task error norm over the samples.
-        q_start: The start pose (the seed projected onto the first via point).
+        tracking_error: Largest task error norm of the written samples ``q`` [m or rad].
+        q_start: The start pose.
+        filter_error: Largest task error norm of the filter's own state (before each
+            sample is moved onto the task), the T^2 |x''| / 2 of the explicit step.
+        saturated: Samples at which a joint was held at a position or speed limit.
     """
 
     t: FloatArray
@@ -157,6 +193,23 @@ class NominalTrajectory:
     x: FloatArray
     tracking_error: float
     q_start: FloatArray
+    filter_error: float = 0.0
+    saturated: int = 0
+
+
+class TrackingError(MjplanError):
+    """The written samples leave the task by more than the tracking tolerance.
+
+    Attributes:
+        time: Time of the worst sample [s]. error: Its task error norm [m or rad].
+        sigma_min: Smallest singular value of the task Jacobian there.
+    """
+
+    def __init__(self, message: str, time: float, error: float, sigma_min: float) -> None:
+        super().__init__(message)
+        self.time = time
+        self.error = error
+        self.sigma_min = sigma_min
 
 
 def sample_times(duration: float, period: float) -> FloatArray:
@@ -165,30 +218,140 @@ def sample_times(duration: float, period: float) -> FloatArray:
     return np.arange(n, dtype=float) * period
 
 
+def preference(
+    robot: Robot, settings: NominalSettings, seed: ArrayLike | None
+) -> tuple[FloatArray, FloatArray]:
+    """The preferred start pose and the weights of the distance to it.
+
+    The target is the seed when one is given; otherwise the middle of each stroke, or of
+    the penalty's dead zone for the joints it acts on. Distances are measured in units of
+    each joint's half-stroke (of the dead zone's width for penalty joints; pi for a joint
+    without limits), so no joint's units or weight dominate: the jerk weight Q would let
+    the light joints wander by whole turns to spare the heavy ones a fraction of one.
+
+    Returns:
+        ``(q_pref, weights)``, both shape (n,).
+    """
+    lim = settings.limits_of(robot)
+    finite = np.isfinite(lim.lower) & np.isfinite(lim.upper)
+    centre = np.where(finite, 0.5 * (lim.lower + lim.upper), 0.0)
+    half = np.where(finite, 0.5 * (lim.upper - lim.lower), np.pi)
+    if settings.penalty is not None and settings.gain > 0:
+        for i, c, dead, _ in settings.penalty.terms():
+            centre[i], half[i] = c, 2.0 * dead
+    target = robot.check_q(seed, "seed") if seed is not None else centre
+    return target, 1.0 / half**2
+
+
+def find_start(
+    robot: Robot,
+    task: TaskSpace,
+    x0: ArrayLike,
+    settings: NominalSettings,
+    seed: ArrayLike | None = None,
+    guesses: tuple[ArrayLike, ...] = (),
+) -> FloatArray:
+    """A start pose on the task value ``x0`` inside the limits, near the preferred pose.
+
+    A seed that is already on ``x0`` inside the limits is the start itself.
+
+    Raises:
+        UnreachableError: No pose inside the limits reaches ``x0``; the message names the
+            smallest residual and the joints pinned at their limits.
+    """
+    lim = settings.limits_of(robot)
+    x = task.check_value(x0, "first via point")
+    if seed is not None:
+        q = robot.check_q(seed, "seed")
+        inside = bool(np.all(q >= lim.lower) and np.all(q <= lim.upper))
+        if inside and np.linalg.norm(task.error(task.value(robot.placement(q)), x)) <= REACH_TOL:
+            return q
+    q_pref, weights = preference(robot, settings, seed)
+    # A seed asks for the pose nearest to it along the way the projection of Algorithm 3.3
+    # would go, not for a better one on the far side of the manifold: polish only the pose
+    # reached from it. The middle of the strokes can be a stationary point of the distance
+    # (a stretched arm), so from there a few reached poses are polished.
+    res = start_pose(
+        robot,
+        task,
+        x,
+        lim.lower,
+        lim.upper,
+        q_pref,
+        weights,
+        guesses,
+        polish_starts=1 if seed is not None else 4,
+    )
+    if not res.reached:
+        raise unreachable(robot, 0, x, res)
+    return res.q
+
+
+def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> UnreachableError:
+    """The error for a via point that no pose inside the limits reaches."""
+    pinned = tuple(robot.joint_names[i] for i in res.pinned)
+    return UnreachableError(
+        f"via point {index} {np.round(x, 6).tolist()} is out of reach of robot "
+        f"{robot.name!r} within its joint limits: the closest of {res.starts} starts leaves "
+        f"a task error of {res.residual:.3e}"
+        + (f" with {list(pinned)} at their limits" if pinned else "")
+        + "; move the via point, or widen the limits (limits.position)",
+        index=index,
+        residual=res.residual,
+        pinned=pinned,
+    )
+
+
+def _smoothstep(u: float) -> float:
+    """C2 ramp from 0 (u <= 0) to 1 (u >= 1): 10u^3 - 15u^4 + 6u^5."""
+    if u >= 1.0:
+        return 1.0
+    if u <= 0.0:
+        return 0.0
+    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
 def plan_nominal(
     robot: Robot,
     task: TaskSpace,
     trajectory: TaskTrajectory,
-    q_seed: ArrayLike,
+    q_seed: ArrayLike | None,
     settings: NominalSettings,
+    *,
+    q_start: ArrayLike | None = None,
 ) -> NominalTrajectory:
-    """Run Algorithm 4.1 along a task trajectory.
+    """Run Algorithm 4.1 along a task trajectory, inside the joint limits.
+
+    Beyond the printed algorithm (see the module docstring):
+
+    * the start is a pose on the first via point inside the limits (:func:`find_start`);
+    * the null-space term fades in over ``settings.ramp`` (no impulse at the start);
+    * a joint whose next step would leave its position range or pass its speed limit is
+      held at that bound and the task is shared among the other joints (saturation in the
+      null space); when they cannot carry it, :class:`~mjplan.limits.LimitError`;
+    * each written sample is the filter's state moved onto the task by one weighted Newton
+      step (the explicit step alone sits off the task by about T^2 |x''| / 2).
 
     Args:
         robot: The robot.
         task: The task space (must be the trajectory's).
         trajectory: The task trajectory.
-        q_seed: Seed configuration, projected onto the first via point (Algorithm 3.3).
-        settings: Period, weight, gain and penalty.
+        q_seed: Preferred start pose, or None (see :func:`preference`).
+        settings: Period, weight, gain, penalty, limits and tolerances.
+        q_start: A start pose already found (on the first via point, inside the limits);
+            skips the search.
 
     Returns:
         The nominal trajectory.
 
     Raises:
         ShapeError: Q has the wrong length.
-        ConvergenceError: The seed cannot be projected onto the first via point.
+        UnreachableError: No pose inside the limits reaches the first via point.
+        LimitError: The path cannot be followed within the position or speed limits; the
+            message names the time, the place on the path, the joint and the limit.
         SingularityError: The task Jacobian's smallest singular value falls below
             ``settings.sigma_min``; the message names the time and the value.
+        TrackingError: A written sample is off the task by more than ``settings.track_tol``.
     """
     n, m = robot.nq, task.m
     if len(settings.Q) != n:
@@ -200,7 +363,11 @@ def plan_nominal(
     T = settings.period
     t = sample_times(trajectory.duration, T)
     ref = trajectory.sample(t)
-    start = project_to_task(robot, task, q_seed, ref.value[0], Q=np.array(settings.Q))
+    if q_start is None:
+        start = find_start(robot, task, ref.value[0], settings, q_seed)
+    else:
+        start = robot.check_q(q_start, "q_start")
+    limits = settings.limits_of(robot)
 
     model, data, fid = robot.model, robot.data, robot.tool_frame_id
     K = settings.gain
@@ -216,12 +383,16 @@ def plan_nominal(
     Js = np.empty((N, m, n))
     Es = np.zeros((N, m))
     inv_T = 1.0 / T
-    q = start.q.copy()
+    q = start.copy()
     qd = np.zeros(n)
     h = np.zeros(n)
     xd_ref, x_ref = ref.xd[0], ref.value
     w_inv = 1.0 / np.array(settings.Q)  # W = Q^-1: J_Q^+ = W J^T (J W J^T)^-1
+    lo, hi = limits.lower, limits.upper
+    vmax = limits.velocity * (1.0 - SPEED_MARGIN)
+    ramp_steps = settings.ramp / T
     failed = -1
+    saturated = 0
     for k in range(N):
         if k:
             q = q + T * qd
@@ -230,18 +401,21 @@ def plan_nominal(
         Js[k] = J
         Es[k] = e
         JW = J * w_inv
-        _, y, info = lapack.dposv(JW @ J.T, xd_ref[k] + e * inv_T if k else xd_ref[k], lower=1)
+        rhs = np.stack((xd_ref[k] + e * inv_T if k else xd_ref[k], e), axis=1)
+        _, y, info = lapack.dposv(JW @ J.T, rhs, lower=1)
         if info != 0:  # J lost rank: reported below with the first ill-conditioned sample
             failed = k
             break
-        qd = JW.T @ y
-        if penalty is not None:  # from k = 0 on: see the module docstring
-            active = False
-            for i, c, half, scale in p_terms:  # scalar loop: 1-3 joints, hot path
+        qd = JW.T @ y[:, 0]
+        corr = JW.T @ y[:, 1]  # one Newton step from the state onto the task
+        active = False
+        if penalty is not None:
+            scale = _smoothstep(k / ramp_steps) if ramp_steps > 0 else 1.0
+            for i, c, half, gain in p_terms:  # scalar loop: 1-3 joints, hot path
                 d = float(q[i]) - c
                 over = abs(d) - half
-                if over > 0.0:
-                    h[i] = scale * over * (1.0 if d > 0 else -1.0)
+                if over > 0.0 and scale > 0.0:
+                    h[i] = scale * gain * over * (1.0 if d > 0 else -1.0)
                     active = True
                 else:
                     h[i] = 0.0
@@ -249,7 +423,18 @@ def plan_nominal(
                 # unweighted null-space projector (I - J^+ J), as Algorithm 4.1 writes it
                 _, v, _ = lapack.dposv(J @ J.T, J @ h, lower=1)
                 qd = qd + h - J.T @ v
-        qs[k] = q
+        ub = np.minimum(vmax, (hi - q) * inv_T)
+        lb = np.maximum(-vmax, (lo - q) * inv_T)
+        if (qd > ub).any() or (qd < lb).any():
+            saturated += 1
+            sat = _saturate(J, w_inv, rhs, h if active else None, lb, ub)
+            if sat is None:
+                err = _limit_error(trajectory, limits, t[k], q, J, w_inv, rhs, xd_ref[k], lb, ub)
+                if err.fit_speed is not None:
+                    raise _segment_speed(robot, task, trajectory, settings, start, err)
+                raise err
+            qd, corr = sat
+        qs[k] = q + corr
         qds[k] = qd
     # singularity check on every sample at once, after the (cheap) filter has run
     last = failed if failed >= 0 else N - 1
@@ -259,19 +444,247 @@ def plan_nominal(
         k = int(bad[0]) if bad.size else failed
         raise SingularityError(
             f"the trajectory drives robot {robot.name!r} into a singularity at "
-            f"t = {t[k]:.4f} s: smallest singular value of the task Jacobian "
-            f"{sv[k]:.3e} < sigma_min {settings.sigma_min:.1e}",
+            f"t = {t[k]:.4f} s ({trajectory.where(t[k])[0]}): smallest singular value of the "
+            f"task Jacobian {sv[k]:.3e} < sigma_min {settings.sigma_min:.1e}; move the path "
+            "away from the workspace boundary there",
             time=float(t[k]),
             sigma_min=float(sv[k]),
+        )
+    # the Newton step can push a joint resting on a limit past it by round-off
+    np.clip(qs, lo, hi, out=qs)
+    errors = tracking_errors(robot, task, qs, ref.value)
+    worst = int(np.argmax(errors))
+    if errors[worst] > settings.track_tol:
+        raise TrackingError(
+            f"the tool leaves the path by {errors[worst]:.3e} at t = {t[worst]:.4f} s "
+            f"({trajectory.where(t[worst])[0]}), more than planner.track_tol = "
+            f"{settings.track_tol:.1e}; the task Jacobian's smallest singular value there is "
+            f"{sv[worst]:.3e}: the path passes near a singularity (move it away from the "
+            "workspace boundary, or slow down there)",
+            time=float(t[worst]),
+            error=float(errors[worst]),
+            sigma_min=float(sv[worst]),
         )
     return NominalTrajectory(
         t=t,
         q=qs,
         qd=qds,
         x=ref.value,
-        tracking_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
-        q_start=start.q,
+        tracking_error=float(errors[worst]),
+        q_start=start,
+        filter_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
+        saturated=saturated,
     )
+
+
+def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray) -> FloatArray:
+    """Task error norm of every sample: forward kinematics against the desired values.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        q: Joint samples, shape (N, n).
+        x: Desired task values, shape (N, len(value_names)).
+    """
+    out = np.empty(q.shape[0])
+    for a in range(0, q.shape[0], 4096):  # batched jets; blocks bound the memory
+        value, _ = task_value_jacobian(robot, task, q[a : a + 4096])
+        out[a : a + 4096] = np.linalg.norm(task.error_batch(value, x[a : a + 4096]), axis=1)
+    return out
+
+
+def _solve_free(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray | None,
+    free: NDArray[np.bool_],
+    fixed: FloatArray,
+) -> tuple[FloatArray, FloatArray] | None:
+    """Velocity and Newton step with the non-free joints held at ``fixed``; None if singular."""
+    JF = J[:, free]
+    if JF.shape[1] < J.shape[0]:
+        return None
+    JW = JF * w_inv[free]
+    A = JW @ JF.T
+    if np.linalg.cond(A) > 1e12:
+        return None
+    r = rhs.copy()
+    r[:, 0] -= J[:, ~free] @ fixed[~free]
+    y = np.linalg.solve(A, r)
+    qd = fixed.copy()
+    qd[free] = JW.T @ y[:, 0]
+    corr = np.zeros_like(fixed)
+    corr[free] = JW.T @ y[:, 1]
+    if h is not None:
+        hF = h[free]
+        qd[free] += hF - JF.T @ np.linalg.solve(JF @ JF.T, JF @ hF)
+    return qd, corr
+
+
+def _saturate(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray | None,
+    lb: FloatArray,
+    ub: FloatArray,
+) -> tuple[FloatArray, FloatArray] | None:
+    """Saturation in the null space: hold joints at their bounds, the others carry the task.
+
+    The joint that passes its bound by the most is held at it and the task is solved again
+    on the remaining joints, until every joint is within its bounds (Flacco, De Luca and
+    Khatib's SNS, without task scaling: the path's time law is kept). None when the free
+    joints can no longer carry the task.
+    """
+    n = J.shape[1]
+    free = np.ones(n, dtype=bool)
+    fixed = np.zeros(n)
+    for _ in range(n):
+        sol = _solve_free(J, w_inv, rhs, h, free, fixed)
+        if sol is None:
+            return None
+        qd = sol[0]
+        over = np.where(free, np.maximum(qd - ub, lb - qd), -np.inf)
+        j = int(np.argmax(over))
+        if over[j] <= 0.0:
+            return sol
+        fixed[j] = ub[j] if qd[j] > ub[j] else lb[j]
+        free[j] = False
+    return None
+
+
+def _limit_error(
+    trajectory: TaskTrajectory,
+    limits: JointLimits,
+    time: float,
+    q: FloatArray,
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    xd_path: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+) -> LimitError:
+    """Say which limit stops the path at this sample and what speed would fit."""
+    place, segments = trajectory.where(time)
+    # the fraction of the path's velocity (the feed-forward term) that fits within the
+    # bounds, by bisection: speed limits scale with it, position limits do not
+    lo_s, hi_s = 0.0, 1.0
+    feed = rhs.copy()
+    feedback = rhs[:, 0] - xd_path
+    for _ in range(30):
+        mid = 0.5 * (lo_s + hi_s)
+        feed[:, 0] = mid * xd_path + feedback
+        if _saturate(J, w_inv, feed, None, lb, ub) is not None:
+            lo_s = mid
+        else:
+            hi_s = mid
+    unconstrained = (J * w_inv).T @ np.linalg.solve((J * w_inv) @ J.T, rhs[:, 0])
+    at_position = (np.isfinite(limits.upper) & (q >= limits.upper - 1e-9)) | (
+        np.isfinite(limits.lower) & (q <= limits.lower + 1e-9)
+    )
+    ratio = np.abs(unconstrained) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
+    if at_position.any() or lo_s <= 0.0:
+        j = int(np.flatnonzero(at_position)[0]) if at_position.any() else int(np.argmax(ratio))
+        bound = (
+            limits.upper[j]
+            if q[j] >= 0.5 * (limits.lower[j] + limits.upper[j])
+            else (limits.lower[j])
+        )
+        v = LimitViolation("position", j, limits.names[j], -1, float(q[j]), float(bound), 1.0)
+        return LimitError(
+            f"the path cannot be followed within the joint limits at t = {time:.4f} s "
+            f"({place}): {limits.names[j]} is held at its position limit "
+            f"{bound:.6g} {limits.units('position', j)} and the other joints cannot carry the "
+            "task there; no speed helps: move the path, choose another start "
+            "(planner.seed), or keep the joint away with a penalty (planner.gain, "
+            "planner.penalty)",
+            v,
+            time,
+            None,
+        )
+    j = int(np.argmax(ratio))
+    speeds = trajectory.speeds
+    now = max(float(speeds[s]) for s in segments) if speeds is not None else 1.0
+    fit = now * lo_s
+    v = LimitViolation(
+        "velocity",
+        j,
+        limits.names[j],
+        -1,
+        float(unconstrained[j]),
+        float(limits.velocity[j]),
+        float(ratio[j]),
+    )
+    return _speed_error(trajectory, limits, v, time, now, fit)
+
+
+def _speed_error(
+    trajectory: TaskTrajectory,
+    limits: JointLimits,
+    v: LimitViolation,
+    time: float,
+    now: float,
+    fit: float,
+) -> LimitError:
+    place, segments = trajectory.where(time)
+    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
+    j = v.joint
+    return LimitError(
+        f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
+        f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
+        f"{v.limit:.4g}) and the other joints cannot take it over; it would fit at about "
+        f"{fit:.3g} m/s instead of {now:.3g} m/s (lower {which})",
+        v,
+        time,
+        fit,
+    )
+
+
+def _segment_speed(
+    robot: Robot,
+    task: TaskSpace,
+    trajectory: TaskTrajectory,
+    settings: NominalSettings,
+    start: FloatArray,
+    err: LimitError,
+) -> MjplanError:
+    """Sharpen a speed-limit error with the whole segment's need, from a run without them.
+
+    The error names the speed that fits at the failing sample; nearer a singularity the
+    need keeps growing, so the path is planned again without speed limits and the largest
+    ratio of speed to limit over the samples of the same segment (or blend) sets the
+    estimate. When that run meets a singularity, the singularity is the error to report.
+    """
+    limits = settings.limits_of(robot)
+    relaxed = replace(settings, limits=replace(limits, velocity=np.full(robot.nq, np.inf)))
+    try:
+        free = plan_nominal(robot, task, trajectory, None, relaxed, q_start=start)
+    except SingularityError as e:
+        return e
+    except MjplanError:
+        return err
+    segments = trajectory.where(err.time)[1]
+    on = np.array([trajectory.primitive_at(tk).segment in segments for tk in free.t])
+    vel = motion_rates(free.q, settings.period)[0][on]
+    ratio = np.abs(vel) / limits.velocity
+    k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    worst = float(ratio[k, j])
+    if worst <= 1.0 or err.fit_speed is None:
+        return err
+    speeds = trajectory.speeds
+    now = max(float(speeds[s]) for s in segments) if speeds is not None else 1.0
+    v = LimitViolation(
+        "velocity",
+        int(j),
+        limits.names[int(j)],
+        -1,
+        float(vel[k, j]),
+        float(limits.velocity[int(j)]),
+        worst,
+    )
+    return _speed_error(trajectory, limits, v, err.time, now, min(err.fit_speed, now / worst))
 
 
 Kernel = Callable[[pin.SE3, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]

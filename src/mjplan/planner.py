@@ -20,12 +20,30 @@ from numpy.typing import NDArray
 
 from mjplan.config import RunConfig
 from mjplan.disturbance import link_lengths
-from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
+from mjplan.exceptions import ShapeError
+from mjplan.ik import UnreachableError, reach
+from mjplan.limits import (
+    KINDS,
+    JointLimits,
+    LimitError,
+    LimitUsage,
+    LimitViolation,
+    fit_speed,
+    limit_usage,
+)
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
-from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
+from mjplan.nominal import (
+    JointLimitPenalty,
+    NominalSettings,
+    NominalTrajectory,
+    find_start,
+    plan_nominal,
+    preference,
+    tracking_errors,
+    unreachable,
+)
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
-from mjplan.projection import project_to_task
 from mjplan.robot import Robot
 from mjplan.study import CompensationSettings
 from mjplan.tasks import TaskSpace
@@ -34,18 +52,7 @@ from mjplan.trajectory import TaskTrajectory
 FloatArray = NDArray[np.float64]
 
 
-class UnreachableError(MjplanError):
-    """A via point the tool cannot reach.
-
-    Attributes:
-        index: Index of the via point.
-        residual: Task error left by the projection.
-    """
-
-    def __init__(self, message: str, index: int, residual: float) -> None:
-        super().__init__(message)
-        self.index = index
-        self.residual = residual
+__all__ = ["PlanResult", "Problem", "UnreachableError", "build", "check_reachable", "plan"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +61,8 @@ class Problem:
 
     Attributes:
         robot: The robot. task: The task space. trajectory: The task trajectory.
-        settings: Nominal planner settings. seed: Seed pose [rad or m].
+        settings: Nominal planner settings (with the joint limits).
+        seed: Preferred start pose [rad or m], or None (the middle of the strokes).
         threshold: Window threshold. lead: Window lead-in/out [s].
     """
 
@@ -62,7 +70,7 @@ class Problem:
     task: TaskSpace
     trajectory: TaskTrajectory
     settings: NominalSettings
-    seed: FloatArray
+    seed: FloatArray | None
     threshold: float
     lead: float
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
@@ -86,6 +94,9 @@ class PlanResult:
         plan_cost: Integral cost and peak of the plan.
         window_results: One result per window (same order as ``windows``).
         window_costs: Per window, the measured (nominal, plan) cost over its samples.
+        usage_nominal: How much of each joint limit the nominal uses.
+        usage_plan: How much of each joint limit the plan uses.
+        plan_tracking_error: Largest task error norm of the plan's samples [m or rad].
     """
 
     problem: Problem
@@ -99,6 +110,9 @@ class PlanResult:
     plan_cost: JerkCost
     window_results: list[WindowResult]
     window_costs: list[tuple[JerkCost, JerkCost]]
+    usage_nominal: LimitUsage
+    usage_plan: LimitUsage
+    plan_tracking_error: float
 
 
 def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
@@ -173,10 +187,21 @@ def build(cfg: RunConfig) -> Problem:
             lo.append(a)
             hi.append(b)
         penalty = JointLimitPenalty(tuple(idx), tuple(lo), tuple(hi))
-    settings = NominalSettings(
-        period=pc.period, Q=tuple(Q), gain=pc.gain, penalty=penalty, sigma_min=pc.sigma_min
+    lc = cfg.limits
+    limits = JointLimits.of_robot(robot).tightened(
+        dict(lc.position), dict(lc.velocity), dict(lc.acceleration), dict(lc.jerk)
     )
-    seed = robot.check_q(pc.seed if pc.seed is not None else robot.neutral(), "planner.seed")
+    settings = NominalSettings(
+        period=pc.period,
+        Q=tuple(Q),
+        gain=pc.gain,
+        penalty=penalty,
+        sigma_min=pc.sigma_min,
+        limits=limits,
+        track_tol=pc.track_tol,
+        ramp=pc.ramp,
+    )
+    seed = robot.check_q(pc.seed, "planner.seed") if pc.seed is not None else None
     oc = cfg.optimizer
     if not 3 <= oc.line_order <= oc.max_order:
         raise ShapeError(
@@ -249,50 +274,31 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
 
 
 def check_reachable(problem: Problem) -> FloatArray:
-    """Project the seed onto every via point in turn; return the poses.
+    """Find a pose inside the joint limits on every via point; return them.
+
+    The first is the nominal's start (:func:`~mjplan.nominal.find_start`: nearest the seed,
+    or the middle of the strokes); each later one starts from the pose before it, then from
+    the preferred pose, then from seeded random poses inside the limits, so a via point is
+    refused only when none of them reaches it.
+
+    Returns:
+        The poses, shape (number of via points, n).
 
     Raises:
-        UnreachableError: A via point the tool cannot reach, with its index and residual.
+        UnreachableError: A via point that no pose inside the limits reaches; the message
+            names the point, the smallest task error found and the joints at their limits.
     """
-    robot = problem.robot
-    lo, hi = robot.lower, robot.upper
-    revolute = np.array([j.kind == "revolute" for j in robot.chain])
-    poses = []
-    for i, x in enumerate(problem.trajectory.via):
-        q = problem.seed
-        where = f"via point {i} {np.round(x, 6).tolist()} is out of reach of robot {robot.name!r}"
-        # Newton ignores joint limits: clip into them and project again, a few times
-        for _ in range(20):
-            try:
-                # unweighted: this only asks whether the point is reachable
-                q = project_to_task(robot, problem.task, q, x, max_iter=200).q
-            except ConvergenceError as e:
-                raise UnreachableError(
-                    f"{where}: the closest pose found leaves a task error of {e.residual:.3e}",
-                    index=i,
-                    residual=e.residual,
-                ) from e
-            # a revolute joint outside its limits may be inside them a turn away
-            for shift in (2 * np.pi, -2 * np.pi):
-                moved = revolute & ((q < lo) | (q > hi)) & (q + shift >= lo) & (q + shift <= hi)
-                q = np.where(moved, q + shift, q)
-            outside = (q < lo - 1e-9) | (q > hi + 1e-9)
-            if not outside.any():
-                break
-            q_out = q
-            q = np.clip(q, lo, hi)
-        else:
-            j = int(np.flatnonzero(outside)[0])
-            x_clip = problem.task.value(robot.placement(q))
-            residual = float(np.linalg.norm(problem.task.error(x_clip, x)))
-            raise UnreachableError(
-                f"{where} within its joint limits: it needs {robot.joint_names[j]} = "
-                f"{q_out[j]:.4g} (limits [{lo[j]:.4g}, {hi[j]:.4g}]); within the limits the "
-                f"task error stays {residual:.3e}",
-                index=i,
-                residual=residual,
-            )
-        poses.append(q)
+    robot, task, settings = problem.robot, problem.task, problem.settings
+    lim = settings.limits_of(robot)
+    via = problem.trajectory.via
+    poses = [find_start(robot, task, via[0], settings, problem.seed)]
+    q_pref, _ = preference(robot, settings, problem.seed)
+    for i in range(1, len(via)):
+        rng = np.random.default_rng(i)  # reproducible starts, independent per via point
+        res = reach(robot, task, via[i], lim.lower, lim.upper, [poses[-1], q_pref], rng=rng)
+        if not res.reached:
+            raise unreachable(robot, i, via[i], res)
+        poses.append(res.q)
     return np.stack(poses)
 
 
@@ -313,14 +319,21 @@ def plan(
             benchmarks pass the thesis's way here. Must be picklable for the pool.
     """
     t_start = time.perf_counter()
-    check_reachable(problem)
+    poses = check_reachable(problem)
+    start_s = time.perf_counter() - t_start
     t0 = time.perf_counter()
     nominal = plan_nominal(
-        problem.robot, problem.task, problem.trajectory, problem.seed, problem.settings
+        problem.robot,
+        problem.task,
+        problem.trajectory,
+        problem.seed,
+        problem.settings,
+        q_start=poses[0],
     )
     nominal_s = time.perf_counter() - t0
     T = problem.settings.period
     Q = np.array(problem.settings.Q)
+    limits = problem.settings.limits_of(problem.robot)
     inst = instantaneous_cost(nominal.q, T, Q)
     windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
     t1 = time.perf_counter()
@@ -342,17 +355,22 @@ def plan(
         squared = problem.optimizer.objective == "squared"
         obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
         obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
-        if obj_after < obj_before:
+        refusal = _splice_refusal(problem, nominal, q, trial, w, limits)
+        if refusal is None and obj_after < obj_before:
             q = trial
             costs.append((before, after))
         else:
-            res.status = (
+            res.status = refusal or (
                 f"kept nominal: optimized {problem.optimizer.objective} measure "
                 f"{obj_after:.4g} >= {obj_before:.4g}"
             )
             res.samples = None
             costs.append((before, before))
     inst_plan = instantaneous_cost(q, T, Q)
+    usage_plan = limit_usage(q, T, limits)
+    if usage_plan.violations:
+        raise _limit_error(problem, usage_plan.violations[0], nominal.t)
+    track = tracking_errors(problem.robot, problem.task, q, nominal.x)
     return PlanResult(
         problem=problem,
         nominal=nominal,
@@ -360,6 +378,7 @@ def plan(
         nominal_cost=jerk_cost(inst, T),
         windows=windows,
         timings={
+            "start_s": start_s,
             "nominal_s": nominal_s,
             "optimize_s": time.perf_counter() - t1,
             "total_s": time.perf_counter() - t_start,
@@ -369,7 +388,75 @@ def plan(
         plan_cost=jerk_cost(inst_plan, T),
         window_results=results,
         window_costs=costs,
+        usage_nominal=limit_usage(nominal.q, T, limits),
+        usage_plan=usage_plan,
+        plan_tracking_error=float(track.max()),
     )
+
+
+def _worst_ratio(usage: LimitUsage) -> float:
+    return max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
+
+
+def _splice_refusal(
+    problem: Problem,
+    nominal: NominalTrajectory,
+    q: FloatArray,
+    trial: FloatArray,
+    w: Window,
+    limits: JointLimits,
+) -> str | None:
+    """Why an optimized window may not replace the plan there, or None when it may.
+
+    A splice may not take the plan off the task or past a joint limit the plan keeps
+    there (where the nominal itself passes a limit, no further than it does).
+    """
+    # the stencils of the rates reach two samples beyond the window on either side
+    a, b = max(w.i0 - 4, 0), min(w.i_f + 5, len(q))
+    T = problem.settings.period
+    old, new = limit_usage(q[a:b], T, limits), limit_usage(trial[a:b], T, limits)
+    allowed = max(1.0, _worst_ratio(old))
+    for kind in KINDS:
+        worst = new.worst[kind]
+        if worst is not None and worst.ratio > allowed * (1 + 1e-9) and worst.ratio > 1.0:
+            return (
+                f"kept nominal: the optimized window passes the {kind} limit of "
+                f"{worst.name} ({abs(worst.value):.4g} against {abs(worst.limit):.4g} "
+                f"{limits.units(kind, worst.joint)})"
+            )
+    err = tracking_errors(
+        problem.robot, problem.task, trial[w.i0 : w.i_f + 1], nominal.x[w.i0 : w.i_f + 1]
+    )
+    if err.max() > problem.settings.track_tol:
+        return (
+            f"kept nominal: the optimized window leaves the path by {err.max():.3e} "
+            f"(planner.track_tol {problem.settings.track_tol:.1e})"
+        )
+    return None
+
+
+def _limit_error(problem: Problem, v: LimitViolation, t: FloatArray) -> LimitError:
+    """The error for a plan that passes a joint limit: where, which, and what would fit."""
+    traj = problem.trajectory
+    limits = problem.settings.limits_of(problem.robot)
+    time_s = float(t[v.index])
+    place, segments = traj.where(time_s)
+    units = limits.units(v.kind, v.joint)
+    head = (
+        f"joint {v.name} passes its {v.kind} limit {abs(v.limit):.4g} {units} at "
+        f"t = {time_s:.4f} s ({place}): {v.value:.4g} {units}"
+    )
+    now = max(float(traj.speeds[s]) for s in segments) if traj.speeds is not None else None
+    fit = fit_speed(v.kind, now, v.ratio) if now is not None else None
+    if fit is None:
+        hint = (
+            "no speed helps: move the path, choose another start (planner.seed), or keep "
+            "the joint away with a penalty (planner.gain, planner.penalty)"
+        )
+    else:
+        which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
+        hint = f"it would fit at about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})"
+    return LimitError(f"{head}; {hint}", v, time_s, fit)
 
 
 _Job = tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]]

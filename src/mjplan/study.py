@@ -195,7 +195,7 @@ def _steady_start(
         c0 = start.q
         # the same jets as the plan's side, so an undisturbed robot gives v_d = 0 exactly
         Jt = jacobian_jets(true_robot, task, c0[None, None, :])[0, 0]
-        v_d = Jt @ qd0 - reference.J[0, 0] @ qd0
+        v_d = (Jt - reference.J[0, 0]) @ qd0  # difference first: exact for equal Jacobians
         state[0] = c0 - q0
         state[1] = reference.pinv[0] @ (-v_d)
         seen = reference.J[0, 0] @ state[1] + (v_d if estimate_rate else 0.0)

@@ -55,6 +55,8 @@ class Primitive:
         t1: End time [s].
         coef: Power-basis coefficients in local time ``tau = t - t0``, shape (deg+1, d).
         base: Base rotation :math:`R_b` of the orientation chart (pose only), else None.
+        segment: The segment (0 from via point 0 to 1, ...) a line or ramp lies on; for a
+            blend, the segment it leaves (the blend is at via point ``segment + 1``).
     """
 
     kind: str
@@ -62,6 +64,7 @@ class Primitive:
     t1: float
     coef: FloatArray
     base: FloatArray | None
+    segment: int = -1
 
 
 @dataclass(frozen=True)
@@ -99,12 +102,21 @@ class TaskTrajectory:
         task: The task space.
         primitives: The pieces, in time order.
         via: The via points (task values) it was built from.
+        speeds: The tool speed of each segment [m/s] (None when built from primitives
+            without them).
     """
 
-    def __init__(self, task: TaskSpace, primitives: list[Primitive], via: FloatArray) -> None:
+    def __init__(
+        self,
+        task: TaskSpace,
+        primitives: list[Primitive],
+        via: FloatArray,
+        speeds: FloatArray | None = None,
+    ) -> None:
         self.task = task
         self.primitives = tuple(primitives)
         self.via = via
+        self.speeds = speeds
         self._t0 = np.array([p.t0 for p in primitives])
         self._derivatives = [[P.polyder(p.coef, k, axis=0) for k in range(4)] for p in primitives]
 
@@ -230,20 +242,22 @@ class TaskTrajectory:
             straight = s_end - s_start
             if ramp_up and ramp_down:
                 half = 0.5 * straight
-                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, half, base)
-                t = _ramp(prims, "ramp_down", t, point(seg, s_start + half), d, speed, half, base)
+                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, half, base, seg)
+                p_half = point(seg, s_start + half)
+                t = _ramp(prims, "ramp_down", t, p_half, d, speed, half, base, seg)
             elif ramp_up:
-                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, straight, base)
+                t = _ramp(prims, "ramp_up", t, point(seg, s_start), d, speed, straight, base, seg)
             elif ramp_down:
-                t = _ramp(prims, "ramp_down", t, point(seg, s_start), d, speed, straight, base)
+                p0 = point(seg, s_start)
+                t = _ramp(prims, "ramp_down", t, p0, d, speed, straight, base, seg)
             else:
                 dur = straight / speed
                 coef = np.stack([point(seg, s_start), speed * d])
-                prims.append(Primitive("line", t, t + dur, coef, base))
+                prims.append(Primitive("line", t, t + dur, coef, base, seg))
                 t += dur
             if blended and seg < n_seg - 1:
                 t = _blend(prims, t, seg, delta, lengths, v, chart, rot_steps, rots)
-        return cls(task, prims, pts)
+        return cls(task, prims, pts, v.copy())
 
     # ------------------------------------------------------------------ evaluation
     def _chart_jet(self, t: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
@@ -261,8 +275,24 @@ class TaskTrajectory:
 
     def kind_at(self, t: float) -> str:
         """Return the kind of primitive (``line``, ``blend``, ``ramp_up``...) at time t."""
+        return self.primitive_at(t).kind
+
+    def primitive_at(self, t: float) -> Primitive:
+        """Return the primitive that holds time t [s] (clamped to the trajectory)."""
         i = int(np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self._t0) - 1))
-        return self.primitives[i].kind
+        return self.primitives[i]
+
+    def where(self, t: float) -> tuple[str, tuple[int, ...]]:
+        """Say where on the path time t lies, for messages.
+
+        Returns:
+            A phrase (``segment 2 (via point 2 to 3)`` or ``the blend at via point 3``) and
+            the segments whose speeds set the motion there (one, or two for a blend).
+        """
+        p = self.primitive_at(t)
+        if p.kind == "blend":
+            return f"the blend at via point {p.segment + 1}", (p.segment, p.segment + 1)
+        return f"segment {p.segment} (via point {p.segment} to {p.segment + 1})", (p.segment,)
 
     def sample(self, t: ArrayLike) -> TaskSample:
         """Return the task value, velocity, acceleration and jerk at times ``t`` [s].
@@ -302,6 +332,7 @@ def _ramp(
     speed: float,
     distance: float,
     base: FloatArray | None,
+    segment: int,
 ) -> float:
     """Append a smoothstep speed ramp covering ``distance``; return its end time."""
     if distance <= 0:
@@ -314,7 +345,7 @@ def _ramp(
         s_coef = np.array([0.0, speed, 0.0, -speed / dur**2, 0.5 * speed / dur**3])
     coef = s_coef[:, None] * d[None, :]
     coef[0] += start
-    prims.append(Primitive(kind, t, t + dur, coef, base))
+    prims.append(Primitive(kind, t, t + dur, coef, base, segment))
     return t + dur
 
 
@@ -346,5 +377,5 @@ def _blend(
     b4 = b - dur * vb * ub / 5
     ctrl = np.stack([a, b1, 2 * b1 - a, 2 * b4 - b, b4, b])
     base = rots[i] if rots is not None else None
-    prims.append(Primitive("blend", t, t + dur, _bezier5_power(ctrl, dur), base))
+    prims.append(Primitive("blend", t, t + dur, _bezier5_power(ctrl, dur), base, seg))
     return t + dur

@@ -28,6 +28,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan.exceptions import MjplanError
+from mjplan.limits import stroke
 from mjplan.qp import QpError, solve_qp
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -167,10 +168,8 @@ def random_configurations(
     lower: FloatArray, upper: FloatArray, count: int, rng: np.random.Generator
 ) -> FloatArray:
     """Uniform configurations in the central 80 % of each stroke (+-pi where unbounded)."""
-    lo, hi = lower.copy(), upper.copy()
-    centre = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
-    half = np.where(np.isfinite(lo) & np.isfinite(hi), 0.4 * (hi - lo), np.pi)
-    return np.asarray(centre + rng.uniform(-1.0, 1.0, (count, lo.size)) * half, dtype=float)
+    centre, half = stroke(lower, upper, unbounded=np.pi / 0.8)
+    return np.asarray(centre + rng.uniform(-0.8, 0.8, (count, centre.size)) * half, dtype=float)
 
 
 def reach(

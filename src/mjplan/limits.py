@@ -36,6 +36,20 @@ KINDS: tuple[LimitKind, ...] = ("position", "velocity", "acceleration", "jerk")
 CHECK_SLACK = 1e-9
 
 
+def stroke(
+    lower: ArrayLike, upper: ArrayLike, unbounded: float = np.inf
+) -> tuple[FloatArray, FloatArray]:
+    """Middle and half-width of each joint's position range.
+
+    A joint without a finite range (a continuous joint) has its middle at 0 and the
+    half-width ``unbounded``.
+    """
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    lo_f, hi_f = np.where(finite, lo, 0.0), np.where(finite, hi, 0.0)
+    return 0.5 * (lo_f + hi_f), np.where(finite, 0.5 * (hi_f - lo_f), unbounded)
+
+
 def _units(kind: LimitKind, prismatic: bool) -> str:
     base = "m" if prismatic else "rad"
     return {"position": base, "velocity": f"{base}/s", "acceleration": f"{base}/s^2"}.get(
@@ -267,8 +281,7 @@ def limit_usage(q: ArrayLike, period: float, limits: JointLimits) -> LimitUsage:
     fraction: dict[LimitKind, FloatArray] = {}
     worst: dict[LimitKind, LimitViolation | None] = {}
     finite = np.isfinite(limits.lower) & np.isfinite(limits.upper)
-    centre = np.where(finite, 0.5 * (limits.lower + limits.upper), 0.0)
-    half = np.where(finite, 0.5 * (limits.upper - limits.lower), np.inf)
+    centre, half = stroke(limits.lower, limits.upper)
     ratios: dict[LimitKind, FloatArray] = {"position": np.abs(qq - centre) / half}
     for kind in ("velocity", "acceleration", "jerk"):
         ratios[kind] = np.abs(rates[kind]) / limits.of(kind)
@@ -300,15 +313,22 @@ class LimitError(MjplanError):
         time: Its time [s].
         fit_speed: The largest tool speed at which the segment would fit [m/s], or None
             (a position limit: no speed helps).
+        held: Joints held at a position limit where the path failed.
     """
 
     def __init__(
-        self, message: str, violation: LimitViolation, time: float, fit_speed: float | None
+        self,
+        message: str,
+        violation: LimitViolation,
+        time: float,
+        fit_speed: float | None,
+        held: tuple[str, ...] = (),
     ) -> None:
         super().__init__(message)
         self.violation = violation
         self.time = time
         self.fit_speed = fit_speed
+        self.held = held
 
 
 #: How a rate scales with the tool speed v along a fixed path: v, v^2, v^3.

@@ -46,7 +46,7 @@ from scipy.linalg import lapack
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
 from mjplan.kinematics import task_value_jacobian
-from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates
+from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
@@ -233,9 +233,7 @@ def preference(
         ``(q_pref, weights)``, both shape (n,).
     """
     lim = settings.limits_of(robot)
-    finite = np.isfinite(lim.lower) & np.isfinite(lim.upper)
-    centre = np.where(finite, 0.5 * (lim.lower + lim.upper), 0.0)
-    half = np.where(finite, 0.5 * (lim.upper - lim.lower), np.pi)
+    centre, half = stroke(lim.lower, lim.upper, unbounded=np.pi)
     if settings.penalty is not None and settings.gain > 0:
         for i, c, dead, _ in settings.penalty.terms():
             centre[i], half[i] = c, 2.0 * dead
@@ -585,7 +583,8 @@ def _limit_error(
         np.isfinite(limits.lower) & (q <= limits.lower + 1e-9)
     )
     ratio = np.abs(unconstrained) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
-    if at_position.any() or lo_s <= 0.0:
+    held = [limits.names[i] for i in np.flatnonzero(at_position)]
+    if lo_s <= 0.0:  # not even a standing path fits: the position limits block it
         j = int(np.flatnonzero(at_position)[0]) if at_position.any() else int(np.argmax(ratio))
         bound = (
             limits.upper[j]
@@ -604,10 +603,10 @@ def _limit_error(
             time,
             None,
         )
-    j = int(np.argmax(ratio))
+    # the joint that most needs more speed, among those not held at a position limit
+    j = int(np.argmax(np.where(at_position, -np.inf, ratio)))
     speeds = trajectory.speeds
     now = max(float(speeds[s]) for s in segments) if speeds is not None else 1.0
-    fit = now * lo_s
     v = LimitViolation(
         "velocity",
         j,
@@ -617,7 +616,7 @@ def _limit_error(
         float(limits.velocity[j]),
         float(ratio[j]),
     )
-    return _speed_error(trajectory, limits, v, time, now, fit)
+    return _speed_error(trajectory, limits, v, time, now, now * lo_s, tuple(held))
 
 
 def _speed_error(
@@ -627,18 +626,21 @@ def _speed_error(
     time: float,
     now: float,
     fit: float,
+    held: tuple[str, ...] = (),
 ) -> LimitError:
     place, segments = trajectory.where(time)
     which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     j = v.joint
+    also = f" with {list(held)} held at their position limits" if held else ""
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
         f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
-        f"{v.limit:.4g}) and the other joints cannot take it over; it would fit at about "
-        f"{fit:.3g} m/s instead of {now:.3g} m/s (lower {which})",
+        f"{v.limit:.4g}){also} and the other joints cannot take it over; it would fit at "
+        f"about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})",
         v,
         time,
         fit,
+        held,
     )
 
 
@@ -684,7 +686,8 @@ def _segment_speed(
         float(limits.velocity[int(j)]),
         worst,
     )
-    return _speed_error(trajectory, limits, v, err.time, now, min(err.fit_speed, now / worst))
+    fit = min(err.fit_speed, now / worst)
+    return _speed_error(trajectory, limits, v, err.time, now, fit, err.held)
 
 
 Kernel = Callable[[pin.SE3, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]

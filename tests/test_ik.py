@@ -1,0 +1,107 @@
+"""Bounded inverse kinematics: the start pose and the reachability check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import URDF
+
+from mjplan.ik import random_configurations, reach, start_pose
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+
+PLANAR, POSE = TaskSpace("planar"), TaskSpace("pose")
+
+
+@pytest.fixture(scope="module")
+def planar6() -> Robot:
+    return Robot.from_urdf(URDF / "planar6.urdf", "tool")
+
+
+@pytest.fixture(scope="module")
+def gantry() -> Robot:
+    return Robot.from_urdf(URDF / "gantry_arm.urdf", "tool")
+
+
+def _fk_error(robot: Robot, task: TaskSpace, q: np.ndarray, x: np.ndarray) -> float:
+    return float(np.linalg.norm(task.error(task.value(robot.placement(q)), x)))
+
+
+@pytest.mark.parametrize("name", ["rrrrr", "planar6", "gantry_arm", "panda"])
+def test_every_point_reached_inside_the_limits_is_found(name, rrrrr, planar6, gantry, panda):
+    # points made by forward kinematics of configurations inside the limits are reachable
+    # by construction: the solver must find each, inside the limits, from the stroke middle
+    robot = {"rrrrr": rrrrr, "planar6": planar6, "gantry_arm": gantry, "panda": panda}[name]
+    task = PLANAR if name in ("rrrrr", "planar6") else POSE
+    lo, hi = robot.lower, robot.upper
+    centre = 0.5 * (lo + hi)
+    rng = np.random.default_rng(3)
+    for q_true in random_configurations(lo, hi, 6, rng):
+        x = task.value(robot.placement(q_true))
+        res = reach(robot, task, x, lo, hi, [centre], rng=rng)
+        assert res.reached and res.residual <= 1e-10
+        assert np.all(res.q >= lo) and np.all(res.q <= hi)
+        assert _fk_error(robot, task, res.q, x) <= 1e-10  # independent of the solver's own
+
+
+def test_a_point_out_of_reach_is_refused_with_its_residual(rrrrr):
+    lo, hi = rrrrr.lower, rrrrr.upper
+    res = reach(rrrrr, PLANAR, [5.0, 0.0, 0.0], lo, hi, [np.zeros(5)], random_starts=4)
+    # 2 + 2 + 0.2 + 0.2 m of links: 0.6 m short
+    assert not res.reached
+    assert res.residual == pytest.approx(0.6, abs=1e-6)
+
+
+def test_a_joint_held_at_its_limit_lets_the_others_reach(rrrtt):
+    # with joint4 confined to [0, 0.05], the old clip-and-project check pushed it back out
+    # at every round; the bounded steps leave it at its bound and move the others
+    lo, hi = rrrtt.lower.copy(), rrrtt.upper.copy()
+    lo[3], hi[3] = 0.0, 0.05
+    x = np.array([1.2, 0.7, 0.3])
+    res = reach(rrrtt, PLANAR, x, lo, hi, [np.array([0.0, 0.0, 0.0, 1.0, 0.0])])
+    assert res.reached and lo[3] <= res.q[3] <= hi[3]
+
+
+def test_start_prefers_the_middle_of_the_strokes(planar6):
+    lo, hi = planar6.lower, planar6.upper
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    w = 1 / half**2
+    x = np.array([1.2, 0.3, 0.2])
+    rng = np.random.default_rng(0)
+    best = start_pose(planar6, PLANAR, x, lo, hi, centre, w, rng=rng)
+    assert best.reached
+    dist = float(np.sum(w * (best.q - centre) ** 2))
+    # no other reached pose (from many random starts) is nearer the middle
+    for q0 in random_configurations(lo, hi, 12, rng):
+        other = reach(planar6, PLANAR, x, lo, hi, [q0], random_starts=0)
+        if other.reached:
+            assert dist <= float(np.sum(w * (other.q - centre) ** 2)) + 1e-9
+
+
+def test_a_revolute_joint_takes_the_turn_nearest_the_preference(rrrrr):
+    lo, hi = rrrrr.lower, rrrrr.upper
+    seed = np.array([-1.35, 2.11, -0.1, 0.0, -0.6])
+    x = PLANAR.value(rrrrr.placement(seed))
+    for turns in (0, 1, -1):  # the same tool pose, a preference a whole turn apart
+        pref = seed + np.array([0.0, 0.0, 2 * np.pi * turns + 0.05, 0.0, 0.0])
+        res = start_pose(rrrrr, PLANAR, x, lo, hi, pref, np.ones(5), polish_starts=1)
+        assert res.reached
+        assert abs(res.q[2] - pref[2]) < np.pi
+        assert np.all(res.q >= lo) and np.all(res.q <= hi)
+
+
+def test_the_turn_is_chosen_inside_the_limits(rrrrr):
+    from mjplan.ik import _nearest_turn
+
+    lo, hi = rrrrr.lower.copy(), rrrrr.upper.copy()
+    q = np.array([0.2, 0.3, -0.1 + 2 * np.pi, 0.1, 0.0])
+    out = _nearest_turn(rrrrr, q, np.zeros(5), lo, hi)
+    np.testing.assert_allclose(out, [0.2, 0.3, -0.1, 0.1, 0.0], atol=1e-12)
+    # the preferred turn is outside the joint's limits: the nearest turn inside is taken
+    hi[2] = 0.5
+    lo[2] = -8.0
+    out = _nearest_turn(rrrrr, q, np.array([0, 0, 5.0, 0, 0]), lo, hi)
+    assert out[2] == pytest.approx(-0.1)
+    # the tool does not move
+    x = PLANAR.value(rrrrr.placement(q))
+    assert _fk_error(rrrrr, PLANAR, out, x) < 1e-12

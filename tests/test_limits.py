@@ -1,0 +1,169 @@
+"""Joint limits: the measure, the config, and plans that keep them at every sample."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import URDF
+from test_runs import _config, _plan
+
+from mjplan.exceptions import ShapeError
+from mjplan.limits import JointLimits, LimitError, limit_usage, motion_rates
+from mjplan.nominal import JointLimitPenalty, NominalSettings, plan_nominal
+from mjplan.robot import Robot
+from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskTrajectory
+
+PLANAR = TaskSpace("planar")
+
+
+def _fk_errors(robot: Robot, task: TaskSpace, q: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Pinocchio's forward kinematics of every sample against the task values."""
+    out = []
+    for qk, xk in zip(q, x, strict=True):
+        pin.framesForwardKinematics(robot.model, robot.data, qk)
+        out.append(np.linalg.norm(task.error(task.value(robot.data.oMf[robot.tool_frame_id]), xk)))
+    return np.array(out)
+
+
+def _inside(robot: Robot, q: np.ndarray, T: float, limits: JointLimits) -> None:
+    """Every sample inside the position range; every central difference under the speeds."""
+    assert np.all(q >= limits.lower - 1e-12) and np.all(q <= limits.upper + 1e-12)
+    vel = (q[2:] - q[:-2]) / (2 * T)
+    assert np.all(np.abs(vel) <= limits.velocity * (1 + 1e-9))
+
+
+def test_usage_against_a_direct_computation():
+    rng = np.random.default_rng(0)
+    T = 0.01
+    q = np.cumsum(rng.normal(size=(50, 2)), axis=0) * 0.01
+    lim = JointLimits(
+        ("a", "b"),
+        np.array([-1.0, -np.inf]),
+        np.array([0.5, np.inf]),
+        np.array([2.0, 3.0]),
+        np.array([np.inf, 40.0]),
+        np.array([np.inf, np.inf]),
+        (False, True),
+    )
+    use = limit_usage(q, T, lim)
+    vel = np.array([(q[k + 1] - q[k - 1]) / (2 * T) for k in range(1, 49)])
+    acc = np.array([(q[k + 1] - 2 * q[k] + q[k - 1]) / T**2 for k in range(1, 49)])
+    assert use.fraction["position"][0] == pytest.approx(np.max(np.abs(q[:, 0] + 0.25) / 0.75))
+    assert np.isnan(use.fraction["position"][1])  # joint b has no position limit
+    assert use.fraction["velocity"][1] == pytest.approx(
+        max(np.abs(vel[:, 1]).max(), abs(q[1, 1] - q[0, 1]) / T, abs(q[-1, 1] - q[-2, 1]) / T) / 3.0
+    )
+    assert use.fraction["acceleration"][1] == pytest.approx(np.abs(acc[:, 1]).max() / 40.0)
+    assert use.worst["jerk"] is None
+    v, a, j = motion_rates(q, T)
+    assert v.shape == a.shape == j.shape == q.shape
+
+
+def test_config_limits_may_only_narrow_the_urdf(rrrtt):
+    base = JointLimits.of_robot(rrrtt)
+    assert base.velocity.tolist() == [2.0, 2.0, 10.0, 5.0, 5.0]  # from the URDF
+    tight = base.tightened({"joint4": (-0.1, 0.1)}, {"joint1": 1.0}, {"joint2": 3.0})
+    assert tight.upper[3] == 0.1 and tight.velocity[0] == 1.0 and tight.acceleration[1] == 3.0
+    with pytest.raises(ShapeError, match=r"limits.position.joint4 = \[-4.0, 0.1\] leaves"):
+        base.tightened({"joint4": (-4.0, 0.1)})
+    with pytest.raises(ShapeError, match=r"limits.velocity.joint1 = 3.0 is above the URDF's 2"):
+        base.tightened(velocity={"joint1": 3.0})
+    with pytest.raises(ShapeError, match=r"'joint9' is not a chain joint"):
+        base.tightened(jerk={"joint9": 3.0})
+    with pytest.raises(ShapeError, match=r"limits.acceleration.joint1 = -1.0 must be"):
+        base.tightened(acceleration={"joint1": -1.0})
+
+
+def test_a_speed_limit_is_held_by_the_other_joints(tmp_path):
+    # joint1 may move at half its URDF speed: the nominal holds it there and the other
+    # joints carry the task, on the path at every sample
+    result = _plan(_config(tmp_path, limits={"velocity": {"joint1": 1.0}}))
+    p = result.problem
+    lim = p.settings.limits_of(p.robot)
+    assert result.nominal.saturated > 100  # the limit did bind
+    assert result.usage_nominal.fraction["velocity"][0] == pytest.approx(1.0, abs=2e-3)
+    for q in (result.nominal.q, result.q):
+        _inside(p.robot, q, p.settings.period, lim)
+        assert _fk_errors(p.robot, p.task, q[::7], result.nominal.x[::7]).max() <= 1e-5
+
+
+def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
+    limits = {"velocity": {"joint1": 0.3, "joint2": 0.3}}
+    with pytest.raises(
+        LimitError,
+        match=r"too fast .* t = \d+\.\d+ s \(segment 0.*joint2.*"
+        r"limit 0\.3.*would fit at about (0\.\d+) m/s instead of 1 m/s",
+    ) as e:
+        _plan(_config(tmp_path, limits=limits))
+    fit = e.value.fit_speed
+    assert fit is not None and 0.05 < fit < 1.0
+    # and at that speed it does fit, inside the limits at every sample
+    result = _plan(_config(tmp_path, limits=limits, trajectory__speeds=[fit] * 5))
+    lim = result.problem.settings.limits_of(result.problem.robot)
+    _inside(result.problem.robot, result.q, 0.001, lim)
+
+
+def test_a_position_limit_is_held_at_every_sample(tmp_path):
+    # the penalty alone lets joint4 reach 0.14 m; the limit holds it within 0.141
+    tight = {"joint4": [-0.141, 0.141], "joint5": [-0.12, 0.12]}
+    result = _plan(_config(tmp_path, limits={"position": tight}))
+    for q in (result.nominal.q, result.q):
+        assert np.abs(q[:, 3]).max() <= 0.141 and np.abs(q[:, 4]).max() <= 0.12
+    # an optimized window that would pass the limit is not spliced, and says so
+    kept = [r.status for r in result.window_results if "position limit" in r.status]
+    assert all(s.startswith("kept nominal: the optimized window passes") for s in kept)
+
+
+def test_an_acceleration_limit_the_plan_passes_is_an_error(tmp_path):
+    with pytest.raises(
+        LimitError,
+        match=r"joint joint1 passes its acceleration limit 5 rad/s\^2 at t = \d\.\d+ s "
+        r"\(segment 0 .*would fit at about",
+    ):
+        _plan(_config(tmp_path, limits={"acceleration": {"joint1": 5.0}}))
+
+
+def test_samples_are_on_the_path_where_the_explicit_step_is_not(rrrtt):
+    # 1.5 m/s through 0.03 m blends: the explicit step alone is 4e-5 off the task there
+    via = [(1.0, 0.0, 0.0), (1.0, 0.6, 0.0), (0.6, 0.6, 0.0), (0.6, 0.2, 0.0)]
+    traj = TaskTrajectory.lspb(PLANAR, via, [1.5] * 3, 0.03)
+    seed = [np.pi / 3, -2 * np.pi / 3, np.pi / 3, 0.0, 0.0]
+    nom = plan_nominal(rrrtt, PLANAR, traj, seed, NominalSettings(0.001, (1.0,) * 5))
+    assert nom.filter_error > 1e-5
+    assert _fk_errors(rrrtt, PLANAR, nom.q, nom.x).max() <= 1e-8
+
+
+def test_the_penalty_fades_in_without_an_impulse(rrrtt):
+    # a path that starts at rest, from a pose whose micro joints are outside the penalty's
+    # dead zone: applied in full from the first sample, the null-space term makes the
+    # joints start at 1.7 m/s while the tool is at rest; faded in, they start at rest
+    via = [(1.0, 0.0, 0.0), (1.0, 0.6, 0.0), (0.6, 0.6, 0.0)]
+    traj = TaskTrajectory.lspb(PLANAR, via, [0.5, 0.5], 0.05, start_at_rest=True)
+    pen = JointLimitPenalty((3, 4), (-0.1, -0.1), (0.1, 0.1))
+    q1, q2 = np.pi / 3 + 0.1, -2 * np.pi / 3
+    elbow = np.array([np.cos(q1) + np.cos(q1 + q2), np.sin(q1) + np.sin(q1 + q2)])
+    q0 = np.array([q1, q2, -(q1 + q2), *(np.array([1.0, 0.0]) - elbow)])  # tool on via 0
+    assert np.abs(q0[3:]).max() > 0.05  # outside the dead zone (+-0.05 m)
+    out = {}
+    for ramp in (0.0, 0.1, 0.3):
+        s = NominalSettings(0.001, (100.0, 100.0, 1.0, 1.0, 1.0), 0.25, pen, ramp=ramp)
+        nom = plan_nominal(rrrtt, PLANAR, traj, None, s, q_start=q0)
+        v, a, j = motion_rates(nom.q[:600], 0.001)
+        out[ramp] = (np.abs(v[:3]).max(), np.abs(a[1:5]).max(), np.abs(j).max())
+    assert out[0.0][0] > 1.0 and out[0.1][0] < 1e-3  # start speed [m/s]
+    assert out[0.1][1] < 0.02 * out[0.0][1]  # start acceleration
+    assert out[0.3][2] < out[0.1][2] < out[0.0][2]  # a longer fade, a smaller jerk
+
+
+def test_planar6_and_the_gantry_arm_plan_inside_their_limits(tmp_path):
+    for name in ("planar6_square", "gantry_arm_pose"):
+        result = _plan(_config(tmp_path, name=name))
+        p = result.problem
+        lim = JointLimits.of_robot(p.robot)
+        _inside(p.robot, result.q, p.settings.period, lim)
+        assert _fk_errors(p.robot, p.task, result.q[::5], result.nominal.x[::5]).max() <= 1e-5
+        assert result.plan_cost.cost <= result.nominal_cost.cost * 1.05
+        assert p.robot.name == {"planar6_square": "planar6", "gantry_arm_pose": "gantry_arm"}[name]
+        assert (URDF / f"{p.robot.name}.urdf").is_file()

@@ -1,0 +1,88 @@
+"""Seeded random paths on robots nobody tuned for: each plans on the path inside the
+limits, or is refused with a reason that holds (bench/bench_random.py runs hundreds)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+from conftest import ROOT
+from scipy.optimize import least_squares
+
+from mjplan.config import from_dict
+from mjplan.ik import UnreachableError
+from mjplan.limits import JointLimits, LimitError
+from mjplan.nominal import SingularityError, TrackingError
+from mjplan.planner import build, plan
+from mjplan.random_paths import path_config, random_path
+
+CASES = {  # robot: (template config, segment lengths [m], speeds [m/s])
+    "rrrtt": ("rrrtt_constrained", (0.3, 1.2), (0.3, 1.2)),
+    "rrrrr": ("rrrrr_constrained", (0.3, 1.5), (0.3, 1.2)),
+    "planar6": ("planar6_square", (0.1, 0.4), (0.1, 0.5)),
+    "gantry_arm": ("gantry_arm_pose", (0.05, 0.3), (0.05, 0.25)),
+}
+
+
+def _fk_errors(robot, task, q, x):
+    fid = robot.tool_frame_id
+    out = np.empty(len(q))
+    for k in range(len(q)):
+        pin.framesForwardKinematics(robot.model, robot.data, q[k])
+        out[k] = np.linalg.norm(task.error(task.value(robot.data.oMf[fid]), x[k]))
+    return out
+
+
+def _really_unreachable(robot, task, x, lo, hi) -> bool:
+    """No bounded least-squares solve from 16 random starts reaches x to 1e-9."""
+    rng = np.random.default_rng(0)
+    fid = robot.tool_frame_id
+
+    def res(q):
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        return task.error(task.value(robot.data.oMf[fid]), x)
+
+    for _ in range(16):
+        sol = least_squares(res, rng.uniform(lo, hi), bounds=(lo, hi), xtol=1e-15, ftol=1e-15)
+        if np.linalg.norm(res(sol.x)) < 1e-9:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("index", [0, 1])
+@pytest.mark.parametrize("name", list(CASES))
+def test_random_path_plans_on_the_path_inside_the_limits(name, index):
+    template, length, speed = CASES[name]
+    tpath = ROOT / "configs" / f"{template}.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    rng = np.random.default_rng([7, index])
+    path = random_path(base.robot, base.task, rng, corners=(3, 4), length=length, speed=speed)
+    cfg = from_dict(path_config(data, path, f"{name}_{index}"), str(tpath))
+    problem = build(dataclasses.replace(cfg, path=tpath))
+    robot, task = problem.robot, problem.task
+    urdf = JointLimits.of_robot(robot)
+    try:
+        result = plan(problem)
+    except UnreachableError as e:
+        # a refusal must hold: the point is out of reach for an independent solver too
+        assert e.residual > 1e-9
+        via = problem.trajectory.via[e.index]
+        assert _really_unreachable(robot, task, via, urdf.lower, urdf.upper)
+        return
+    except (LimitError, SingularityError, TrackingError) as e:
+        assert " at t = " in str(e)  # names the time, and (tested elsewhere) what to change
+        return
+    T = problem.settings.period
+    for q in (result.nominal.q, result.q):
+        assert _fk_errors(robot, task, q, result.nominal.x).max() <= 1e-5
+        assert np.all(q >= urdf.lower) and np.all(q <= urdf.upper)
+        vel = (q[2:] - q[:-2]) / (2 * T)
+        assert np.all(np.abs(vel) <= urdf.velocity)
+    # the plan starts at the start pose found, on the first via point
+    np.testing.assert_allclose(result.q[0], result.nominal.q_start, atol=1e-9)
+    assert _fk_errors(robot, task, result.q[:1], problem.trajectory.via[:1])[0] <= 1e-10

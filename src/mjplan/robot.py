@@ -1,14 +1,32 @@
 """Robot models: a Pinocchio model from any URDF, a tool frame, and the chain that moves it.
 
-A :class:`Robot` is the kinematic chain mjplan plans for: the revolute and prismatic
-joints that move one tool frame, in Pinocchio's model order. Joints off that chain (a
-gripper's fingers, the other arm of a humanoid) are locked at a given or neutral value by
-Pinocchio's model reduction, so ``q`` always means the chain's joints and nothing else.
+A :class:`Robot` is the kinematic chain mjplan plans for: the revolute, continuous and
+prismatic joints that move one tool frame, in Pinocchio's model order. Joints off that
+chain (a gripper's fingers, the other arm of a humanoid, a wheel) are locked at a given or
+neutral value by Pinocchio's model reduction, so ``q`` always means the chain's joints and
+nothing else: one number per joint [rad or m].
+
+A continuous joint (URDF ``continuous``, Pinocchio's unbounded revolute joint, which
+Pinocchio describes by (cos, sin) with two coordinates) is planned as a revolute joint
+with no position limit: after the reduction it is replaced by the revolute joint of the
+same axis, placement and inertia, with position limits -inf and +inf, so ``robot.model``
+has ``nq == nv == n`` and ``q`` holds its angle. :attr:`Robot.continuous` says which chain
+joints these are. The model as loaded stays in :attr:`Robot.full_model` (for the replay);
+:meth:`Robot.full_configuration` maps ``q`` into it.
+
+Frame names: Pinocchio 4 gives a URDF joint and a link of the same name two frames of that
+name. mjplan resolves a name to the link's body frame first, then a fixed joint's frame,
+then a joint's, an operational or a sensor frame (:func:`frame_index`). In
+``robot.model`` every frame name is unique: the tool frame keeps the name it was asked
+for, then the frame :func:`frame_index` prefers, and any other frame sharing a name is
+renamed ``name[kind]`` (so100's locked jaw joint ``gripper`` becomes the frame
+``gripper[fixed_joint]`` beside the tool frame, the link ``gripper``).
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -27,7 +45,7 @@ from mjplan.exceptions import (
     UnsupportedJointError,
     UrdfStructureError,
 )
-from mjplan.urdf_checks import UrdfJointInfo, check_urdf, yourdfpy_errors
+from mjplan.urdf_checks import UrdfJointInfo, check_chain, check_urdf, yourdfpy_errors
 
 FloatArray = NDArray[np.float64]
 
@@ -38,9 +56,9 @@ EXAMPLE_ROBOTS: dict[str, tuple[str, str]] = {
     "ur3": ("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
-    "z1": ("z1_description/urdf/z1.urdf", "link06"),
+    "z1": ("z1_description/urdf/z1.urdf", "gripperStator"),
     "kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
-    "so100": ("so_arm_description/urdf/so100.urdf", "Fixed_Jaw"),
+    "so100": ("so_arm_description/urdf/so100.urdf", "gripper"),
 }
 
 
@@ -55,6 +73,8 @@ class ChainJoint:
         placement: 4x4 homogeneous placement of this joint's frame in its parent's
             frame at q = 0 [m].
         axis: Unit joint axis in the joint's own frame.
+        continuous: A revolute joint without position limits (URDF ``continuous``): its
+            limits are -inf and +inf and any angle is valid.
     """
 
     name: str
@@ -62,6 +82,7 @@ class ChainJoint:
     parent: int
     placement: FloatArray
     axis: FloatArray
+    continuous: bool = False
 
 
 def example_robot_data_dir() -> Path:
@@ -103,16 +124,21 @@ class Robot:
     """A kinematic chain from a URDF, with a tool frame.
 
     Build one with :meth:`from_urdf` or :meth:`from_example`. The configuration ``q`` has
-    one entry per chain joint, in model order (:attr:`joint_names`).
+    one entry per chain joint, in model order (:attr:`joint_names`): an angle [rad] for a
+    revolute or continuous joint, a displacement [m] for a prismatic one.
 
     Attributes:
         name: The robot's name (URDF ``<robot name>``, or the example-robot-data name).
-        model: The reduced Pinocchio model: only the chain's joints remain.
+        model: The reduced Pinocchio model: only the chain's joints remain, each with one
+            coordinate (continuous joints become revolute joints with limits -inf, +inf).
         data: Pinocchio data for :attr:`model`, reused by the methods here.
         tool_frame: Name of the tool frame.
         tool_frame_id: Its index in ``model.frames``.
         urdf_path: The URDF the model was read from.
         package_dirs: Folders where ``package://`` URIs resolve (meshes).
+        full_model: The model as loaded, every joint free (continuous joints as
+            (cos, sin)); the replay draws it.
+        q_locked: The full model's configuration that holds the locked joints, or None.
         chain: The chain's joints, as :class:`ChainJoint` records.
     """
 
@@ -126,17 +152,44 @@ class Robot:
         package_dirs: tuple[Path, ...] = (),
         full_model: pin.Model | None = None,
         q_locked: FloatArray | None = None,
+        tool_frame_id: int | None = None,
     ) -> None:
-        if not model.existFrame(tool_frame):
+        """Wrap a serial Pinocchio model whose joints are the chain.
+
+        Args:
+            model: The chain's model; continuous joints in it are replaced by unbounded
+                revolute joints (frames keep their indices).
+            tool_frame: Name of the tool frame.
+            name: The robot's name.
+            urdf_path: The URDF the model was read from.
+            package_dirs: Folders where ``package://`` URIs resolve.
+            full_model: The model as loaded (default: ``model``).
+            q_locked: The full model's configuration holding the locked joints.
+            tool_frame_id: Index of the tool frame in ``model.frames``, when its name
+                alone does not say which frame it is; default: :func:`frame_index`.
+
+        Raises:
+            FrameNotFoundError: No frame of that name (or ``tool_frame_id`` names another).
+            UnsupportedJointError, ChainError: The model is not a serial chain of
+                revolute, continuous and prismatic joints.
+        """
+        model = _revolute_for_continuous(model)
+        if tool_frame_id is None:
+            tool_frame_id = frame_index(
+                model, tool_frame, owner=f"robot {name!r}", what="tool frame"
+            )
+        elif not 0 <= tool_frame_id < len(model.frames) or (
+            model.frames[tool_frame_id].name != tool_frame
+        ):
             raise FrameNotFoundError(
-                f"tool frame {tool_frame!r} is not a frame of robot {name!r}; "
-                f"its frames are {[f.name for f in model.frames]}"
+                f"tool_frame_id {tool_frame_id} is not a frame named {tool_frame!r} of robot "
+                f"{name!r}; give the index of that frame, or none"
             )
         self.model = model
         self.data = model.createData()
         self.name = name
         self.tool_frame = tool_frame
-        self.tool_frame_id = int(model.getFrameId(tool_frame))
+        self.tool_frame_id = int(tool_frame_id)
         self.urdf_path = urdf_path
         self.package_dirs = package_dirs
         self.full_model = full_model if full_model is not None else model
@@ -160,12 +213,19 @@ class Robot:
     ) -> Robot:
         """Load a robot from a URDF file.
 
+        The whole file must be a valid URDF tree (:func:`~mjplan.urdf_checks.check_urdf`);
+        only the chain's joints need position limits, and only the joints that move the
+        tool need a non-zero axis (:func:`~mjplan.urdf_checks.check_chain`). Every other
+        joint may be continuous, unlimited or lack limits: it is locked.
+
         Args:
             path: The URDF file.
-            tool_frame: Name of the frame the task is about (a link or a fixed joint).
+            tool_frame: Name of the frame the task is about: a link, a fixed joint, or
+                another frame (:func:`frame_index` says which one a shared name means).
             joints: The joints to plan for, in any order; each must move the tool frame.
                 Default: every joint that moves the tool frame.
-            q_locked: Values for joints off the chain [rad or m]; the rest stay neutral.
+            q_locked: Values for joints off the chain [rad or m] (an angle for a
+                continuous joint); the rest stay neutral (0).
             package_dirs: Folders where ``package://`` URIs resolve.
             name: Name to report; default: the URDF's robot name.
 
@@ -177,9 +237,6 @@ class Robot:
         """
         path = Path(path)
         info = check_urdf(path)
-        problems = yourdfpy_errors(path)
-        if problems:
-            raise UrdfStructureError(f"URDF file {str(path)!r} is invalid: {'; '.join(problems)}")
         dirs = tuple(Path(p) for p in (package_dirs or []))
         try:
             # Package dirs matter for geometry only (meshes); kinematics ignores them.
@@ -188,13 +245,15 @@ class Robot:
             raise UrdfStructureError(
                 f"Pinocchio cannot build a model from {str(path)!r}: {e}"
             ) from e
-        if not full.existFrame(tool_frame):
-            frames = [f.name for f in full.frames if f.name != "universe"]
-            raise FrameNotFoundError(
-                f"tool frame {tool_frame!r} is not a frame of {str(path)!r}; its frames are "
-                f"{frames}"
-            )
-        model, q_ref = _reduce(full, tool_frame, joints, q_locked or {}, info)
+        tool_id = frame_index(full, tool_frame, owner=repr(str(path)), what="tool frame")
+        chain, moving = _chain_joints(full, tool_id, joints)
+        check_chain(path, info, chain, moving)
+        problems = yourdfpy_errors(path, joints=chain)
+        if problems:
+            raise UrdfStructureError(f"URDF file {str(path)!r} is invalid: {'; '.join(problems)}")
+        _check_joint_kinds(full, chain, info)
+        q_ref = _locked_configuration(full, chain, q_locked or {})
+        model, reduced_tool_id = _reduce(full, tool_id, chain, q_ref, tool_frame)
         return cls(
             model,
             tool_frame,
@@ -203,6 +262,7 @@ class Robot:
             package_dirs=dirs,
             full_model=full,
             q_locked=q_ref,
+            tool_frame_id=reduced_tool_id,
         )
 
     @classmethod
@@ -263,13 +323,35 @@ class Robot:
 
     @property
     def lower(self) -> FloatArray:
-        """Lower joint limits [rad or m], in model order."""
+        """Lower position limits [rad or m], in model order; -inf for a continuous joint."""
         return np.array(self.model.lowerPositionLimit, dtype=float)
 
     @property
     def upper(self) -> FloatArray:
-        """Upper joint limits [rad or m], in model order."""
+        """Upper position limits [rad or m], in model order; +inf for a continuous joint."""
         return np.array(self.model.upperPositionLimit, dtype=float)
+
+    @property
+    def continuous(self) -> tuple[bool, ...]:
+        """Which chain joints are continuous: revolute joints with no position limit.
+
+        Their :attr:`lower` and :attr:`upper` are -inf and +inf, so a limit check written
+        as ``lower <= q <= upper`` holds for every angle; any turn of such a joint is as
+        valid as any other.
+        """
+        return tuple(j.continuous for j in self.chain)
+
+    @property
+    def velocity_limit(self) -> FloatArray:
+        """URDF velocity limits [rad/s or m/s], in model order; inf where there is none.
+
+        A joint whose URDF gives no ``<limit>`` (a continuous joint may omit it) or
+        ``velocity="0"`` (what URDFs write for "unknown") has no velocity limit: inf, so
+        ``abs(q') <= velocity_limit`` holds for every speed.
+        """
+        v = np.array(self.model.velocityLimit, dtype=float)
+        v[~(v > 0)] = np.inf
+        return v
 
     def neutral(self) -> FloatArray:
         """Return the neutral configuration (all zeros for revolute and prismatic joints)."""
@@ -285,6 +367,29 @@ class Robot:
             )
         return arr
 
+    def full_configuration(self, q: ArrayLike) -> FloatArray:
+        """Return the configuration of :attr:`full_model` for chain joints ``q``.
+
+        Locked joints keep their values (:attr:`q_locked`, else neutral); a continuous
+        chain joint at angle ``a`` takes its two coordinates ``(cos a, sin a)``.
+
+        Args:
+            q: Chain joint values, shape (n,) [rad or m].
+
+        Returns:
+            The full model's configuration, shape (full_model.nq,).
+        """
+        qq = self.check_q(q)
+        full = self.full_model
+        out = np.array(self.q_locked if self.q_locked is not None else pin.neutral(full))
+        for name, value in zip(self.joint_names, qq, strict=True):
+            jm = full.joints[full.getJointId(name)]
+            if jm.nq == 2:  # Pinocchio's unbounded revolute joint: (cos, sin)
+                out[jm.idx_q : jm.idx_q + 2] = (np.cos(value), np.sin(value))
+            else:
+                out[jm.idx_q] = value
+        return out
+
     # ------------------------------------------------------------------ kinematics
     def placement(self, q: ArrayLike) -> pin.SE3:
         """Return ``oMtool``, the tool placement in the world frame at ``q``."""
@@ -297,23 +402,102 @@ class Robot:
     ) -> FloatArray:
         """Return the 6 x n tool Jacobian (linear rows first) in the given reference frame."""
         qq = self.check_q(q)
-        return np.array(
-            pin.computeFrameJacobian(self.model, self.data, qq, self.tool_frame_id, reference)
-        )
+        J = pin.computeFrameJacobian(self.model, self.data, qq, self.tool_frame_id, reference)
+        # eigenpy returns a 6 x 1 matrix as a vector of 6: keep the column for n = 1
+        return np.array(J, dtype=float).reshape(6, self.nq)
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, tool_frame={self.tool_frame!r}, joints={self.joint_names})"
 
 
-def _reduce(
-    full: pin.Model,
-    tool_frame: str,
-    joints: list[str] | None,
-    q_locked: dict[str, float],
-    info: dict[str, UrdfJointInfo],
-) -> tuple[pin.Model, FloatArray]:
-    """Lock every joint that is not on the planning chain; return the model and lock values."""
-    frame = full.frames[full.getFrameId(tool_frame)]
+# ---------------------------------------------------------------------- frames by name
+#: The order in which frame kinds answer to a name: a link, then a fixed joint, then the
+#: rest. Pinocchio 4 gives a joint and a link of the same name one frame each.
+FRAME_PREFERENCE: tuple[pin.FrameType, ...] = (
+    pin.FrameType.BODY,
+    pin.FrameType.FIXED_JOINT,
+    pin.FrameType.JOINT,
+    pin.FrameType.OP_FRAME,
+    pin.FrameType.SENSOR,
+)
+
+
+def _rank(frame_type: pin.FrameType) -> int:
+    return FRAME_PREFERENCE.index(frame_type) if frame_type in FRAME_PREFERENCE else 99
+
+
+def frame_index(
+    model: pin.Model, name: str, *, owner: str = "the model", what: str = "frame"
+) -> int:
+    """Return the index of the frame called ``name``, by kind when several share it.
+
+    A link's body frame comes first, then a fixed joint's frame, then a joint's, an
+    operational and a sensor frame (:data:`FRAME_PREFERENCE`); among frames of one kind
+    the first. Unlike ``model.getFrameId(name)``, a shared name is never an error.
+
+    Args:
+        model: The Pinocchio model.
+        name: The frame name.
+        owner: What the model is, for the message (a robot's name or a file).
+        what: What the frame is for, for the message (``"tool frame"``).
+
+    Returns:
+        The index in ``model.frames``.
+
+    Raises:
+        FrameNotFoundError: No frame has that name; the message lists those that exist.
+    """
+    matches = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not matches:
+        frames = list(dict.fromkeys(f.name for f in model.frames if f.name != "universe"))
+        raise FrameNotFoundError(
+            f"{what} {name!r} is not a frame of {owner}; its frames are {frames}"
+        )
+    return min(matches, key=lambda i: _rank(model.frames[i].type))
+
+
+def _kind(frame_type: pin.FrameType) -> str:
+    return str(frame_type).rsplit(".", 1)[-1].lower()
+
+
+def _make_names_unique(model: pin.Model, first: Callable[[int], tuple[int, ...]]) -> dict[str, str]:
+    """Give every frame of ``model`` a distinct name, in place.
+
+    Of the frames sharing a name, the one ``first`` ranks lowest keeps it; the others
+    become ``name[kind]`` (numbered if that is taken too).
+
+    Returns:
+        New name -> old name, for each frame renamed.
+    """
+    groups: dict[str, list[int]] = {}
+    for i, f in enumerate(model.frames):
+        groups.setdefault(f.name, []).append(i)
+    taken = set(groups)
+    renamed: dict[str, str] = {}
+    for name, indices in groups.items():
+        keep = min(indices, key=first)
+        for i in indices:
+            if i == keep:
+                continue
+            frame = model.frames[i]
+            base = f"{name}[{_kind(frame.type)}]"
+            new, k = base, 2
+            while new in taken:
+                new, k = f"{base}{k}", k + 1
+            taken.add(new)
+            renamed[new] = name
+            frame.name = new
+            model.frames[i] = frame
+    return renamed
+
+
+# ---------------------------------------------------------------------- the chain
+def _chain_joints(
+    full: pin.Model, tool_id: int, joints: list[str] | None
+) -> tuple[list[str], list[str]]:
+    """Return the joints to plan for and every joint that moves the tool, root first."""
+    frame = full.frames[tool_id]
+    tool = frame.name
     moving = [full.names[i] for i in full.supports[frame.parentJoint].tolist()[1:]]
     all_joints = [full.names[i] for i in range(1, full.njoints)]
     if joints is None:
@@ -328,12 +512,20 @@ def _reduce(
         off = [j for j in joints if j not in moving]
         if off:
             raise ChainError(
-                f"joint(s) {off} do not move tool frame {tool_frame!r}, so the sub-chain "
+                f"joint(s) {off} do not move tool frame {tool!r}, so the sub-chain "
                 f"does not reach the tool; the joints that move it are {moving}"
             )
         chain = [j for j in moving if j in joints]
     if not chain:
-        raise ChainError(f"no joint moves tool frame {tool_frame!r} of robot {full.name!r}")
+        raise ChainError(
+            f"no joint moves tool frame {tool!r} of robot {full.name!r}: it is fixed to the "
+            "root link; choose a frame beyond a revolute, continuous or prismatic joint"
+        )
+    return chain, moving
+
+
+def _check_joint_kinds(full: pin.Model, chain: list[str], info: dict[str, UrdfJointInfo]) -> None:
+    """Refuse chain joints mjplan cannot plan for: mimic, planar and floating joints."""
     for j in chain:
         jinfo = info.get(j)
         mimic = jinfo.mimic if jinfo is not None else None
@@ -343,14 +535,22 @@ def _reduce(
                 "lock it by leaving it out of `joints`"
             )
         jm = full.joints[full.getJointId(j)]
-        if jm.nq != jm.nv or jm.nv != 1:
+        if jm.nv != 1 or jm.nq not in (1, 2):  # (cos, sin) of a continuous joint: nq = 2
             kind = jinfo.type if jinfo is not None else jm.shortname()
             raise UnsupportedJointError(
-                f"joint {j!r} is a {kind} joint (nq={jm.nq}, nv={jm.nv}); mjplan plans "
-                "for revolute and prismatic joints only: give it limits as a revolute joint, "
-                "or lock it by leaving it out of `joints`"
+                f"joint {j!r} is a {kind} joint ({jm.nv} degrees of freedom); mjplan plans "
+                "for revolute, continuous and prismatic joints only: lock it by leaving it "
+                "out of `joints`"
             )
-    for j in q_locked:
+
+
+def _locked_configuration(
+    full: pin.Model, chain: list[str], q_locked: dict[str, float]
+) -> FloatArray:
+    """The full model's configuration: neutral, with the locked joints' given values."""
+    all_joints = [full.names[i] for i in range(1, full.njoints)]
+    q_ref = np.array(pin.neutral(full), dtype=float)
+    for j, value in q_locked.items():
         if j not in all_joints:
             raise ChainError(
                 f"locked joint {j!r} is not a joint of robot {full.name!r}; its joints are "
@@ -358,15 +558,134 @@ def _reduce(
             )
         if j in chain:
             raise ChainError(f"joint {j!r} is both on the chain and locked; choose one")
-    q_ref = np.array(pin.neutral(full), dtype=float)
-    for j, value in q_locked.items():
         jm = full.joints[full.getJointId(j)]
-        if jm.nq != 1:
-            raise ChainError(f"locked joint {j!r} has {jm.nq} coordinates; give it none")
-        q_ref[jm.idx_q] = float(value)
-    lock_ids = [full.getJointId(j) for j in all_joints if j not in chain]
-    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full.copy()
-    return model, q_ref
+        a = float(value)
+        if not np.isfinite(a):
+            raise ChainError(f"locked joint {j!r} = {value!r}; give it a finite value")
+        if jm.nq == 1:
+            q_ref[jm.idx_q] = a
+        elif jm.nq == 2 and jm.nv == 1:  # continuous: (cos, sin) of the given angle
+            q_ref[jm.idx_q : jm.idx_q + 2] = (np.cos(a), np.sin(a))
+        else:
+            raise ChainError(
+                f"locked joint {j!r} has {jm.nq} coordinates; q_locked takes one value per "
+                "revolute, continuous or prismatic joint: leave it out to lock it at neutral"
+            )
+    return q_ref
+
+
+def _reduce(
+    full: pin.Model, tool_id: int, chain: list[str], q_ref: FloatArray, tool_frame: str
+) -> tuple[pin.Model, int]:
+    """Lock every joint off the chain; return the model and the tool frame's index in it.
+
+    Pinocchio's ``buildReducedModel`` finds frames by name alone, so a joint and a link
+    of the same name make it raise: it runs on a copy whose frame names are unique, in
+    which a joint's frame keeps its name (the reduction finds a locked joint's frame by
+    the joint's name). In the result the names come back, and of the frames sharing one
+    the tool frame keeps it, then the frame :func:`frame_index` prefers; the others are
+    ``name[kind]``.
+    """
+    work = full.copy()
+    joint_first = _make_names_unique(
+        work, lambda i: (work.frames[i].type != pin.FrameType.JOINT, _rank(work.frames[i].type))
+    )
+    tool_name = work.frames[tool_id].name
+    lock_ids = [i for i in range(1, full.njoints) if full.names[i] not in chain]
+    try:
+        model = pin.buildReducedModel(work, lock_ids, q_ref) if lock_ids else work
+    except (RuntimeError, ValueError) as e:  # unique names leave no known cause: wrap it
+        raise RobotModelError(
+            f"Pinocchio cannot lock joints {[full.names[i] for i in lock_ids]} of robot "
+            f"{full.name!r}: {e}"
+        ) from e
+    model = _revolute_for_continuous(model)
+    tid = next(i for i, f in enumerate(model.frames) if f.name == tool_name)
+    for i, frame in enumerate(model.frames):
+        if frame.name in joint_first:
+            frame.name = joint_first[frame.name]
+            model.frames[i] = frame
+    _make_names_unique(model, lambda i: (i != tid, _rank(model.frames[i].type)))
+    return model, tid
+
+
+def _revolute_joint(axis: FloatArray) -> pin.JointModel:
+    """The bounded revolute joint about a unit axis (an aligned one where it is)."""
+    for k, cls in enumerate((pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ)):
+        if abs(axis[k] - 1.0) < 1e-15:
+            return pin.JointModel(cls())
+    return pin.JointModel(pin.JointModelRevoluteUnaligned(axis))
+
+
+def _revolute_for_continuous(model: pin.Model) -> pin.Model:
+    """Replace each continuous joint by a revolute joint with limits -inf and +inf.
+
+    Pinocchio's unbounded revolute joints (``JointModelRUBX/Y/Z``,
+    ``JointModelRevoluteUnboundedUnaligned``) have two coordinates (cos, sin) and one
+    velocity; mjplan's ``q`` is one angle per joint everywhere. The revolute joint of the
+    same axis, placement, inertia and frames has the same kinematics at the angle
+    ``atan2(sin, cos)``. Infinite limits say "no limit" to comparisons; note that
+    ``pin.randomConfiguration`` refuses them.
+
+    Returns:
+        ``model`` itself when it has no continuous joint, else a rebuilt model with the
+        same joints, frames (same indices), inertias and joint properties.
+    """
+    # two coordinates (cos, sin) and one velocity: Pinocchio's unbounded revolute joints
+    unbounded = [
+        i for i in range(1, model.njoints) if (model.joints[i].nq, model.joints[i].nv) == (2, 1)
+    ]
+    if not unbounded:
+        return model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    out = pin.Model()
+    out.name = model.name
+    out.gravity = model.gravity
+    out.inertias[0] = model.inertias[0]  # the root link's bodies, fixed to the world
+    lower: list[float] = []
+    upper: list[float] = []
+    margin: list[float] = []
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        q = slice(jm.idx_q, jm.idx_q + jm.nq)
+        if i in unbounded:
+            axis = np.array(data.joints[i].S, dtype=float).reshape(6)[3:]
+            joint = _revolute_joint(axis / np.linalg.norm(axis))
+            lower.append(-np.inf)
+            upper.append(np.inf)
+            margin.append(0.0)
+        else:
+            joint = jm
+            lower.extend(model.lowerPositionLimit[q])
+            upper.extend(model.upperPositionLimit[q])
+            margin.extend(model.positionLimitMargin[q])
+        jid = out.addJoint(int(model.parents[i]), joint, model.jointPlacements[i], model.names[i])
+        out.inertias[jid] = model.inertias[i]
+    for frame in list(model.frames)[1:]:  # frame 0 is the universe, already there
+        out.addFrame(pin.Frame(frame), False)  # False: the inertias are already in place
+    out.lowerPositionLimit = np.array(lower)
+    out.upperPositionLimit = np.array(upper)
+    out.positionLimitMargin = np.array(margin)
+    # velocity-indexed properties: continuous joints have one velocity, like a revolute
+    for attr in _VELOCITY_PROPERTIES:
+        setattr(out, attr, np.array(getattr(model, attr), dtype=float))
+    return out
+
+
+#: Model properties indexed by velocity that the rebuild copies unchanged.
+_VELOCITY_PROPERTIES = (
+    "lowerEffortLimit",
+    "upperEffortLimit",
+    "lowerVelocityLimit",
+    "upperVelocityLimit",
+    "lowerDryFrictionLimit",
+    "upperDryFrictionLimit",
+    "damping",
+    "armature",
+    "rotorInertia",
+    "rotorGearRatio",
+)
 
 
 def _chain_of(model: pin.Model) -> tuple[ChainJoint, ...]:
@@ -379,8 +698,8 @@ def _chain_of(model: pin.Model) -> tuple[ChainJoint, ...]:
         jm = model.joints[i]
         if jm.nq != 1 or jm.nv != 1:
             raise UnsupportedJointError(
-                f"joint {name!r} has nq={jm.nq}, nv={jm.nv}; mjplan plans for revolute and "
-                "prismatic joints only"
+                f"joint {name!r} has nq={jm.nq}, nv={jm.nv}; mjplan plans for revolute, "
+                "continuous and prismatic joints only"
             )
         s = np.array(data.joints[i].S, dtype=float).reshape(6)
         lin, ang = s[:3], s[3:]
@@ -393,8 +712,9 @@ def _chain_of(model: pin.Model) -> tuple[ChainJoint, ...]:
         else:
             raise UnsupportedJointError(
                 f"joint {name!r} ({jm.shortname()}) is neither a pure revolute nor a pure "
-                "prismatic joint; mjplan plans for revolute and prismatic joints only"
+                "prismatic joint; mjplan plans for revolute, continuous and prismatic joints only"
             )
+        lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
         chain.append(
             ChainJoint(
                 name=name,
@@ -402,6 +722,7 @@ def _chain_of(model: pin.Model) -> tuple[ChainJoint, ...]:
                 parent=int(model.parents[i]) - 1,
                 placement=model.jointPlacements[i].homogeneous.copy(),
                 axis=axis.copy(),
+                continuous=bool(kind == "revolute" and lo == -np.inf and hi == np.inf),
             )
         )
     for k, joint in enumerate(chain):

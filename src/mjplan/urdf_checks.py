@@ -5,6 +5,12 @@ stderr; yourdfpy's ``validate()`` catches some of what urdfdom accepts (missing 
 but accepts what urdfdom refuses (two roots, duplicate names); neither refuses a zero
 joint axis. This module reads the XML itself so that every problem gets a message naming
 the element and what would be valid, before Pinocchio builds the model.
+
+The checks come in two parts. :func:`check_urdf` refuses what makes the whole file
+unusable (what urdfdom would refuse, and what no tree can be built from). :func:`check_chain`
+refuses what matters for the chain being planned only: position limits on its joints and
+the axes of the joints that move the tool. A joint elsewhere (a wheel, a finger, the other
+arm) may be continuous, unlimited or lack its limits: it is locked, so they never matter.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections import Counter
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +26,27 @@ from mjplan.exceptions import UrdfNotFoundError, UrdfParseError, UrdfStructureEr
 
 #: Joint types a URDF may declare (URDF specification).
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+#: Joint types with an axis (the URDF default axis is (1, 0, 0)).
+AXIS_JOINT_TYPES = ("revolute", "continuous", "prismatic")
+
+
+@dataclass(frozen=True)
+class UrdfLimit:
+    """A joint's ``<limit>`` element, as numbers.
+
+    Attributes:
+        lower: Lower position limit [rad or m], or None when the attribute is absent
+            (the URDF default is 0).
+        upper: Upper position limit [rad or m], or None when absent (default 0).
+        effort: Effort limit [N m or N].
+        velocity: Velocity limit [rad/s or m/s]; 0 is what URDFs write for "unknown".
+    """
+
+    lower: float | None
+    upper: float | None
+    effort: float
+    velocity: float
 
 
 @dataclass(frozen=True)
@@ -31,6 +59,8 @@ class UrdfJointInfo:
         parent: Parent link name.
         child: Child link name.
         mimic: Name of the joint this one mimics, or None.
+        limit: The ``<limit>`` element, or None when there is none.
+        axis: The joint axis as written (the URDF default (1, 0, 0) when absent).
     """
 
     name: str
@@ -38,12 +68,15 @@ class UrdfJointInfo:
     parent: str
     child: str
     mimic: str | None
+    limit: UrdfLimit | None = None
+    axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
 
-def _float_attr(element: ET.Element, key: str, default: float | None) -> float | None:
+def _float_attr(element: ET.Element, key: str) -> float | None:
+    """The attribute as a float, None when absent, NaN when it is not a number."""
     raw = element.get(key)
     if raw is None:
-        return default
+        return None
     try:
         return float(raw)
     except ValueError:
@@ -51,7 +84,10 @@ def _float_attr(element: ET.Element, key: str, default: float | None) -> float |
 
 
 def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
-    """Check a URDF file and return what it says about its joints.
+    """Check that a URDF file describes a tree Pinocchio can build; return its joints.
+
+    These are the checks that matter for the whole file, whatever chain is planned:
+    urdfdom refuses the file (vaguely) for any of them, or no single tree exists.
 
     Args:
         path: Path to the URDF file.
@@ -63,8 +99,10 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
         UrdfNotFoundError: The file does not exist.
         UrdfParseError: The file is not well-formed XML, or its root is not ``<robot>``.
         UrdfStructureError: A link or joint is named twice, the tree has no single root, a
-            joint names a missing link, a revolute or prismatic joint lacks finite limits
-            with lower < upper, or a joint axis is zero or not finite.
+            joint names a missing link or has an unknown type, a revolute or prismatic
+            joint has no ``<limit>``, a ``<limit>`` lacks its effort or velocity or holds a
+            value that is not a finite number (or a negative effort or velocity), or an axis
+            is not three finite numbers.
     """
     if not path.is_file():
         raise UrdfNotFoundError(f"URDF file {str(path)!r} does not exist (or is not a file)")
@@ -111,19 +149,31 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
                     f"joint {name!r} names {role} link {link!r}, which is not a <link> {where}"
                 )
         children.append(child)
-        if jtype in ("revolute", "prismatic"):
-            _check_limits(el, name, jtype, where)
-        if jtype in ("revolute", "prismatic", "continuous"):
-            _check_axis(el, name, where)
+        limit = _read_limit(el, name, where)
+        if limit is None and jtype in ("revolute", "prismatic"):
+            raise UrdfStructureError(
+                f"{jtype} joint {name!r} has no <limit> {where}; urdfdom refuses the file "
+                "without one on every revolute and prismatic joint, on the chain or not: add "
+                '<limit lower="..." upper="..." effort="..." velocity="..."/> (make it '
+                "continuous if it has no position limits)"
+            )
         mimic_el = el.find("mimic")
         mimic = mimic_el.get("joint") if mimic_el is not None else None
-        info[name] = UrdfJointInfo(name, jtype, parent, child, mimic)
+        info[name] = UrdfJointInfo(
+            name,
+            jtype,
+            parent,
+            child,
+            mimic,
+            limit=limit,
+            axis=_read_axis(el, name, where) if jtype in AXIS_JOINT_TYPES else (1.0, 0.0, 0.0),
+        )
 
     twice_child = sorted(n for n, c in Counter(children).items() if c > 1)
     if twice_child:
         raise UrdfStructureError(
             f"link(s) {twice_child} are the child of more than one joint {where}; "
-            "a URDF describes a tree"
+            "a URDF describes a tree (no closed loops)"
         )
     roots = [n for n in links if n not in set(children)]
     if len(roots) != 1:
@@ -134,32 +184,47 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
     return info
 
 
-def _check_limits(el: ET.Element, name: str, jtype: str, where: str) -> None:
+def _read_limit(el: ET.Element, name: str, where: str) -> UrdfLimit | None:
+    """Read a joint's ``<limit>``; refuse what urdfdom refuses (for any joint)."""
     limit = el.find("limit")
     if limit is None:
-        raise UrdfStructureError(
-            f"{jtype} joint {name!r} has no <limit> {where}; add "
-            '<limit lower="..." upper="..." effort="..." velocity="..."/> with lower < upper'
-        )
-    lower = _float_attr(limit, "lower", 0.0)
-    upper = _float_attr(limit, "upper", 0.0)
-    if lower is None or upper is None or not (math.isfinite(lower) and math.isfinite(upper)):
-        raise UrdfStructureError(
-            f"{jtype} joint {name!r} has non-numeric or non-finite limits "
-            f"lower={limit.get('lower')!r}, upper={limit.get('upper')!r} {where}; "
-            "limits must be finite numbers with lower < upper"
-        )
-    if not lower < upper:
-        raise UrdfStructureError(
-            f"{jtype} joint {name!r} has lower={lower} >= upper={upper} {where} (a missing "
-            "attribute reads as 0); limits must satisfy lower < upper"
-        )
+        return None
+    values: dict[str, float | None] = {}
+    for key in ("lower", "upper", "effort", "velocity"):
+        value = _float_attr(limit, key)
+        if value is not None and not math.isfinite(value):
+            raise UrdfStructureError(
+                f"joint {name!r} has <limit {key}={limit.get(key)!r}> {where}; a limit is a "
+                "finite number"
+            )
+        values[key] = value
+    return UrdfLimit(
+        values["lower"],
+        values["upper"],
+        _rate(values["effort"], "effort", limit, name, where),
+        _rate(values["velocity"], "velocity", limit, name, where),
+    )
 
 
-def _check_axis(el: ET.Element, name: str, where: str) -> None:
+def _rate(value: float | None, key: str, limit: ET.Element, name: str, where: str) -> float:
+    """An effort or velocity limit: urdfdom needs it, Pinocchio needs it >= 0."""
+    if value is None:
+        raise UrdfStructureError(
+            f"joint {name!r} has a <limit> without {key} {where}; a <limit> needs "
+            'effort="..." and velocity="..." (0 where unknown)'
+        )
+    if value < 0:
+        raise UrdfStructureError(
+            f"joint {name!r} has <limit {key}={limit.get(key)!r}> {where}; it must be >= 0"
+        )
+    return value
+
+
+def _read_axis(el: ET.Element, name: str, where: str) -> tuple[float, float, float]:
+    """Read a joint's axis; refuse one that is not three finite numbers."""
     axis_el = el.find("axis")
     if axis_el is None:
-        return  # URDF default axis (1, 0, 0)
+        return (1.0, 0.0, 0.0)  # URDF default axis
     raw = axis_el.get("xyz", "1 0 0")
     try:
         axis = [float(v) for v in raw.split()]
@@ -169,17 +234,70 @@ def _check_axis(el: ET.Element, name: str, where: str) -> None:
         raise UrdfStructureError(
             f"joint {name!r} has axis xyz={raw!r} {where}; an axis is three finite numbers"
         )
-    if math.sqrt(sum(v * v for v in axis)) < 1e-9:
+    return (axis[0], axis[1], axis[2])
+
+
+def check_chain(
+    path: Path,
+    info: dict[str, UrdfJointInfo],
+    chain: Collection[str],
+    moving: Collection[str],
+) -> None:
+    """Check what the planned chain needs of the URDF, and nothing else.
+
+    Args:
+        path: The URDF file (for messages).
+        info: What :func:`check_urdf` returned for it.
+        chain: The joints to plan for.
+        moving: Every joint that moves the tool frame (the chain and the joints locked
+            between it and the root).
+
+    Raises:
+        UrdfStructureError: A revolute or prismatic chain joint lacks position limits
+            with lower < upper (urdfdom reads a missing ``lower`` or ``upper`` as 0), or a
+            joint that moves the tool has a zero axis.
+    """
+    where = f"in URDF file {str(path)!r}"
+    for name in moving:
+        joint = info.get(name)
+        if joint is None:
+            continue  # not a URDF joint (cannot happen for a model built from this file)
+        if joint.type in AXIS_JOINT_TYPES and math.hypot(*joint.axis) < 1e-9:
+            raise UrdfStructureError(
+                f"joint {name!r} has a zero axis xyz={' '.join(map(str, joint.axis))!r} "
+                f"{where}; it moves the tool frame, so the axis must be non-zero"
+            )
+        if name in chain and joint.type in ("revolute", "prismatic"):
+            _check_limits(joint, where)
+
+
+def _check_limits(joint: UrdfJointInfo, where: str) -> None:
+    jtype, name, limit = joint.type, joint.name, joint.limit
+    fix = (
+        "; it is on the planning chain, so it needs position limits with lower < upper"
+        + (" (or type continuous)" if jtype == "revolute" else "")
+        + ", or leave it out of `joints` to lock it"
+    )
+    # check_urdf refused a revolute or prismatic joint without <limit>; a missing
+    # attribute reads as 0, as urdfdom reads it
+    lower = 0.0 if limit is None or limit.lower is None else limit.lower
+    upper = 0.0 if limit is None or limit.upper is None else limit.upper
+    if not lower < upper:
+        missing = [k for k in ("lower", "upper") if getattr(limit, k, None) is None]
+        note = f" ({' and '.join(missing)} missing, read as 0)" if missing else ""
         raise UrdfStructureError(
-            f"joint {name!r} has a zero axis xyz={raw!r} {where}; the axis must be non-zero"
+            f"{jtype} joint {name!r} has lower={lower} >= upper={upper}{note} {where}{fix}"
         )
 
 
-def yourdfpy_errors(path: Path) -> list[str]:
+def yourdfpy_errors(path: Path, joints: Collection[str] | None = None) -> list[str]:
     """Return the problems yourdfpy's strict validation finds in a URDF file.
 
     Args:
         path: Path to a URDF file that :func:`check_urdf` accepted.
+        joints: Validate only these joints (and every link); default: every joint.
+            yourdfpy's messages do not name the joint, so the filter is applied before
+            validating, not to the messages.
 
     Returns:
         One message per problem; empty when yourdfpy finds none.
@@ -192,5 +310,8 @@ def yourdfpy_errors(path: Path) -> list[str]:
         )
     except Exception as e:  # yourdfpy raises many kinds; all mean "cannot read"
         return [f"yourdfpy cannot read it: {e}"]
+    if joints is not None:
+        keep = set(joints)
+        urdf.robot.joints = [j for j in urdf.robot.joints if j.name in keep]
     urdf.validate()
     return [str(err) for err in urdf.errors]

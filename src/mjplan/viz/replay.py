@@ -102,12 +102,11 @@ def close_viewer(viewer: meshcat.Visualizer) -> None:
 
 
 def _full_q(robot: Robot, q: FloatArray) -> FloatArray:
-    """Chain joints into the full model's configuration (locked joints at their values)."""
-    full = robot.full_model
-    out = np.array(robot.q_locked if robot.q_locked is not None else pin.neutral(full))
-    for name, value in zip(robot.joint_names, q, strict=True):
-        out[full.joints[full.getJointId(name)].idx_q] = value
-    return out
+    """Chain joints into the full model's configuration (locked joints at their values).
+
+    A continuous joint's angle becomes its (cos, sin) pair (:meth:`Robot.full_configuration`).
+    """
+    return robot.full_configuration(q)
 
 
 def _visualizer(robot: Robot, viewer: meshcat.Visualizer, root: str) -> MeshcatVisualizer:

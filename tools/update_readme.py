@@ -239,6 +239,13 @@ def readme_figures() -> str:
     )
 
 
+def robot_sweep_table() -> str:
+    """Every example-robot-data URDF loaded to its leaves (tools/sweep_robots.py --markdown)."""
+    import sweep_robots  # beside this script
+
+    return sweep_robots.readme_table()
+
+
 SECTIONS = {
     "config-keys": reference_table,
     "nominal-table": nominal_table,
@@ -247,6 +254,7 @@ SECTIONS = {
     "compensator-table": compensator_table,
     "compensator-noise-table": compensator_noise_table,
     "readme-figures": readme_figures,
+    "robot-sweep": robot_sweep_table,
 }
 
 

@@ -144,6 +144,8 @@ def test_sub_chain_that_does_not_reach_the_tool():
         Robot.from_example("panda", joints=["panda_joint1", "panda_finger_joint1"])
     with pytest.raises(ChainError, match="'elbow' is not a joint"):
         Robot.from_example("panda", joints=["elbow"])
+    with pytest.raises(ChainError, match=r"joints is empty.*'panda_joint1'"):
+        Robot.from_example("panda", joints=[])
 
 
 def test_unknown_example_robot():

@@ -502,6 +502,11 @@ def _chain_joints(
     all_joints = [full.names[i] for i in range(1, full.njoints)]
     if joints is None:
         chain = moving
+    elif not joints:
+        raise ChainError(
+            f"joints is empty; name at least one joint, or none for all that move tool frame "
+            f"{tool!r}: {moving}"
+        )
     else:
         for j in joints:
             if j not in all_joints:

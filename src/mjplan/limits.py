@@ -106,11 +106,10 @@ class JointLimits:
     def of_robot(cls, robot: Robot) -> JointLimits:
         """The URDF's limits: position range and speed; no acceleration or jerk limit.
 
-        A URDF speed of 0 or none means no speed limit (urdfdom reads a missing velocity
-        as 0, which no joint could move with).
+        A continuous joint has no position range (``-inf``, ``inf``); a URDF speed of 0 or
+        none means no speed limit (see :attr:`Robot.velocity_limit`).
         """
-        vel = np.array(robot.model.velocityLimit, dtype=float)
-        vel = np.where(np.isfinite(vel) & (vel > 0), vel, np.inf)
+        vel = robot.velocity_limit
         n = robot.nq
         return cls(
             names=tuple(robot.joint_names),

@@ -167,3 +167,21 @@ def test_planar6_and_the_gantry_arm_plan_inside_their_limits(tmp_path):
         assert result.plan_cost.cost <= result.nominal_cost.cost * 1.05
         assert p.robot.name == {"planar6_square": "planar6", "gantry_arm_pose": "gantry_arm"}[name]
         assert (URDF / f"{p.robot.name}.urdf").is_file()
+
+
+def test_a_continuous_joint_turns_past_a_full_circle():
+    # kinova's base joint is continuous: the path circles the base one and a quarter times
+    robot = Robot.from_example("kinova")
+    assert robot.continuous[0] and robot.lower[0] == -np.inf
+    task = TaskSpace("position")
+    p0 = robot.placement(np.array([0.0, 3.0, 1.5, 0.0, 3.0, 0.0])).translation
+    rad, a0 = np.hypot(p0[0], p0[1]), np.arctan2(p0[1], p0[0])
+    via = [[rad * np.cos(a0 + a), rad * np.sin(a0 + a), p0[2]] for a in np.linspace(0, 7.85, 11)]
+    traj = TaskTrajectory.lspb(task, via, [0.1] * 10, 0.02)
+    nom = plan_nominal(robot, task, traj, None, NominalSettings(0.001, (1.0,) * 6))
+    assert np.ptp(nom.q[:, 0]) > 2 * np.pi  # more than a whole turn, no limit in the way
+    assert _fk_errors(robot, task, nom.q[::5], nom.x[::5]).max() <= 1e-5
+    lim = JointLimits.of_robot(robot)
+    bounded = np.isfinite(lim.lower)
+    assert np.all(nom.q[:, bounded] >= lim.lower[bounded])
+    assert np.all(nom.q[:, bounded] <= lim.upper[bounded])

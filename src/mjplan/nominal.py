@@ -428,7 +428,8 @@ def plan_nominal(
             sat = _saturate(J, w_inv, rhs, h if active else None, lb, ub)
             if sat is None:
                 err = _limit_error(trajectory, limits, t[k], q, J, w_inv, rhs, xd_ref[k], lb, ub)
-                if err.fit_speed is not None:
+                if err.fit_speed is not None and np.isfinite(limits.velocity).any():
+                    # (the run without speed limits that sharpens the estimate has none)
                     raise _segment_speed(robot, task, trajectory, settings, start, err)
                 raise err
             qd, corr = sat

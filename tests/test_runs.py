@@ -243,3 +243,25 @@ def test_panda_pose_runs_with_r_equal_one():
     assert problem.task.redundancy(problem.robot.nq) == 1
     R = pin.Quaternion(*np.roll(problem.trajectory.via[0, 3:], 1)).toRotationMatrix()
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-6)  # tool z axis points down
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
+def test_every_config_plans_without_its_seed(config, tmp_path):
+    # the start is found inside the limits: a seed is a preference, never a requirement
+    data = yaml.safe_load(config.read_text())
+    data.get("planner", {}).pop("seed", None)
+    p = tmp_path / config.name
+    if "urdf" in data["robot"]:
+        data["robot"]["urdf"] = str(config.parent / data["robot"]["urdf"])
+    p.write_text(yaml.safe_dump(data))
+    result = _plan(p)
+    problem = result.problem
+    assert problem.seed is None
+    lim = problem.settings.limits_of(problem.robot)
+    start = result.nominal.q_start
+    assert np.all(start >= lim.lower) and np.all(start <= lim.upper)
+    task = problem.task
+    x0 = task.value(problem.robot.placement(result.q[0]))
+    assert np.linalg.norm(task.error(x0, problem.trajectory.via[0])) <= 1e-10
+    assert result.plan_tracking_error <= 1e-5
+    assert not result.usage_plan.violations

@@ -29,8 +29,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from math import comb
+from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan import jets
@@ -98,32 +100,240 @@ def _as_batch(robot: Robot, arrays: tuple[ArrayLike, ...]) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class _JointConstants:
-    """Per-joint constants of the chain, computed once per robot."""
+class _ChainConstants:
+    """The chain as plain arrays, computed once per robot: the compiled kernel's input."""
 
-    Rf: FloatArray  # fixed rotation of the joint frame in its parent
-    pf: FloatArray  # fixed translation
-    RfU: FloatArray  # Rf [axis]x, for revolute joints
+    revolute: NDArray[np.bool_]  # (n,)
+    Rf: FloatArray  # (n, 3, 3) fixed rotation of each joint frame in its parent's
+    pf: FloatArray  # (n, 3) fixed translation
+    axis: FloatArray  # (n, 3) joint axis in the joint's own frame
+    RfU: FloatArray  # Rf [axis]x
     RfU2: FloatArray  # Rf [axis]x^2
     RfI: FloatArray  # Rf (I + [axis]x^2): the value-order part of Rf exp([axis]x q)
-    Rf_axis: FloatArray  # Rf axis, for prismatic joints
+    Rf_axis: FloatArray  # Rf axis: a prismatic joint's direction in its parent's frame
+    tool_R: FloatArray  # (3, 3) the tool frame in its parent joint's frame
+    tool_p: FloatArray  # (3,)
+    tool_parent: int
 
 
-def _constants(robot: Robot) -> tuple[_JointConstants, ...]:
+def _constants(robot: Robot) -> _ChainConstants:
     """The chain's constants, kept on the robot (a Robot's chain never changes)."""
     cached = getattr(robot, "_jet_constants", None)
-    if cached is None:
-        out = []
-        for joint in robot.chain:
-            Rf, pf = joint.placement[:3, :3].copy(), joint.placement[:3, 3].copy()
-            U = jets.skew(joint.axis)
-            U2 = U @ U
-            out.append(
-                _JointConstants(Rf, pf, Rf @ U, Rf @ U2, Rf @ (np.eye(3) + U2), Rf @ joint.axis)
-            )
-        cached = tuple(out)
-        robot._jet_constants = cached
-    return cached
+    if isinstance(cached, _ChainConstants):
+        return cached
+    Rf = np.stack([j.placement[:3, :3] for j in robot.chain])
+    axis = np.stack([j.axis for j in robot.chain])
+    U = jets.skew(axis)
+    U2 = U @ U
+    Mt = robot._tool_placement
+    out = _ChainConstants(
+        revolute=np.array([j.kind == "revolute" for j in robot.chain]),
+        Rf=np.ascontiguousarray(Rf),
+        pf=np.ascontiguousarray(np.stack([j.placement[:3, 3] for j in robot.chain])),
+        axis=np.ascontiguousarray(axis),
+        RfU=np.ascontiguousarray(Rf @ U),
+        RfU2=np.ascontiguousarray(Rf @ U2),
+        RfI=np.ascontiguousarray(Rf @ (np.eye(3) + U2)),
+        Rf_axis=np.ascontiguousarray(np.einsum("nij,nj->ni", Rf, axis)),
+        tool_R=np.ascontiguousarray(Mt[:3, :3]),
+        tool_p=np.ascontiguousarray(Mt[:3, 3]),
+        tool_parent=int(robot._tool_parent),
+    )
+    robot._jet_constants = out
+    return out
+
+
+_BINOM = np.array([[comb(k, j) for j in range(4)] for k in range(4)], dtype=float)
+
+
+@njit(cache=True)
+def chain_work(k1: int, n: int) -> tuple[Any, ...]:  # pragma: no cover - compiled
+    """Scratch arrays of :func:`chain_state` for jets of order k1 - 1 on n joints."""
+    return (
+        np.zeros((k1, 3, 3)),  # Rp: the parent joint's rotation
+        np.zeros((k1, 3)),  # pp: its position
+        np.zeros((k1, 3, 3)),  # Ri: this joint's rotation
+        np.zeros((k1, 3)),  # pi: its position
+        np.zeros((k1, 3, 3)),  # Aj: this joint's rotation in its parent's frame
+        np.zeros((k1, 3)),  # v: a prismatic joint's translation in its parent's frame
+        np.zeros(k1),  # sj: sin q
+        np.zeros(k1),  # cj: cos q
+        np.zeros((k1, n, 3)),  # axes: world axes of the joints
+        np.zeros((k1, n, 3)),  # origins: world origins of the joints
+        np.zeros((k1, 3, 3)),  # Rl: the tool's parent joint's rotation
+        np.zeros((k1, 3)),  # pl: its position
+    )
+
+
+@njit(cache=True)
+def chain_state(
+    qjet: FloatArray,
+    b: int,
+    revolute: NDArray[np.bool_],
+    Rf: FloatArray,
+    pf: FloatArray,
+    axis: FloatArray,
+    RfU: FloatArray,
+    RfU2: FloatArray,
+    RfI: FloatArray,
+    Rf_axis: FloatArray,
+    tool_R: FloatArray,
+    tool_p: FloatArray,
+    tool_parent: int,
+    binom: FloatArray,
+    work: tuple[Any, ...],
+    R_out: FloatArray,
+    p_out: FloatArray,
+    Jv_out: FloatArray,
+    Jw_out: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested through chain_jets
+    """Jets of every joint placement down a serial chain, then of the tool and Jacobian.
+
+    For state b of the batch: a revolute joint's placement in its parent's frame is
+    ``Rf exp([u]x q) = Rf (I + s [u]x + (1 - c) [u]x^2)`` with the jets of ``s = sin q`` and
+    ``c = cos q``; a prismatic joint's is ``(Rf, pf + Rf u q)``. Each is composed with its
+    parent's by Leibniz's rule, order by order, so every derivative is exact. Writes the
+    tool rotation and position and the Jacobian's linear and angular rows at index b.
+    """
+    k1, _, n = qjet.shape
+    Rp, pp, Ri, pi, Aj, v, sj, cj, axes, origins, Rl, pl = work
+    t1 = 0.0
+    t2 = 0.0
+    Rp[:] = 0.0
+    pp[:] = 0.0
+    for d in range(3):
+        Rp[0, d, d] = 1.0
+    for i in range(n):
+        Ri[:] = 0.0
+        if revolute[i]:
+            t0 = qjet[0, b, i]
+            s0, c0 = np.sin(t0), np.cos(t0)
+            sj[0], cj[0] = s0, c0
+            if k1 > 1:
+                t1 = qjet[1, b, i]
+                sj[1], cj[1] = c0 * t1, -s0 * t1
+            if k1 > 2:
+                t2 = qjet[2, b, i]
+                sj[2] = -s0 * t1 * t1 + c0 * t2
+                cj[2] = -c0 * t1 * t1 - s0 * t2
+            if k1 > 3:
+                t3 = qjet[3, b, i]
+                sj[3] = -c0 * t1**3 - 3.0 * s0 * t1 * t2 + c0 * t3
+                cj[3] = s0 * t1**3 - 3.0 * c0 * t1 * t2 - s0 * t3
+            for k in range(k1):
+                for r in range(3):
+                    for c in range(3):
+                        Aj[k, r, c] = sj[k] * RfU[i, r, c] - cj[k] * RfU2[i, r, c]
+            for r in range(3):
+                for c in range(3):
+                    Aj[0, r, c] += RfI[i, r, c]
+            for k in range(k1):
+                for j in range(k + 1):
+                    w = binom[k, j]
+                    for r in range(3):
+                        for c in range(3):
+                            acc = 0.0
+                            for m in range(3):
+                                acc += Rp[j, r, m] * Aj[k - j, m, c]
+                            Ri[k, r, c] += w * acc
+                for r in range(3):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += Rp[k, r, m] * pf[i, m]
+                    pi[k, r] = pp[k, r] + acc
+        else:
+            for k in range(k1):
+                for r in range(3):
+                    v[k, r] = Rf_axis[i, r] * qjet[k, b, i]
+            for r in range(3):
+                v[0, r] += pf[i, r]
+            for k in range(k1):
+                for r in range(3):
+                    for c in range(3):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += Rp[k, r, m] * Rf[i, m, c]
+                        Ri[k, r, c] = acc
+                    pi[k, r] = pp[k, r]
+                for j in range(k + 1):
+                    w = binom[k, j]
+                    for r in range(3):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += Rp[j, r, m] * v[k - j, m]
+                        pi[k, r] += w * acc
+        for k in range(k1):
+            for r in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += Ri[k, r, m] * axis[i, m]
+                axes[k, i, r] = acc
+                origins[k, i, r] = pi[k, r]
+        if i == tool_parent:
+            Rl[:] = Ri
+            pl[:] = pi
+        Rp[:] = Ri
+        pp[:] = pi
+    for k in range(k1):
+        for r in range(3):
+            acc = 0.0
+            for c in range(3):
+                tot = 0.0
+                for m in range(3):
+                    tot += Rl[k, r, m] * tool_R[m, c]
+                R_out[k, b, r, c] = tot
+                acc += Rl[k, r, c] * tool_p[c]
+            p_out[k, b, r] = pl[k, r] + acc
+    for i in range(n):
+        for k in range(k1):
+            if revolute[i]:
+                for r in range(3):
+                    Jw_out[k, b, r, i] = axes[k, i, r]
+                    Jv_out[k, b, r, i] = 0.0
+                # the lever arm: axis x (tool - joint origin), by Leibniz's rule
+                for j in range(k + 1):
+                    w = binom[k, j]
+                    a0, a1, a2 = axes[j, i, 0], axes[j, i, 1], axes[j, i, 2]
+                    d0 = p_out[k - j, b, 0] - origins[k - j, i, 0]
+                    d1 = p_out[k - j, b, 1] - origins[k - j, i, 1]
+                    d2 = p_out[k - j, b, 2] - origins[k - j, i, 2]
+                    Jv_out[k, b, 0, i] += w * (a1 * d2 - a2 * d1)
+                    Jv_out[k, b, 1, i] += w * (a2 * d0 - a0 * d2)
+                    Jv_out[k, b, 2, i] += w * (a0 * d1 - a1 * d0)
+            else:
+                for r in range(3):
+                    Jv_out[k, b, r, i] = axes[k, i, r]
+                    Jw_out[k, b, r, i] = 0.0
+
+
+@njit(cache=True)
+def chain_kernel(
+    qjet: FloatArray,
+    revolute: NDArray[np.bool_],
+    Rf: FloatArray,
+    pf: FloatArray,
+    axis: FloatArray,
+    RfU: FloatArray,
+    RfU2: FloatArray,
+    RfI: FloatArray,
+    Rf_axis: FloatArray,
+    tool_R: FloatArray,
+    tool_p: FloatArray,
+    tool_parent: int,
+    binom: FloatArray,
+    R_out: FloatArray,
+    p_out: FloatArray,
+    Jv_out: FloatArray,
+    Jw_out: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested through chain_jets
+    """:func:`chain_state` for every state of the batch."""
+    k1, batch, n = qjet.shape
+    work = chain_work(k1, n)
+    for b in range(batch):
+        chain_state(
+            qjet, b, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, work, R_out, p_out, Jv_out, Jw_out,
+        )  # fmt: skip
 
 
 def chain_jets(robot: Robot, qjet: FloatArray) -> ChainJets:
@@ -131,56 +341,41 @@ def chain_jets(robot: Robot, qjet: FloatArray) -> ChainJets:
 
     Args:
         robot: The robot.
-        qjet: Joint jets ``(q, q', q'', q''')``, shape (K+1, B, n) [rad or m per s^k].
+        qjet: Joint jets (q and its first K time derivatives), shape (K+1, B, n)
+            [rad or m per s^k], K <= 3.
 
     Returns:
         The jets of the tool placement and its world-aligned Jacobian.
     """
     k1, batch, n = qjet.shape
-    consts = _constants(robot)
-    # sin and cos of every joint at once: cheaper than joint by joint
-    s_all, c_all = jets.sin_cos(qjet)
-    rots: list[FloatArray] = []
-    poss: list[FloatArray] = []
-    axes = np.zeros((k1, batch, n, 3))
-    for i, joint in enumerate(robot.chain):
-        k = consts[i]
-        if joint.kind == "revolute":
-            # Rf exp([u]x q) = Rf (I + s [u]x + (1 - c) [u]x^2), as a jet
-            A = s_all[:, :, i, None, None] * k.RfU - c_all[:, :, i, None, None] * k.RfU2
-            A[0] += k.RfI
-            if joint.parent < 0:  # the world frame is constant: no Leibniz sum needed
-                Ri = A
-                pi = np.zeros((k1, batch, 3))
-                pi[0] = k.pf
-            else:
-                Rp, pp = rots[joint.parent], poss[joint.parent]
-                Ri = jets.matmul(Rp, A)
-                pi = pp + Rp @ k.pf
-        else:
-            v = k.Rf_axis * qjet[:, :, i, None]
-            v[0] += k.pf
-            if joint.parent < 0:
-                Ri = np.zeros((k1, batch, 3, 3))
-                Ri[0] = k.Rf
-                pi = v
-            else:
-                Rp, pp = rots[joint.parent], poss[joint.parent]
-                Ri = Rp @ k.Rf
-                pi = pp + jets.matmul(Rp, v[..., None])[..., 0]
-        rots.append(Ri)
-        poss.append(pi)
-        axes[:, :, i] = Ri @ joint.axis
-    Mt = robot._tool_placement
-    Rl, pl = rots[robot._tool_parent], poss[robot._tool_parent]
-    R = Rl @ Mt[:3, :3]
-    p = pl + Rl @ Mt[:3, 3]
-    origins = np.stack(poss, axis=2)  # (4, B, n, 3)
-    revolute = np.array([j.kind == "revolute" for j in robot.chain])
-    lever = jets.cross(axes, p[:, :, None, :] - origins)
-    Jv = np.where(revolute[None, None, :, None], lever, axes)
-    Jw = np.where(revolute[None, None, :, None], axes, 0.0)
-    return ChainJets(R=R, p=p, Jv=np.swapaxes(Jv, 2, 3), Jw=np.swapaxes(Jw, 2, 3))
+    if k1 > 4:
+        raise ShapeError(f"chain jets carry at most 3 derivatives; got {k1 - 1}")
+    R = np.empty((k1, batch, 3, 3))
+    p = np.empty((k1, batch, 3))
+    Jv = np.empty((k1, batch, 3, n))
+    Jw = np.empty((k1, batch, 3, n))
+    qq = np.ascontiguousarray(qjet, dtype=float)
+    chain_kernel(qq, *kernel_constants(robot), R, p, Jv, Jw)  # type: ignore[call-arg]
+    return ChainJets(R=R, p=p, Jv=Jv, Jw=Jw)
+
+
+def kernel_constants(robot: Robot) -> tuple[Any, ...]:
+    """The arguments of :func:`chain_kernel` that describe the robot, in its order."""
+    c = _constants(robot)
+    return (
+        c.revolute,
+        c.Rf,
+        c.pf,
+        c.axis,
+        c.RfU,
+        c.RfU2,
+        c.RfI,
+        c.Rf_axis,
+        c.tool_R,
+        c.tool_p,
+        c.tool_parent,
+        _BINOM,
+    )
 
 
 def jacobian_jets(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray:

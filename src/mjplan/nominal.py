@@ -34,18 +34,17 @@ What mjplan adds, so that the nominal is a motion the robot can execute:
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
-from mjplan.kinematics import task_value_jacobian
+from mjplan.kinematics import chain_state, chain_work, kernel_constants, task_value_jacobian
 from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -300,15 +299,6 @@ def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> Unrea
     )
 
 
-def _smoothstep(u: float) -> float:
-    """C2 ramp from 0 (u <= 0) to 1 (u >= 1): 10u^3 - 15u^4 + 6u^5."""
-    if u >= 1.0:
-        return 1.0
-    if u <= 0.0:
-        return 0.0
-    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
-
-
 def plan_nominal(
     robot: Robot,
     task: TaskSpace,
@@ -367,80 +357,58 @@ def plan_nominal(
         start = robot.check_q(q_start, "q_start")
     limits = settings.limits_of(robot)
 
-    model, data, fid = robot.model, robot.data, robot.tool_frame_id
     K = settings.gain
     penalty = settings.penalty if K > 0 else None
-    if penalty is not None:
-        # the penalty gradient, unrolled here because it runs at every sample
-        p_terms = [(i, c, half, -K * slope) for i, c, half, slope in penalty.terms()]
-    error_and_jacobian = _kernel(task)
-
+    terms = penalty.terms() if penalty is not None else ()
     N = t.size
     qs = np.empty((N, n))
     qds = np.empty((N, n))
-    Js = np.empty((N, m, n))
+    Js = np.zeros((N, m, n))
     Es = np.zeros((N, m))
-    inv_T = 1.0 / T
-    q = start.copy()
-    qd = np.zeros(n)
-    h = np.zeros(n)
-    xd_ref, x_ref = ref.xd[0], ref.value
+    xd_ref = np.ascontiguousarray(ref.xd[0])
     w_inv = 1.0 / np.array(settings.Q)  # W = Q^-1: J_Q^+ = W J^T (J W J^T)^-1
     lo, hi = limits.lower, limits.upper
     vmax = limits.velocity * (1.0 - SPEED_MARGIN)
-    ramp_steps = settings.ramp / T
-    failed = -1
-    saturated = 0
-    for k in range(N):
-        if k:
-            q = q + T * qd
-        J6 = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-        e, J = error_and_jacobian(data.oMf[fid], J6, x_ref[k])
-        Js[k] = J
-        Es[k] = e
-        JW = J * w_inv
-        rhs = np.stack((xd_ref[k] + e * inv_T if k else xd_ref[k], e), axis=1)
-        _, y, info = lapack.dposv(JW @ J.T, rhs, lower=1)
-        if info != 0:  # J lost rank: reported below with the first ill-conditioned sample
-            failed = k
-            break
-        qd = JW.T @ y[:, 0]
-        corr = JW.T @ y[:, 1]  # one Newton step from the state onto the task
-        active = False
-        if penalty is not None:
-            scale = _smoothstep(k / ramp_steps) if ramp_steps > 0 else 1.0
-            for i, c, half, gain in p_terms:  # scalar loop: 1-3 joints, hot path
-                d = float(q[i]) - c
-                over = abs(d) - half
-                if over > 0.0 and scale > 0.0:
-                    h[i] = scale * gain * over * (1.0 if d > 0 else -1.0)
-                    active = True
-                else:
-                    h[i] = 0.0
-            if active:  # inside the dead zone h = 0
-                # unweighted null-space projector (I - J^+ J), as Algorithm 4.1 writes it
-                _, v, _ = lapack.dposv(J @ J.T, J @ h, lower=1)
-                qd = qd + h - J.T @ v
-        ub = np.minimum(vmax, (hi - q) * inv_T)
-        lb = np.maximum(-vmax, (lo - q) * inv_T)
-        if (qd > ub).any() or (qd < lb).any():
-            saturated += 1
-            sat = _saturate(J, w_inv, rhs, h if active else None, lb, ub)
-            if sat is None:
-                err = _limit_error(trajectory, limits, t[k], q, J, w_inv, rhs, xd_ref[k], lb, ub)
-                if err.fit_speed is not None and np.isfinite(limits.velocity).any():
-                    # (the run without speed limits that sharpens the estimate has none)
-                    raise _segment_speed(robot, task, trajectory, settings, start, err)
-                raise err
-            qd, corr = sat
-        qs[k] = q + corr
-        qds[k] = qd
+    kind, x_ref, R_ref = _reference(task, ref.value)
+    status, failed, saturated = _filter(
+        kind,
+        start.astype(float),
+        x_ref,
+        R_ref,
+        xd_ref,
+        T,
+        w_inv,
+        lo,
+        hi,
+        vmax,
+        np.array([tm[0] for tm in terms], dtype=np.int64),
+        np.array([tm[1] for tm in terms], dtype=float),
+        np.array([tm[2] for tm in terms], dtype=float),
+        np.array([-K * tm[3] for tm in terms], dtype=float),
+        settings.ramp / T,
+        kernel_constants(robot),
+        qs,
+        qds,
+        Js,
+        Es,
+    )
+    if status == 2:
+        k = failed
+        rhs = np.stack((xd_ref[k] + (Es[k] / T if k else 0.0), Es[k]), axis=1)
+        q = qs[k]
+        ub = np.minimum(vmax, (hi - q) / T)
+        lb = np.maximum(-vmax, (lo - q) / T)
+        err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub)
+        if err.fit_speed is not None and np.isfinite(limits.velocity).any():
+            # (the run without speed limits that sharpens the estimate has none)
+            raise _segment_speed(robot, task, trajectory, settings, start, err)
+        raise err
     # singularity check on every sample at once, after the (cheap) filter has run
-    last = failed if failed >= 0 else N - 1
-    sv = np.linalg.svd(Js[: last + 1], compute_uv=False)[:, -1]
-    bad = np.flatnonzero(sv < settings.sigma_min)
-    if bad.size or failed >= 0:
+    last = failed if status == 1 else N - 1
+    bad = below_singular_value(Js[: last + 1], settings.sigma_min)
+    if bad.size or status == 1:
         k = int(bad[0]) if bad.size else failed
+        sv = {k: _sigma_min(Js[k])}
         raise SingularityError(
             f"the trajectory drives robot {robot.name!r} into a singularity at "
             f"t = {t[k]:.4f} s ({trajectory.where(t[k])[0]}): smallest singular value of the "
@@ -454,6 +422,7 @@ def plan_nominal(
     errors = tracking_errors(robot, task, qs, ref.value)
     worst = int(np.argmax(errors))
     if errors[worst] > settings.track_tol:
+        sv = {worst: _sigma_min(Js[worst])}
         raise TrackingError(
             f"the tool leaves the path by {errors[worst]:.3e} at t = {t[worst]:.4f} s "
             f"({trajectory.where(t[worst])[0]}), more than planner.track_tol = "
@@ -476,6 +445,31 @@ def plan_nominal(
     )
 
 
+def _sigma_min(J: FloatArray) -> float:
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+def below_singular_value(Js: FloatArray, floor: float) -> NDArray[np.intp]:
+    """Indices of the Jacobians (B, m, n) whose smallest singular value is below ``floor``.
+
+    With ``A = J J^T`` and its eigenvalues l_1 <= ... <= l_m, the arithmetic-geometric mean
+    inequality gives ``l_1 >= det A / (tr A / (m - 1))^(m - 1)``: a bound from a
+    determinant and a trace, which clears almost every sample; only those it does not clear
+    get their eigenvalues computed.
+    """
+    A = Js @ np.swapaxes(Js, 1, 2)
+    m = A.shape[1]
+    if m == 1:
+        return np.flatnonzero(np.sqrt(A[:, 0, 0]) < floor)
+    tr = np.trace(A, axis1=1, axis2=2)
+    bound = np.linalg.det(A) / np.maximum(tr / (m - 1), 1e-300) ** (m - 1)
+    suspect = np.flatnonzero(~(bound >= floor * floor))
+    if not suspect.size:
+        return suspect
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(A[suspect])[:, 0], 0.0))
+    return suspect[smallest < floor]
+
+
 def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray) -> FloatArray:
     """Task error norm of every sample: forward kinematics against the desired values.
 
@@ -490,67 +484,6 @@ def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray)
         value, _ = task_value_jacobian(robot, task, q[a : a + 4096])
         out[a : a + 4096] = np.linalg.norm(task.error_batch(value, x[a : a + 4096]), axis=1)
     return out
-
-
-def _solve_free(
-    J: FloatArray,
-    w_inv: FloatArray,
-    rhs: FloatArray,
-    h: FloatArray | None,
-    free: NDArray[np.bool_],
-    fixed: FloatArray,
-) -> tuple[FloatArray, FloatArray] | None:
-    """Velocity and Newton step with the non-free joints held at ``fixed``; None if singular."""
-    JF = J[:, free]
-    if JF.shape[1] < J.shape[0]:
-        return None
-    JW = JF * w_inv[free]
-    A = JW @ JF.T
-    if np.linalg.cond(A) > 1e12:
-        return None
-    r = rhs.copy()
-    r[:, 0] -= J[:, ~free] @ fixed[~free]
-    y = np.linalg.solve(A, r)
-    qd = fixed.copy()
-    qd[free] = JW.T @ y[:, 0]
-    corr = np.zeros_like(fixed)
-    corr[free] = JW.T @ y[:, 1]
-    if h is not None:
-        hF = h[free]
-        qd[free] += hF - JF.T @ np.linalg.solve(JF @ JF.T, JF @ hF)
-    return qd, corr
-
-
-def _saturate(
-    J: FloatArray,
-    w_inv: FloatArray,
-    rhs: FloatArray,
-    h: FloatArray | None,
-    lb: FloatArray,
-    ub: FloatArray,
-) -> tuple[FloatArray, FloatArray] | None:
-    """Saturation in the null space: hold joints at their bounds, the others carry the task.
-
-    The joint that passes its bound by the most is held at it and the task is solved again
-    on the remaining joints, until every joint is within its bounds (Flacco, De Luca and
-    Khatib's SNS, without task scaling: the path's time law is kept). None when the free
-    joints can no longer carry the task.
-    """
-    n = J.shape[1]
-    free = np.ones(n, dtype=bool)
-    fixed = np.zeros(n)
-    for _ in range(n):
-        sol = _solve_free(J, w_inv, rhs, h, free, fixed)
-        if sol is None:
-            return None
-        qd = sol[0]
-        over = np.where(free, np.maximum(qd - ub, lb - qd), -np.inf)
-        j = int(np.argmax(over))
-        if over[j] <= 0.0:
-            return sol
-        fixed[j] = ub[j] if qd[j] > ub[j] else lb[j]
-        free[j] = False
-    return None
 
 
 def _limit_error(
@@ -575,7 +508,9 @@ def _limit_error(
     for _ in range(30):
         mid = 0.5 * (lo_s + hi_s)
         feed[:, 0] = mid * xd_path + feedback
-        if _saturate(J, w_inv, feed, None, lb, ub) is not None:
+        trial_qd, trial_corr = np.zeros(J.shape[1]), np.zeros(J.shape[1])
+        no_h = np.zeros(J.shape[1])
+        if _saturate(J, w_inv, feed, no_h, False, lb, ub, trial_qd, trial_corr):
             lo_s = mid
         else:
             hi_s = mid
@@ -691,24 +626,382 @@ def _segment_speed(
     return _speed_error(trajectory, limits, v, err.time, now, fit, err.held)
 
 
-Kernel = Callable[[pin.SE3, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, FloatArray]:
+    """The desired task values as the compiled filter takes them: kind, vectors, rotations."""
+    N = values.shape[0]
+    if task.name == "pose":
+        quat = values[:, 3:7]  # qx, qy, qz, qw
+        R = np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for x, y, z, w in quat])
+        return _POSE, np.ascontiguousarray(values[:, :3]), np.ascontiguousarray(R)
+    kind = _PLANAR if task.name == "planar" else _POSITION
+    return kind, np.ascontiguousarray(values), np.zeros((N, 3, 3))
 
 
-def _kernel(task: TaskSpace) -> Kernel:
-    """Return ``f(oMtool, J6, x_desired) -> (error, J)`` for the task, lean for the loop."""
-    if task.name == "planar":
+# ---------------------------------------------------------------------------- compiled
+# The filter runs one small dense step per sample, tens of thousands of times: it is
+# compiled (numba), with the chain kinematics of mjplan.kinematics as its forward model.
+_PLANAR, _POSITION, _POSE = 0, 1, 2
 
-        def planar(M: pin.SE3, J6: FloatArray, xd: FloatArray) -> tuple[FloatArray, FloatArray]:
-            H = M.homogeneous  # one copy out of Pinocchio for R and p
-            u0, u1, u2 = H[0, 0], H[1, 0], H[2, 0]
-            J = J6[_PLANAR_ROWS]
-            if u2 != 0.0:  # the tool x axis leaves the plane: theta' is not w_z
-                J[2] -= u2 * (u0 * J6[3] + u1 * J6[4]) / (u0 * u0 + u1 * u1)
-            dth = xd[2] - math.atan2(u1, u0)
-            dth = math.atan2(math.sin(dth), math.cos(dth))
-            return np.array((xd[0] - H[0, 3], xd[1] - H[1, 3], dth)), J
 
-        return planar
-    if task.name == "position":
-        return lambda M, J6, xd: (xd - M.translation, J6[:3])
-    return lambda M, J6, xd: (task.error(task.value(M), xd), J6)
+@njit(cache=True)
+def _chol(A: FloatArray, L: FloatArray) -> bool:  # pragma: no cover - compiled
+    """Cholesky factor of a symmetric positive definite A into L; False when near singular.
+
+    Near singular means a pivot below 1e-12 of A's largest diagonal entry: the smallest
+    singular value of the Jacobian behind A is then below 1e-6 of its largest.
+    """
+    m = A.shape[0]
+    big = 0.0
+    for i in range(m):
+        big = max(big, A[i, i])
+    for j in range(m):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 1e-12 * big:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, m):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _chol_apply(L: FloatArray, B: FloatArray, X: FloatArray) -> None:  # pragma: no cover
+    """Solve ``L L^T X = B`` column by column, into X."""
+    m = L.shape[0]
+    for c in range(B.shape[1]):
+        for i in range(m):
+            acc = B[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / L[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = X[i, c]
+            for k in range(i + 1, m):
+                acc -= L[k, i] * X[k, c]
+            X[i, c] = acc / L[i, i]
+
+
+@njit(cache=True)
+def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pragma: no cover
+    """Solve ``A X = B`` for a symmetric positive definite A; False when near singular."""
+    m = A.shape[0]
+    L = np.zeros((m, m))
+    X = np.zeros(B.shape)
+    if not _chol(A, L):
+        return False, X
+    _chol_apply(L, B, X)
+    return True, X
+
+
+@njit(cache=True)
+def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the pose plans
+    """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
+    theta = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-4:  # theta / (2 sin theta) by its series
+        return w * (0.5 + theta * theta / 12.0)
+    if theta < np.pi - 1e-4:
+        return w * (0.5 * theta / np.sin(theta))
+    # near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis, w = 2 sin(theta) a its sign
+    a = np.zeros(3)
+    i = 0
+    for r in range(3):
+        if R[r, r] > R[i, i]:
+            i = r
+    a[i] = np.sqrt(max(0.0, (R[i, i] - c) / (1.0 - c)))
+    for r in range(3):
+        if r != i:
+            a[r] = 0.5 * (R[i, r] + R[r, i]) / ((1.0 - c) * a[i])
+    a /= np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
+        a = -a
+    return a * theta
+
+
+@njit(cache=True)
+def _task_error_jacobian(
+    kind: int,
+    R: FloatArray,
+    p: FloatArray,
+    Jv: FloatArray,
+    Jw: FloatArray,
+    x: FloatArray,
+    R_desired: FloatArray,
+    e: FloatArray,
+    J: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested through the nominal's tracking
+    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) from the chain."""
+    n = Jv.shape[1]
+    if kind == _PLANAR:
+        u0, u1, u2 = R[0, 0], R[1, 0], R[2, 0]
+        e[0] = x[0] - p[0]
+        e[1] = x[1] - p[1]
+        d = x[2] - np.arctan2(u1, u0)
+        e[2] = np.arctan2(np.sin(d), np.cos(d))
+        den = u0 * u0 + u1 * u1
+        for j in range(n):
+            J[0, j] = Jv[0, j]
+            J[1, j] = Jv[1, j]
+            # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis
+            J[2, j] = Jw[2, j] - u2 * (u0 * Jw[0, j] + u1 * Jw[1, j]) / den
+    else:
+        for r in range(3):
+            e[r] = x[r] - p[r]
+            for j in range(n):
+                J[r, j] = Jv[r, j]
+        if kind == _POSE:
+            w = _log3(R_desired @ R.T)
+            for r in range(3):
+                e[3 + r] = w[r]
+                for j in range(n):
+                    J[3 + r, j] = Jw[r, j]
+
+
+@njit(cache=True)
+def _solve_free(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray,
+    use_h: bool,
+    free: NDArray[np.bool_],
+    fixed: FloatArray,
+    qd: FloatArray,
+    corr: FloatArray,
+) -> bool:  # pragma: no cover - compiled
+    """Velocity (into qd) and Newton step (into corr) with the non-free joints at ``fixed``.
+
+    The free joints take the least ``||q'||_Q`` velocity that carries the task
+    ``rhs[:, 0]`` minus what the held joints do, plus the null-space term ``h`` projected
+    onto their null space; ``corr`` solves ``rhs[:, 1]`` alone. False when the free joints
+    cannot carry the task (fewer than m, or their Jacobian is singular).
+    """
+    m, n = J.shape
+    idx = np.flatnonzero(free)
+    nf = idx.size
+    if nf < m:
+        return False
+    JF = np.empty((m, nf))
+    JW = np.empty((m, nf))
+    for a in range(nf):
+        for r in range(m):
+            JF[r, a] = J[r, idx[a]]
+            JW[r, a] = J[r, idx[a]] * w_inv[idx[a]]
+    r2 = rhs.copy()
+    for j in range(n):
+        if not free[j]:
+            for r in range(m):
+                r2[r, 0] -= J[r, j] * fixed[j]
+    ok, Y = _chol_solve(JW @ JF.T, r2)
+    if not ok:
+        return False
+    for j in range(n):
+        qd[j] = fixed[j]
+        corr[j] = 0.0
+    for a in range(nf):
+        acc0 = 0.0
+        acc1 = 0.0
+        for r in range(m):
+            acc0 += JW[r, a] * Y[r, 0]
+            acc1 += JW[r, a] * Y[r, 1]
+        qd[idx[a]] = acc0
+        corr[idx[a]] = acc1
+    if use_h:
+        hF = np.empty((nf, 1))
+        for a in range(nf):
+            hF[a, 0] = h[idx[a]]
+        ok, v = _chol_solve(JF @ JF.T, JF @ hF)
+        if not ok:
+            return False
+        back = JF.T @ v
+        for a in range(nf):
+            qd[idx[a]] += hF[a, 0] - back[a, 0]
+    return True
+
+
+@njit(cache=True)
+def _saturate(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray,
+    use_h: bool,
+    lb: FloatArray,
+    ub: FloatArray,
+    qd: FloatArray,
+    corr: FloatArray,
+) -> bool:  # pragma: no cover - compiled
+    """Saturation in the null space: hold joints at their bounds, the others carry the task.
+
+    The joint that passes its bound by the most is held at it and the task is solved again
+    on the remaining joints, until every joint is within its bounds (Flacco, De Luca and
+    Khatib's SNS, without task scaling: the path's time law is kept). False when the free
+    joints can no longer carry the task.
+    """
+    n = J.shape[1]
+    free = np.ones(n, dtype=np.bool_)
+    fixed = np.zeros(n)
+    for _ in range(n):
+        if not _solve_free(J, w_inv, rhs, h, use_h, free, fixed, qd, corr):
+            return False
+        worst = 0.0
+        jw = -1
+        for j in range(n):
+            if free[j]:
+                over = max(qd[j] - ub[j], lb[j] - qd[j])
+                if over > worst:
+                    worst, jw = over, j
+        if jw < 0:
+            return True
+        fixed[jw] = ub[jw] if qd[jw] > ub[jw] else lb[jw]
+        free[jw] = False
+    return False
+
+
+@njit(cache=True)
+def _filter(
+    kind: int,
+    q0: FloatArray,
+    x_ref: FloatArray,
+    R_ref: FloatArray,
+    xd_ref: FloatArray,
+    T: float,
+    w_inv: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    vmax: FloatArray,
+    pen_idx: NDArray[np.int64],
+    pen_c: FloatArray,
+    pen_half: FloatArray,
+    pen_gain: FloatArray,
+    ramp_steps: float,
+    chain: tuple[Any, ...],
+    qs: FloatArray,
+    qds: FloatArray,
+    Js: FloatArray,
+    Es: FloatArray,
+) -> tuple[int, int, int]:  # pragma: no cover - compiled; tested through plan_nominal
+    """Algorithm 4.1 with the fade-in, the limits and the Newton step (module docstring).
+
+    Returns:
+        ``(status, k, saturated)``: status 0 when every sample was made; 1 when J lost
+        rank at sample k; 2 when the limits stopped the path at sample k (``qs[k]`` then
+        holds the filter's state there, ``Js[k]`` and ``Es[k]`` its Jacobian and error).
+    """
+    N, m, n = Js.shape
+    inv_T = 1.0 / T
+    q = q0.copy()
+    qd = np.zeros(n)
+    corr = np.zeros(n)
+    h = np.zeros(n)
+    qjet = np.zeros((1, 1, n))
+    R = np.zeros((1, 1, 3, 3))
+    p = np.zeros((1, 1, 3))
+    Jv = np.zeros((1, 1, 3, n))
+    Jw = np.zeros((1, 1, 3, n))
+    rhs = np.zeros((m, 2))
+    JW = np.zeros((m, n))
+    A = np.zeros((m, m))
+    L = np.zeros((m, m))
+    Y = np.zeros((m, 2))
+    Jh = np.zeros((m, 1))
+    v = np.zeros((m, 1))
+    ub = np.zeros(n)
+    lb = np.zeros(n)
+    saturated = 0
+    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
+    work = chain_work(1, n)
+    for k in range(N):
+        if k:
+            for j in range(n):
+                q[j] += T * qd[j]
+        for j in range(n):
+            qjet[0, 0, j] = q[j]
+        chain_state(
+            qjet, 0, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, work, R, p, Jv, Jw,
+        )  # fmt: skip
+        J = Js[k]
+        e = Es[k]
+        _task_error_jacobian(kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], R_ref[k], e, J)
+        for r in range(m):
+            rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
+            rhs[r, 1] = e[r]
+            for j in range(n):
+                JW[r, j] = J[r, j] * w_inv[j]
+        for r in range(m):
+            for c in range(r + 1):
+                acc = 0.0
+                for j in range(n):
+                    acc += JW[r, j] * J[c, j]
+                A[r, c] = acc
+                A[c, r] = acc
+        if not _chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
+            qs[k] = q
+            return 1, k, saturated
+        _chol_apply(L, rhs, Y)
+        for j in range(n):
+            a0 = 0.0
+            a1 = 0.0
+            for r in range(m):
+                a0 += JW[r, j] * Y[r, 0]
+                a1 += JW[r, j] * Y[r, 1]
+            qd[j] = a0
+            corr[j] = a1  # one Newton step from the state onto the task
+        active = False
+        if pen_idx.size:
+            u = k / ramp_steps if ramp_steps > 0 else 1.0
+            scale = 1.0 if u >= 1.0 else u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+            for a in range(pen_idx.size):
+                i = pen_idx[a]
+                d = q[i] - pen_c[a]
+                over = abs(d) - pen_half[a]
+                if over > 0.0 and scale > 0.0:
+                    h[i] = scale * pen_gain[a] * over * (1.0 if d > 0 else -1.0)
+                    active = True
+                else:
+                    h[i] = 0.0
+            if active:  # inside the dead zone h = 0
+                # unweighted null-space projector (I - J^+ J), as Algorithm 4.1 writes it
+                for r in range(m):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += J[r, j] * h[j]
+                    Jh[r, 0] = acc
+                    for c in range(r + 1):
+                        acc = 0.0
+                        for j in range(n):
+                            acc += J[r, j] * J[c, j]
+                        A[r, c] = acc
+                        A[c, r] = acc
+                if not _chol(A, L):
+                    qs[k] = q
+                    return 1, k, saturated
+                _chol_apply(L, Jh, v)
+                for j in range(n):
+                    acc = 0.0
+                    for r in range(m):
+                        acc += J[r, j] * v[r, 0]
+                    qd[j] += h[j] - acc
+        inside = True
+        for j in range(n):
+            ub[j] = min(vmax[j], (hi[j] - q[j]) * inv_T)
+            lb[j] = max(-vmax[j], (lo[j] - q[j]) * inv_T)
+            if qd[j] > ub[j] or qd[j] < lb[j]:
+                inside = False
+        if not inside:
+            saturated += 1
+            if not _saturate(J, w_inv, rhs, h, active, lb, ub, qd, corr):
+                qs[k] = q
+                return 2, k, saturated
+        for j in range(n):
+            qs[k, j] = q[j] + corr[j]
+            qds[k, j] = qd[j]
+    return 0, N, saturated

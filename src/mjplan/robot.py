@@ -197,7 +197,7 @@ class Robot:
         self.chain = _chain_of(model)
         self._tool_placement = model.frames[self.tool_frame_id].placement.homogeneous.copy()
         self._tool_parent = int(model.frames[self.tool_frame_id].parentJoint) - 1
-        self._jet_constants: tuple[object, ...] | None = None  # filled by kinematics
+        self._jet_constants: object | None = None  # filled by kinematics
 
     # ------------------------------------------------------------------ constructors
     @classmethod

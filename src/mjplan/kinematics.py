@@ -32,10 +32,10 @@ from math import comb
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan import jets
+from mjplan._jit import njit
 from mjplan.exceptions import ShapeError
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -146,7 +146,7 @@ def _constants(robot: Robot) -> _ChainConstants:
 _BINOM = np.array([[comb(k, j) for j in range(4)] for k in range(4)], dtype=float)
 
 
-@njit(cache=True)
+@njit
 def chain_work(k1: int, n: int) -> tuple[Any, ...]:  # pragma: no cover - compiled
     """Scratch arrays of :func:`chain_state` for jets of order k1 - 1 on n joints."""
     return (
@@ -165,7 +165,7 @@ def chain_work(k1: int, n: int) -> tuple[Any, ...]:  # pragma: no cover - compil
     )
 
 
-@njit(cache=True)
+@njit
 def chain_state(
     qjet: FloatArray,
     b: int,
@@ -306,7 +306,7 @@ def chain_state(
                     Jw_out[k, b, r, i] = 0.0
 
 
-@njit(cache=True)
+@njit
 def chain_kernel(
     qjet: FloatArray,
     revolute: NDArray[np.bool_],

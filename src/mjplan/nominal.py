@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from mjplan._jit import njit
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
 from mjplan.kinematics import chain_state, chain_work, kernel_constants, task_value_jacobian
@@ -643,7 +643,7 @@ def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, Fl
 _PLANAR, _POSITION, _POSE = 0, 1, 2
 
 
-@njit(cache=True)
+@njit
 def _chol(A: FloatArray, L: FloatArray) -> bool:  # pragma: no cover - compiled
     """Cholesky factor of a symmetric positive definite A into L; False when near singular.
 
@@ -669,7 +669,7 @@ def _chol(A: FloatArray, L: FloatArray) -> bool:  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
+@njit
 def _chol_apply(L: FloatArray, B: FloatArray, X: FloatArray) -> None:  # pragma: no cover
     """Solve ``L L^T X = B`` column by column, into X."""
     m = L.shape[0]
@@ -686,7 +686,7 @@ def _chol_apply(L: FloatArray, B: FloatArray, X: FloatArray) -> None:  # pragma:
             X[i, c] = acc / L[i, i]
 
 
-@njit(cache=True)
+@njit
 def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pragma: no cover
     """Solve ``A X = B`` for a symmetric positive definite A; False when near singular."""
     m = A.shape[0]
@@ -698,7 +698,7 @@ def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pra
     return True, X
 
 
-@njit(cache=True)
+@njit
 def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the pose plans
     """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -725,7 +725,7 @@ def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the
     return a * theta
 
 
-@njit(cache=True)
+@njit
 def _task_error_jacobian(
     kind: int,
     R: FloatArray,
@@ -764,7 +764,7 @@ def _task_error_jacobian(
                     J[3 + r, j] = Jw[r, j]
 
 
-@njit(cache=True)
+@njit
 def _solve_free(
     J: FloatArray,
     w_inv: FloatArray,
@@ -826,7 +826,7 @@ def _solve_free(
     return True
 
 
-@njit(cache=True)
+@njit
 def _saturate(
     J: FloatArray,
     w_inv: FloatArray,
@@ -865,7 +865,7 @@ def _saturate(
     return False
 
 
-@njit(cache=True)
+@njit
 def _filter(
     kind: int,
     q0: FloatArray,

@@ -1,0 +1,57 @@
+"""Compiled kernels, compiled when first called: ``import mjplan`` does not import numba.
+
+numba takes a third of a second to import, more than the rest of mjplan, and most
+commands (``mjplan keys``, a bad-input error) never run a kernel. :func:`njit` marks a
+function for compilation; the first call to any marked function imports numba, wraps every
+marked function in a numba dispatcher (each compiles on its first call, from the on-disk
+cache when there is one) and rebinds the module globals that name them, so compiled code
+calling compiled code resolves each name to a dispatcher and Python callers stop going
+through the wrapper.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_MARKED: list[_Lazy] = []
+
+
+class _Lazy:
+    """A function to be compiled with ``numba.njit(cache=True)`` on its first call."""
+
+    def __init__(self, func: Callable[..., Any]) -> None:
+        self.py_func = func
+        self.dispatcher: Callable[..., Any] | None = None
+        functools.update_wrapper(self, func)
+        _MARKED.append(self)
+
+    def __call__(self, *args: Any) -> Any:
+        if self.dispatcher is None:
+            _compile_marked()
+        dispatcher = self.dispatcher
+        if dispatcher is None:  # pragma: no cover - _compile_marked sets every one
+            raise RuntimeError(f"{self.py_func.__name__} was not compiled")
+        return dispatcher(*args)
+
+
+def _compile_marked() -> None:
+    from numba import njit as numba_njit  # the expensive import, once
+
+    for lazy in _MARKED:
+        if lazy.dispatcher is None:
+            lazy.dispatcher = numba_njit(cache=True)(lazy.py_func)
+    for name, module in list(sys.modules.items()):
+        if name == "mjplan" or name.startswith("mjplan."):
+            for key, value in list(vars(module).items()):
+                if isinstance(value, _Lazy) and value.dispatcher is not None:
+                    setattr(module, key, value.dispatcher)
+
+
+def njit(func: F) -> F:
+    """Mark ``func`` for compilation by numba (``nopython``, cached) at its first call."""
+    return _Lazy(func)  # type: ignore[return-value]

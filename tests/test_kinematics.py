@@ -1,7 +1,7 @@
 """Exact kinematics against Pinocchio and against finite differences in time and state.
 
 Every quantity of ``task_kinematics`` is checked at seeded random states on rrrtt, rrrrr
-and panda, in all three task spaces, with a relative error of at most 1e-6.
+and panda, in all four task spaces, with a relative error of at most 1e-6.
 """
 
 from __future__ import annotations
@@ -11,12 +11,20 @@ import pytest
 from conftest import derivative, random_state, rel_err
 
 from mjplan.kinematics import task_kinematics, task_value_jacobian
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace as _TaskSpace
+from mjplan.tasks import stereographic
 
 TOL = 1e-6
 ROBOTS = ["rrrtt", "rrrrr", "panda"]
-TASKS = ["planar", "position", "pose"]
+TASKS = ["planar", "position", "pose", "axis"]
 SEEDS = [0, 1, 2]
+
+
+def TaskSpace(name):  # the tests build task spaces by name
+    """The task space; the axis task with a tool axis and a pole in no special direction."""
+    if name == "axis":
+        return _TaskSpace("axis", tool_axis=(0.3, -0.2, 0.9), pole=(0.1, 0.2, -0.97))
+    return _TaskSpace(name)
 
 
 def _curve(state: tuple[np.ndarray, ...]):
@@ -106,6 +114,43 @@ def test_partials_against_finite_differences(robots, robot_name, task_name, seed
 
                 fd[:, col] = derivative(f)
             assert rel_err(kin.partials[k - 1, j, 0], fd) <= TOL, (k, j)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("robot_name", ["rrrrr", "panda"])
+def test_axis_chart_derivatives_against_finite_differences(robots, robot_name, seed):
+    """The axis task's x', x'', x''' and J are derivatives of its chart coordinates.
+
+    Independent of the jets: the chart of Pinocchio's tool axis, differenced.
+    """
+    robot, task = robots[robot_name], TaskSpace("axis")
+    state = random_state(robot.nq, seed)
+    at = _curve(state)
+
+    def chart_at_q(q):
+        M = robot.placement(q)
+        n = M.rotation @ np.asarray(task.tool_axis)
+        return np.concatenate([M.translation, stereographic(n, task.chart)])
+
+    def chart(t):
+        return chart_at_q(at(t)[0])
+
+    kin = task_kinematics(robot, task, *state, partials=False)
+    d1 = derivative(chart)
+    d2 = derivative(lambda t: derivative(lambda s: chart(t + s), 1e-3), 1e-3)
+    d3 = derivative(
+        lambda t: derivative(lambda s: derivative(lambda r: chart(t + s + r), 1e-3), 1e-3),
+        1e-3,
+    )
+    assert rel_err(kin.xd[0, 0], d1) <= TOL
+    assert rel_err(kin.xd[1, 0], d2) <= TOL
+    assert rel_err(kin.xd[2, 0], d3) <= 1e-5  # three nested differences: a digit less
+    eye = np.eye(robot.nq)
+    fd = np.stack(
+        [derivative(lambda e, i=i: chart_at_q(state[0] + e * eye[i])) for i in range(robot.nq)],
+        axis=1,
+    )
+    assert rel_err(kin.J[0, 0], fd) <= TOL
 
 
 def test_jerk_identity_and_batch(robots):

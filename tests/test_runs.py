@@ -131,7 +131,7 @@ def test_wrong_type_names_key_and_file(tmp_path):
         load_config(p)
     p = _config(tmp_path, task_space="joint")
     with pytest.raises(
-        ConfigError, match=r"'joint' is not one of \['planar', 'position', 'pose'\]"
+        ConfigError, match=r"'joint' is not one of \['planar', 'position', 'pose', 'axis'\]"
     ):
         load_config(p)
 

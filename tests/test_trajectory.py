@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from conftest import derivative, rel_err
 
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, axis_pole, stereographic
 from mjplan.trajectory import TaskTrajectory, TrajectoryError
 
 RRRTT_VIA = [(1, 0, 0), (1, 1.5, 0), (0.1, 1.5, 0), (0.1, -0.8, 0), (1, -0.8, 0), (1, 0, 0)]
@@ -45,6 +45,16 @@ def _trajectories():
         ),
     )
 
+    axes = np.array([[0, 0, -1], [0.3, 0, -1], [0.3, 0.3, -1], [-0.2, 0.1, -1.0]], dtype=float)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    pts = np.column_stack([np.array([[0.3, -0.2, 0.4], [0.6, -0.2, 0.45], [0.6, 0.2, 0.4],
+                                     [0.3, 0.25, 0.4]]), axes])  # fmt: skip
+    axis = TaskSpace("axis", tool_axis=(0.0, 0.0, 1.0), pole=axis_pole(axes))
+    yield (
+        "axis",
+        TaskTrajectory.lspb(axis, pts, [0.2, 0.3, 0.2], 0.05, start_at_rest=True),
+    )
+
 
 TRAJ = dict(_trajectories())
 
@@ -52,6 +62,8 @@ TRAJ = dict(_trajectories())
 def _chart_value(traj, t):
     """A smooth vector of the task value: orientation as the rotation matrix entries."""
     v = traj.sample(t).value[0]
+    if traj.task.name == "axis":  # the chart coordinates the velocity differentiates
+        return np.concatenate([v[:3], stereographic(v[3:6], traj.task.chart)])
     if traj.task.name != "pose":
         return v
     R = pin.Quaternion(v[6], v[3], v[4], v[5]).toRotationMatrix()
@@ -88,10 +100,8 @@ def test_derivatives_against_finite_differences(name):
             w = s.xd[0, 0, 3:]
             assert rel_err(pin.skew(w) @ R, dR) <= 1e-6
         else:
-            assert (
-                rel_err(s.xd[0, 0], derivative(lambda d, tm=tm: traj.sample([tm + d]).value[0], h))
-                <= 1e-6
-            )
+            dchart = derivative(lambda d, tm=tm: _chart_value(traj, tm + d), h)
+            assert rel_err(s.xd[0, 0], dchart) <= 1e-6
         for k in (1, 2):
             fd = derivative(lambda d, tm=tm, k=k: traj.sample([tm + d]).xd[k - 1, 0], h)
             assert rel_err(s.xd[k, 0], fd) <= 1e-6, (name, prim.kind, k)
@@ -168,6 +178,22 @@ def test_pose_follows_geodesics_between_via_points():
     s = traj.sample(np.linspace(line.t0, line.t1, 5))
     w = s.xd[0, :, 3:]
     np.testing.assert_allclose(w, np.broadcast_to(w[0], w.shape), atol=1e-12)
+
+
+def test_the_axis_turns_on_great_circles_and_keeps_unit_length():
+    traj = TRAJ["axis"]
+    for prim in traj.primitives:
+        ts = np.linspace(prim.t0, prim.t1, 50)
+        n = traj.sample(ts).value[:, 3:6]
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
+        if prim.kind in ("line", "ramp_up", "ramp_down"):
+            # on a segment the axis stays in the plane of its two via directions
+            a, b = traj.via[prim.segment, 3:6], traj.via[prim.segment + 1, 3:6]
+            normal = np.cross(a, b) / np.linalg.norm(np.cross(a, b))
+            assert np.abs(n @ normal).max() < 1e-9
+    ends = traj.sample([0.0, traj.duration]).value
+    np.testing.assert_allclose(ends[0, 3:6], traj.via[0, 3:6], atol=1e-12)
+    np.testing.assert_allclose(ends[1, 3:6], traj.via[-1, 3:6], atol=1e-9)
 
 
 def test_breakpoints_are_primitive_boundaries():

@@ -47,7 +47,8 @@ class TrajectoryConfig:
     """Section ``trajectory``."""
 
     via: tuple[tuple[float, ...], ...] = _doc(
-        "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation"
+        "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation; axis "
+        "x,y,z,nx,ny,nz"
     )
     speeds: tuple[float, ...] = _doc("tool speed per segment [m/s]")
     blend_radius: float = _doc("blend radius delta [m]")
@@ -165,8 +166,14 @@ class RunConfig:
     """
 
     robot: RobotConfig = _doc("the robot")
-    task_space: Literal["planar", "position", "pose"] = _doc("`planar`, `position` or `pose`")
+    task_space: Literal["planar", "position", "pose", "axis"] = _doc(
+        "`planar`, `position`, `pose` or `axis` (position and the direction of `tool_axis`)"
+    )
     trajectory: TrajectoryConfig = _doc("the task trajectory")
+    tool_axis: tuple[float, float, float] = _doc(
+        "the tool axis whose direction an `axis` task follows, in the tool frame",
+        (0.0, 0.0, 1.0),
+    )
     planner: PlannerConfig = _doc("the nominal planner", default_factory=PlannerConfig)
     limits: LimitsConfig = _doc("joint limits", default_factory=LimitsConfig)
     optimizer: OptimizerConfig = _doc("the segment optimizer", default_factory=OptimizerConfig)

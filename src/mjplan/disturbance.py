@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.robot import Robot
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, inverse_stereographic, stereographic
 
 FloatArray = NDArray[np.float64]
 
@@ -221,6 +221,10 @@ def perturb(task: TaskSpace, x: FloatArray, e: FloatArray) -> FloatArray:
 
     The inverse of :meth:`TaskSpace.error`: ``task.error(x, perturb(task, x, e)) == e``.
     """
+    if task.name == "axis":
+        B = task.chart
+        n = inverse_stereographic(stereographic(x[3:6], B) + e[3:5], B)
+        return np.concatenate([x[:3] + e[:3], n])
     if task.name != "pose":
         return x + e
     quat = pin.Quaternion(x[6], x[3], x[4], x[5])

@@ -219,6 +219,7 @@ def error_names(task_m: int, task_name: str) -> list[str]:
         "planar": ["e_x", "e_y", "e_theta"],
         "position": ["e_x", "e_y", "e_z"],
         "pose": ["e_x", "e_y", "e_z", "e_wx", "e_wy", "e_wz"],
+        "axis": ["e_x", "e_y", "e_z", "e_u1", "e_u2"],
     }[task_name][:task_m]
 
 

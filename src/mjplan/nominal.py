@@ -47,7 +47,7 @@ from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
 from mjplan.kinematics import chain_state, chain_work, kernel_constants, task_value_jacobian
 from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
 from mjplan.robot import Robot
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, stereographic
 from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -386,6 +386,8 @@ def plan_nominal(
         np.array([tm[2] for tm in terms], dtype=float),
         np.array([-K * tm[3] for tm in terms], dtype=float),
         settings.ramp / T,
+        task.chart,
+        np.asarray(task.tool_axis, dtype=float),
         kernel_constants(robot),
         qs,
         qds,
@@ -471,7 +473,10 @@ def below_singular_value(Js: FloatArray, floor: float) -> NDArray[np.intp]:
 
 
 def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray) -> FloatArray:
-    """Task error norm of every sample: forward kinematics against the desired values.
+    """How far each sample's tool is from the task (:meth:`TaskSpace.deviation`).
+
+    Forward kinematics against the desired values: the task error norm [m or rad], with
+    an axis's direction error as an angle.
 
     Args:
         robot: The robot.
@@ -482,7 +487,7 @@ def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray)
     out = np.empty(q.shape[0])
     for a in range(0, q.shape[0], 4096):  # batched jets; blocks bound the memory
         value, _ = task_value_jacobian(robot, task, q[a : a + 4096])
-        out[a : a + 4096] = np.linalg.norm(task.error_batch(value, x[a : a + 4096]), axis=1)
+        out[a : a + 4096] = task.deviation(value, x[a : a + 4096])
     return out
 
 
@@ -633,6 +638,9 @@ def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, Fl
         quat = values[:, 3:7]  # qx, qy, qz, qw
         R = np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for x, y, z, w in quat])
         return _POSE, np.ascontiguousarray(values[:, :3]), np.ascontiguousarray(R)
+    if task.name == "axis":
+        chart = np.concatenate([values[:, :3], stereographic(values[:, 3:6], task.chart)], axis=1)
+        return _AXIS, np.ascontiguousarray(chart), np.zeros((N, 3, 3))
     kind = _PLANAR if task.name == "planar" else _POSITION
     return kind, np.ascontiguousarray(values), np.zeros((N, 3, 3))
 
@@ -640,7 +648,7 @@ def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, Fl
 # ---------------------------------------------------------------------------- compiled
 # The filter runs one small dense step per sample, tens of thousands of times: it is
 # compiled (numba), with the chain kinematics of mjplan.kinematics as its forward model.
-_PLANAR, _POSITION, _POSE = 0, 1, 2
+_PLANAR, _POSITION, _POSE, _AXIS = 0, 1, 2, 3
 
 
 @njit
@@ -734,10 +742,17 @@ def _task_error_jacobian(
     Jw: FloatArray,
     x: FloatArray,
     R_desired: FloatArray,
+    chart: FloatArray,
+    tool_axis: FloatArray,
     e: FloatArray,
     J: FloatArray,
 ) -> None:  # pragma: no cover - compiled; tested through the nominal's tracking
-    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) from the chain."""
+    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) from the chain.
+
+    ``x`` is the desired value in the filter's coordinates: (x, y, theta), a position, a
+    position with the rotation ``R_desired``, or a position with the axis chart
+    coordinates (frame ``chart``, tool axis ``tool_axis``; see :mod:`mjplan.tasks`).
+    """
     n = Jv.shape[1]
     if kind == _PLANAR:
         u0, u1, u2 = R[0, 0], R[1, 0], R[2, 0]
@@ -762,6 +777,22 @@ def _task_error_jacobian(
                 e[3 + r] = w[r]
                 for j in range(n):
                     J[3 + r, j] = Jw[r, j]
+        elif kind == _AXIS:
+            nw = R @ tool_axis
+            loc = chart.T @ nw
+            den = 1.0 + loc[2]
+            e[3] = x[3] - 2.0 * loc[0] / den
+            e[4] = x[4] - 2.0 * loc[1] / den
+            for j in range(n):
+                # d n / d q_j = w_j x n, in the chart frame; u = 2 n'_xy / (1 + n'_z)
+                d0 = Jw[1, j] * nw[2] - Jw[2, j] * nw[1]
+                d1 = Jw[2, j] * nw[0] - Jw[0, j] * nw[2]
+                d2 = Jw[0, j] * nw[1] - Jw[1, j] * nw[0]
+                dl0 = chart[0, 0] * d0 + chart[1, 0] * d1 + chart[2, 0] * d2
+                dl1 = chart[0, 1] * d0 + chart[1, 1] * d1 + chart[2, 1] * d2
+                dl2 = chart[0, 2] * d0 + chart[1, 2] * d1 + chart[2, 2] * d2
+                J[3, j] = 2.0 * (dl0 * den - loc[0] * dl2) / (den * den)
+                J[4, j] = 2.0 * (dl1 * den - loc[1] * dl2) / (den * den)
 
 
 @njit
@@ -882,6 +913,8 @@ def _filter(
     pen_half: FloatArray,
     pen_gain: FloatArray,
     ramp_steps: float,
+    chart: FloatArray,
+    tool_axis: FloatArray,
     chain: tuple[Any, ...],
     qs: FloatArray,
     qds: FloatArray,
@@ -930,7 +963,9 @@ def _filter(
         )  # fmt: skip
         J = Js[k]
         e = Es[k]
-        _task_error_jacobian(kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], R_ref[k], e, J)
+        _task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], R_ref[k], chart, tool_axis, e, J
+        )
         for r in range(m):
             rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
             rhs[r, 1] = e[r]

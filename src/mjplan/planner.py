@@ -46,7 +46,7 @@ from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.robot import Robot
 from mjplan.study import CompensationSettings
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, axis_pole
 from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -131,6 +131,20 @@ def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
     return np.stack(rows)
 
 
+def _task_space(cfg: RunConfig) -> TaskSpace:
+    """The task space; an axis task's chart is centred on the mean of the via axes."""
+    if cfg.task_space != "axis":
+        return TaskSpace(cfg.task_space)
+    rows = [np.asarray(p, dtype=float) for p in cfg.trajectory.via]
+    for i, row in enumerate(rows):
+        if row.shape != (6,) or not np.all(np.isfinite(row)) or np.linalg.norm(row[3:]) < 1e-9:
+            raise ShapeError(
+                f"via point {i} has {row.size} values; an axis task needs 6 finite ones "
+                "(x, y, z, nx, ny, nz), the direction not zero"
+            )
+    return TaskSpace("axis", tool_axis=cfg.tool_axis, pole=axis_pole([r[3:] for r in rows]))
+
+
 def build(cfg: RunConfig) -> Problem:
     """Build the robot, task, trajectory and planner settings of a configuration.
 
@@ -156,7 +170,7 @@ def build(cfg: RunConfig) -> Problem:
             joints=list(rc.joints) if rc.joints else None,
             q_locked=dict(rc.locked),
         )
-    task = TaskSpace(cfg.task_space)
+    task = _task_space(cfg)
     task.require_redundancy(robot.nq)
     tc = cfg.trajectory
     trajectory = TaskTrajectory.lspb(

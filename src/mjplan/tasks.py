@@ -11,6 +11,7 @@ name       m    task value                   task velocity
 planar     3    (x, y, theta)                (x', y', theta')
 position   3    (x, y, z)                    (x', y', z')
 pose       6    (x, y, z, qx, qy, qz, qw)    (x', y', z', wx, wy, wz), w in world
+axis       5    (x, y, z, nx, ny, nz)        (x', y', z', u1', u2')
 =========  ===  ===========================  =====================================
 
 ``theta`` is the heading of the tool's x axis about world z, ``atan2(R[1,0], R[0,0])``;
@@ -18,6 +19,15 @@ for a robot moving in the x-y plane it is the sum of the joint angles. The plana
 position velocities are time derivatives of the task value (the coordinates are
 integrable); the pose's angular velocity is not the derivative of any coordinates, which
 the exact kinematics accounts for.
+
+``axis`` is the tool position and the direction ``n = R a`` of a chosen tool axis ``a``
+(a unit vector in the tool frame, z by default); the rotation about n is free, one more
+degree of redundancy than ``pose``. Its velocity coordinates are the time derivatives of a
+chart of the sphere, the stereographic projection from the antipode of a pole direction
+``c``: with ``n' = B^T n`` in a frame B whose z axis is c,
+``u = 2 (n'_x, n'_y) / (1 + n'_z)``. Near the pole a unit of u is a radian of tilt (twice
+that at 90 degrees from it); the chart covers every direction but ``-c``, and its
+coordinates are functions of q, so the axis task is integrable like planar and position.
 """
 
 from __future__ import annotations
@@ -33,8 +43,32 @@ from mjplan import jets
 from mjplan.exceptions import ShapeError, TaskSpaceError
 
 FloatArray = NDArray[np.float64]
-TaskName = Literal["planar", "position", "pose"]
-TASK_SPACES: tuple[TaskName, ...] = ("planar", "position", "pose")
+TaskName = Literal["planar", "position", "pose", "axis"]
+TASK_SPACES: tuple[TaskName, ...] = ("planar", "position", "pose", "axis")
+
+
+def chart_frame(pole: ArrayLike) -> FloatArray:
+    """A rotation whose z axis is the unit vector ``pole`` (the axis chart's frame B)."""
+    c = np.asarray(pole, dtype=float)
+    c = c / np.linalg.norm(c)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, c)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(c, x), c], axis=1)
+
+
+def stereographic(n: FloatArray, B: FloatArray) -> FloatArray:
+    """Chart coordinates u of unit vectors n (..., 3) in the frame B (see module doc)."""
+    local = n @ B  # B^T n for every row
+    return 2.0 * local[..., :2] / (1.0 + local[..., 2:3])
+
+
+def inverse_stereographic(u: FloatArray, B: FloatArray) -> FloatArray:
+    """Unit vectors n (..., 3) of chart coordinates u (..., 2)."""
+    v = 0.5 * np.asarray(u, dtype=float)
+    s = np.sum(v * v, axis=-1, keepdims=True)
+    local = np.concatenate([2.0 * v, 1.0 - s], axis=-1) / (1.0 + s)
+    return np.asarray(local @ B.T, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -42,21 +76,37 @@ class TaskSpace:
     """A task space: value, error and Jacobian of the tool placement.
 
     Attributes:
-        name: ``planar``, ``position`` or ``pose``.
+        name: ``planar``, ``position``, ``pose`` or ``axis``.
+        tool_axis: For ``axis``: the tool axis a whose direction is followed, a unit
+            vector in the tool frame.
+        pole: For ``axis``: the direction at the centre of the chart (unit, world frame);
+            choose it near the path's axes (:func:`axis_pole` does).
     """
 
     name: TaskName
+    tool_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    pole: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if self.name not in TASK_SPACES:
             raise TaskSpaceError(
                 f"unknown task space {self.name!r}; valid task spaces are {list(TASK_SPACES)}"
             )
+        for key in ("tool_axis", "pole"):
+            v = np.asarray(getattr(self, key), dtype=float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-9:
+                raise TaskSpaceError(f"{key} {list(v)} must be three finite numbers, not all 0")
+            object.__setattr__(self, key, tuple(float(x) for x in v / np.linalg.norm(v)))
 
     @property
     def m(self) -> int:
         """Dimension of the task velocity."""
-        return 6 if self.name == "pose" else 3
+        return {"pose": 6, "axis": 5}.get(self.name, 3)
+
+    @property
+    def chart(self) -> FloatArray:
+        """The axis chart's frame B (its z axis is the pole)."""
+        return chart_frame(self.pole)
 
     @property
     def value_names(self) -> tuple[str, ...]:
@@ -65,6 +115,7 @@ class TaskSpace:
             "planar": ("x", "y", "theta"),
             "position": ("x", "y", "z"),
             "pose": ("x", "y", "z", "qx", "qy", "qz", "qw"),
+            "axis": ("x", "y", "z", "nx", "ny", "nz"),
         }[self.name]
 
     @property
@@ -98,6 +149,8 @@ class TaskSpace:
             return np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
         if self.name == "position":
             return np.array(p, dtype=float)
+        if self.name == "axis":
+            return np.concatenate([p, R @ np.asarray(self.tool_axis)])
         quat = pin.Quaternion(R).coeffs()  # x, y, z, w
         return np.concatenate([p, quat])
 
@@ -115,6 +168,16 @@ class TaskSpace:
             if not 0.5 < norm < 2.0:
                 raise ShapeError(f"{what}: quaternion {arr[3:]} is not near unit length")
             arr = np.concatenate([arr[:3], arr[3:] / norm])
+        if self.name == "axis":
+            norm = np.linalg.norm(arr[3:])
+            if not 0.5 < norm < 2.0:
+                raise ShapeError(f"{what}: axis direction {arr[3:]} is not near unit length")
+            arr = np.concatenate([arr[:3], arr[3:] / norm])
+            if float(arr[3:] @ np.asarray(self.pole)) < -0.98:
+                raise ShapeError(
+                    f"{what}: axis direction {np.round(arr[3:], 6).tolist()} is opposite the "
+                    f"chart's pole {list(self.pole)}, where the axis chart is singular"
+                )
         return arr
 
     def error(self, x: ArrayLike, x_desired: ArrayLike) -> FloatArray:
@@ -122,11 +185,14 @@ class TaskSpace:
 
         This is the thesis's :math:`f(q)^{-1} \otimes x`: for a pose, the position
         difference and ``log3(R_d R^T)``, the world-frame rotation vector from ``R`` to
-        ``R_d``; for planar, the heading difference is wrapped to (-pi, pi].
+        ``R_d``; for planar, the heading difference is wrapped to (-pi, pi]; for an axis,
+        the position difference and the difference of the axis chart coordinates.
         """
         a, b = np.asarray(x, dtype=float), np.asarray(x_desired, dtype=float)
         if self.name == "position":
             return b - a
+        if self.name == "axis":
+            return self.error_batch(a[None], b[None])[0]
         if self.name == "planar":
             e = b - a
             e[2] = np.arctan2(np.sin(e[2]), np.cos(e[2]))
@@ -143,7 +209,24 @@ class TaskSpace:
             e = x_desired - x
             e[:, 2] = np.arctan2(np.sin(e[:, 2]), np.cos(e[:, 2]))
             return e
+        if self.name == "axis":
+            B = self.chart
+            du = stereographic(x_desired[:, 3:6], B) - stereographic(x[:, 3:6], B)
+            return np.concatenate([x_desired[:, :3] - x[:, :3], du], axis=1)
         return np.stack([self.error(a, b) for a, b in zip(x, x_desired, strict=True)])
+
+    def deviation(self, x: FloatArray, x_desired: FloatArray) -> FloatArray:
+        """How far each value is from the desired one, for the tracking tolerance.
+
+        The norm of the task error, except for an axis, whose direction error is the
+        angle between the axes [rad] (a chart's unit of length is not a radian).
+        """
+        if self.name != "axis":
+            return np.asarray(np.linalg.norm(self.error_batch(x, x_desired), axis=1))
+        dp = np.linalg.norm(x_desired[:, :3] - x[:, :3], axis=1)
+        cos = np.clip(np.sum(x[:, 3:6] * x_desired[:, 3:6], axis=1), -1.0, 1.0)
+        sin = np.linalg.norm(np.cross(x[:, 3:6], x_desired[:, 3:6]), axis=1)
+        return np.asarray(np.hypot(dp, np.arctan2(sin, cos)))
 
     def values_from_jets(self, R: FloatArray, p: FloatArray) -> FloatArray:
         """Return the task values of a batch of placements (R: (B, 3, 3), p: (B, 3))."""
@@ -151,6 +234,8 @@ class TaskSpace:
             return p.copy()
         if self.name == "planar":
             return np.stack([p[:, 0], p[:, 1], np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
+        if self.name == "axis":
+            return np.concatenate([p, R @ np.asarray(self.tool_axis)], axis=1)
         quats = np.stack([pin.Quaternion(r).coeffs() for r in R])
         return np.concatenate([p, quats], axis=1)
 
@@ -166,6 +251,9 @@ class TaskSpace:
             return J6[:3].copy()
         if self.name == "pose":
             return J6.copy()
+        if self.name == "axis":
+            jet = self.jacobian_jet(J6[None, None, :3], J6[None, None, 3:], rotation[None, None])
+            return np.asarray(jet[0, 0])
         u = rotation[:, 0]
         w = J6[3:]
         row = w[2] - u[2] * (u[0] * w[0] + u[1] * w[1]) / (u[0] ** 2 + u[1] ** 2)
@@ -186,6 +274,8 @@ class TaskSpace:
             return Jv.copy()
         if self.name == "pose":
             return np.concatenate([Jv, Jw], axis=2)
+        if self.name == "axis":
+            return np.concatenate([Jv, self._axis_rows(Jw, R)], axis=2)
         # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis.
         u = R[:, :, :, 0]  # (K+1, B, 3)
         if not np.any(u[:, :, 2]):  # a planar robot: the tool x axis stays in the plane
@@ -195,6 +285,57 @@ class TaskSpace:
         den = jets.mul(ux, ux) + jets.mul(uy, uy)
         row = Jw[:, :, 2, :] - jets.mul(uz, jets.div(num, den))
         return np.concatenate([Jv[:, :, :2, :], row[:, :, None, :]], axis=2)
+
+    def chart_jet(self, n: FloatArray) -> FloatArray:
+        """Jet of the axis chart coordinates u from a jet of unit directions n (K+1, b, 3)."""
+        local = n @ self.chart  # B^T n
+        den = local[:, :, 2].copy()  # the jet of 1 + n'_z
+        den[0] += 1.0
+        return 2.0 * jets.div(local[:, :, :2], den[:, :, None])
+
+    def _axis_rows(self, Jw: FloatArray, R: FloatArray) -> FloatArray:
+        r"""Jet of the chart rows :math:`\partial u / \partial q` of the axis task.
+
+        The axis n = R a turns with each joint's angular column: :math:`\partial n /
+        \partial q_i = \omega_i \times n`; in the chart frame, :math:`n' = B^T n`, and
+        :math:`u = 2 n'_{xy} / (1 + n'_z)` by the quotient rule, every factor a jet.
+        """
+        B = self.chart
+        n_world = R @ np.asarray(self.tool_axis)  # (K+1, b, 3)
+        cols = np.swapaxes(Jw, 2, 3)  # (K+1, b, n, 3): each joint's angular column
+        dn = jets.cross(cols, np.broadcast_to(n_world[:, :, None, :], cols.shape))
+        local = n_world @ B  # B^T n
+        dlocal = dn @ B
+        den = local[:, :, 2].copy()  # (K+1, b): the jet of 1 + n'_z
+        den[0] += 1.0
+        den2 = jets.mul(den, den)[:, :, None]
+        rows = []
+        for c in range(2):
+            num = jets.mul(dlocal[..., c], den[:, :, None]) - jets.mul(
+                local[:, :, c, None], dlocal[..., 2]
+            )
+            rows.append(2.0 * jets.div(num, den2))
+        return np.stack(rows, axis=2)  # (K+1, b, 2, n)
+
+
+def axis_pole(axes: ArrayLike) -> tuple[float, float, float]:
+    """The chart pole for a path's axis directions: their normalized mean.
+
+    Raises:
+        TaskSpaceError: The directions cancel out (they point all over the sphere), so no
+            single chart holds them.
+    """
+    n = np.asarray(axes, dtype=float).reshape(-1, 3)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    mean = n.mean(axis=0)
+    if np.linalg.norm(mean) < 0.2:
+        raise TaskSpaceError(
+            "the path's tool axis directions point all over the sphere (their mean is "
+            f"{np.round(mean, 3).tolist()}); the axis task needs them within about 150 "
+            "degrees of a common direction"
+        )
+    c = mean / np.linalg.norm(mean)
+    return (float(c[0]), float(c[1]), float(c[2]))
 
 
 def task_space(name: str) -> TaskSpace:

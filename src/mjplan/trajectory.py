@@ -27,6 +27,7 @@ the trajectory stays C2) over the straight part of the first / last segment.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from math import comb
 
 import numpy as np
@@ -191,9 +192,13 @@ class TaskTrajectory:
             rot_steps = None
             rots = None
         else:
-            rots = [
-                pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().toRotationMatrix() for p in pts
-            ]
+            if task.name == "axis":
+                rots = _axis_rotations(np.asarray(task.tool_axis), pts[:, 3:6])
+            else:
+                rots = [
+                    pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().toRotationMatrix()
+                    for p in pts
+                ]
             rot_steps = [pin.log3(rots[i].T @ rots[i + 1]) for i in range(len(pts) - 1)]
             chart = pts[:, :3]
         for i, length in enumerate(lengths):
@@ -302,25 +307,57 @@ class TaskTrajectory:
         times = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         y, idx = self._chart_jet(times)
         n = times.size
-        if self.task.name != "pose":
+        if self.task.name not in ("pose", "axis"):
             return TaskSample(t=times, value=y[0].copy(), xd=y[1:].copy())
-        value = np.zeros((n, 7))
-        xd = np.zeros((3, n, 6))
+        axis = self.task.name == "axis"
+        value = np.zeros((n, len(self.task.value_names)))
+        xd = np.zeros((3, n, self.task.m))
         value[:, :3] = y[0, :, :3]
         xd[:, :, :3] = y[1:, :, :3]
         for i in np.unique(idx):
             sel = idx == i
             base = self.primitives[i].base
             R = np.asarray(base) @ jets.exp_so3(y[:, sel, 3:6])
-            w = jets.angular_velocity(R)
-            xd[:, sel, 3:] = w
-            value[sel, 3:] = [pin.Quaternion(r).coeffs() for r in R[0]]
+            if axis:  # the tool axis turned by R, in the task's chart of the sphere
+                n_jet = R @ np.asarray(self.task.tool_axis)
+                value[sel, 3:] = n_jet[0]
+                xd[:, sel, 3:] = self.task.chart_jet(n_jet)[1:]
+            else:
+                xd[:, sel, 3:] = jets.angular_velocity(R)
+                value[sel, 3:] = [pin.Quaternion(r).coeffs() for r in R[0]]
         return TaskSample(t=times, value=value, xd=xd)
 
     def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Return ``(x, x', x'', x''')`` at one time [s]."""
         s = self.sample(np.array([t]))
         return s.value[0], s.xd[0, 0], s.xd[1, 0], s.xd[2, 0]
+
+
+def _turn(u: FloatArray, v: FloatArray) -> FloatArray:
+    """The smallest rotation taking unit vector u to unit vector v."""
+    axis = np.cross(u, v)
+    s, c = float(np.linalg.norm(axis)), float(u @ v)
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        # opposite: half a turn about any axis perpendicular to u
+        helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        perpendicular = np.cross(u, helper)
+        return np.asarray(pin.exp3(perpendicular / np.linalg.norm(perpendicular) * np.pi))
+    return np.asarray(pin.exp3(axis / s * np.arctan2(s, c)), dtype=float)
+
+
+def _axis_rotations(tool_axis: FloatArray, axes: FloatArray) -> list[FloatArray]:
+    """Tool rotations carrying the tool axis through the via points' directions.
+
+    The first is the smallest rotation from the tool axis to the first direction; each
+    next one turns the previous by the smallest rotation between consecutive directions,
+    so the tool turns on great circles and never about its own axis.
+    """
+    rots = [_turn(tool_axis, axes[0])]
+    for a, b in pairwise(axes):
+        rots.append(_turn(a, b) @ rots[-1])
+    return rots
 
 
 def _ramp(

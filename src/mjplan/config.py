@@ -8,6 +8,7 @@ naming the key and the file. ``mjplan keys`` prints the key reference that the R
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -46,12 +47,23 @@ class RobotConfig:
 class TrajectoryConfig:
     """Section ``trajectory``."""
 
+    blend_radius: float = _doc("blend radius delta [m]")
     via: tuple[tuple[float, ...], ...] = _doc(
         "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation; axis "
-        "x,y,z,nx,ny,nz"
+        "x,y,z,nx,ny,nz (or `file`)",
+        (),
     )
-    speeds: tuple[float, ...] = _doc("tool speed per segment [m/s]")
-    blend_radius: float = _doc("blend radius delta [m]")
+    file: str | None = _doc(
+        "CSV path instead of `via`, relative to the config's folder: a header naming the "
+        "columns (x, y[, z], and theta, roll/pitch/yaw, qx..qw or nx/ny/nz; optional speed "
+        "[m/s], of the segment starting at the row), one row per point",
+        None,
+    )
+    speeds: tuple[float, ...] = _doc(
+        "tool speed per segment [m/s]; with `file`, one for all (unless it has a speed column)",
+        (),
+    )
+
     orientation: Literal["quaternion", "rpy"] = _doc(
         "pose via points: `quaternion` (qx,qy,qz,qw) or `rpy` (roll,pitch,yaw [rad])",
         "quaternion",
@@ -194,6 +206,104 @@ class RunConfig:
         if self.name:
             return self.name
         return self.path.stem if self.path is not None else "run"
+
+
+# ---------------------------------------------------------------------------- path files
+#: Columns of a path file, by task space: the required groups, each a set of names.
+PATH_COLUMNS: dict[str, list[tuple[tuple[str, ...], ...]]] = {
+    "planar": [(("x", "y", "theta"), ("x", "y"))],
+    "position": [(("x", "y", "z"),)],
+    "pose": [(("x", "y", "z", "qx", "qy", "qz", "qw"), ("x", "y", "z", "roll", "pitch", "yaw"))],
+    "axis": [(("x", "y", "z", "nx", "ny", "nz"),)],
+}
+
+
+@dataclass(frozen=True)
+class PathFile:
+    """A path file read: its rows as task values and the per-row speeds.
+
+    Attributes:
+        path: The file.
+        points: One row per point, in the task space's value layout (a pose's orientation
+            as a quaternion), shape (N, len(value_names)).
+        speeds: The speed column [m/s], or None.
+        orientation: The columns' orientation form (``rpy``, ``quaternion`` or None).
+    """
+
+    path: Path
+    points: tuple[tuple[float, ...], ...]
+    speeds: tuple[float, ...] | None
+    orientation: str | None
+
+
+def read_path_file(cfg: RunConfig) -> PathFile:
+    """Read the configured path file (``trajectory.file``).
+
+    Raises:
+        ConfigError: The file is missing or unreadable, a column is missing or unknown, or a
+            row is short, not a number, NaN or infinite; the message names the row.
+    """
+    if cfg.trajectory.file is None:
+        raise ConfigError("trajectory.file is not set")
+    path = cfg.base_dir / cfg.trajectory.file
+    where = f"path file {str(path)!r}"
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot read {where}: {e}") from e
+    rows = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    if len(rows) < 3:
+        raise ConfigError(f"{where} needs a header and at least two rows of points")
+    header = [h.strip() for h in rows[0][1].split(",")]
+    names = set(header)
+    if len(names) != len(header):
+        raise ConfigError(f"{where}: a column is named twice in the header {header}")
+    choices = PATH_COLUMNS[cfg.task_space][0]
+    group = next((g for g in choices if set(g) <= names), None)
+    if group is None:
+        wanted = " or ".join(str(list(g)) for g in choices)
+        raise ConfigError(
+            f"{where}: a {cfg.task_space} path needs the columns {wanted}; the header is {header}"
+        )
+    unknown = sorted(names - set(group) - {"speed"})
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown column(s) {unknown} for a {cfg.task_space} path; valid are "
+            f"{list(group)} and speed"
+        )
+    col = {h: header.index(h) for h in header}
+    points: list[tuple[float, ...]] = []
+    speeds: list[float] = []
+    for line_no, text in rows[1:]:
+        cells = [c.strip() for c in text.split(",")]
+        if len(cells) != len(header):
+            raise ConfigError(
+                f"{where}, line {line_no}: {len(cells)} values for {len(header)} columns"
+            )
+        try:
+            values = {h: float(cells[col[h]]) for h in header}
+        except ValueError as e:
+            raise ConfigError(f"{where}, line {line_no}: not a number ({e})") from e
+        bad = [h for h, v in values.items() if not math.isfinite(v)]
+        if bad:
+            raise ConfigError(f"{where}, line {line_no}: {bad} not finite")
+        point = tuple(values[h] for h in group)
+        dims = 2 if cfg.task_space == "planar" else 3
+        if points and point[:dims] == points[-1][:dims]:
+            raise ConfigError(
+                f"{where}, line {line_no}: the same position as the row before "
+                f"({list(point[:dims])}); drop the duplicate (consecutive points must differ "
+                "in position)"
+            )
+        points.append(point)
+        if "speed" in values:
+            speeds.append(values["speed"])
+    orientation = {"roll": "rpy", "qx": "quaternion"}.get(
+        next((h for h in ("roll", "qx") if h in group), ""), None
+    )
+    if cfg.task_space == "planar" and "theta" not in group:
+        points = [(x, y, 0.0) for x, y in points]
+    return PathFile(path, tuple(points), tuple(speeds) if speeds else None, orientation)
 
 
 # ---------------------------------------------------------------------------- loading

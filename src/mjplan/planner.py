@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from mjplan.config import RunConfig
+from mjplan.config import RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ShapeError
 from mjplan.ik import UnreachableError, reach
@@ -115,11 +115,13 @@ class PlanResult:
     plan_tracking_error: float
 
 
-def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
+def _via_values(
+    task: TaskSpace, raw: tuple[tuple[float, ...], ...], orientation: str, what: str = "via point"
+) -> FloatArray:
     rows = []
-    for i, p in enumerate(cfg.trajectory.via):
+    for i, p in enumerate(raw):
         row = np.asarray(p, dtype=float)
-        if task.name == "pose" and cfg.trajectory.orientation == "rpy":
+        if task.name == "pose" and orientation == "rpy":
             if row.shape != (6,):
                 raise ShapeError(
                     f"via point {i} has {row.size} values; a pose with rpy orientation needs 6 "
@@ -127,15 +129,15 @@ def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
                 )
             quat = pin.Quaternion(pin.rpy.rpyToMatrix(*row[3:])).coeffs()
             row = np.concatenate([row[:3], quat])
-        rows.append(task.check_value(row, f"via point {i}"))
+        rows.append(task.check_value(row, f"{what} {i}"))
     return np.stack(rows)
 
 
-def _task_space(cfg: RunConfig) -> TaskSpace:
+def _task_space(cfg: RunConfig, raw: tuple[tuple[float, ...], ...]) -> TaskSpace:
     """The task space; an axis task's chart is centred on the mean of the via axes."""
     if cfg.task_space != "axis":
         return TaskSpace(cfg.task_space)
-    rows = [np.asarray(p, dtype=float) for p in cfg.trajectory.via]
+    rows = [np.asarray(p, dtype=float) for p in raw]
     for i, row in enumerate(rows):
         if row.shape != (6,) or not np.all(np.isfinite(row)) or np.linalg.norm(row[3:]) < 1e-9:
             raise ShapeError(
@@ -143,6 +145,42 @@ def _task_space(cfg: RunConfig) -> TaskSpace:
                 "(x, y, z, nx, ny, nz), the direction not zero"
             )
     return TaskSpace("axis", tool_axis=cfg.tool_axis, pole=axis_pole([r[3:] for r in rows]))
+
+
+def _trajectory(cfg: RunConfig) -> tuple[TaskTrajectory, TaskSpace]:
+    """The task trajectory: through the config's via points, or along its path file."""
+    tc = cfg.trajectory
+    if (tc.file is None) == (not tc.via):
+        raise ShapeError("trajectory: give exactly one of `via` (points) or `file` (a CSV path)")
+    if tc.file is None:
+        task = _task_space(cfg, tc.via)
+        traj = TaskTrajectory.lspb(
+            task,
+            _via_values(task, tc.via, tc.orientation),
+            tc.speeds,
+            tc.blend_radius,
+            start_at_rest=tc.start_at_rest,
+            end_at_rest=tc.end_at_rest,
+        )
+        return traj, task
+    path = read_path_file(cfg)
+    task = _task_space(cfg, path.points)
+    speeds = path.speeds if path.speeds is not None else tc.speeds
+    if path.speeds is None and len(tc.speeds) != 1:
+        raise ShapeError(
+            f"trajectory.speeds = {list(tc.speeds)}: a path file without a speed column needs "
+            "one speed for all its segments [m/s]"
+        )
+    values = _via_values(task, path.points, path.orientation or tc.orientation, "point")
+    traj = TaskTrajectory.from_points(
+        task,
+        values,
+        speeds,
+        tc.blend_radius,
+        start_at_rest=tc.start_at_rest,
+        end_at_rest=tc.end_at_rest,
+    )
+    return traj, task
 
 
 def build(cfg: RunConfig) -> Problem:
@@ -170,17 +208,8 @@ def build(cfg: RunConfig) -> Problem:
             joints=list(rc.joints) if rc.joints else None,
             q_locked=dict(rc.locked),
         )
-    task = _task_space(cfg)
+    trajectory, task = _trajectory(cfg)
     task.require_redundancy(robot.nq)
-    tc = cfg.trajectory
-    trajectory = TaskTrajectory.lspb(
-        task,
-        _via_values(task, cfg),
-        tc.speeds,
-        tc.blend_radius,
-        start_at_rest=tc.start_at_rest,
-        end_at_rest=tc.end_at_rest,
-    )
     pc = cfg.planner
     Q = pc.Q if pc.Q is not None else tuple([1.0] * robot.nq)
     if len(Q) != robot.nq or any(not w > 0 for w in Q):

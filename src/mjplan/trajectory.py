@@ -94,6 +94,62 @@ def _bezier5_power(b: FloatArray, duration: float) -> FloatArray:
     return coef
 
 
+@dataclass(frozen=True)
+class PathFit:
+    """How a dense path became via points (:meth:`TaskTrajectory.from_points`).
+
+    Attributes:
+        points: Points in the path.
+        kept: Indices of the points kept as via points (the others lay on straight runs).
+        radii: Blend radius at each interior via point [m].
+        reduced: Indices (in the path) of the corners whose blend is below the radius
+            asked for, their segments being too short to hold it.
+    """
+
+    points: int
+    kept: tuple[int, ...]
+    radii: FloatArray
+    reduced: tuple[int, ...]
+
+
+def _chart_steps(task: TaskSpace, pts: FloatArray) -> list[tuple[float, FloatArray]]:
+    """Per segment: its length and its direction per unit length in the task's chart.
+
+    The direction holds the position's unit vector and the tool's rate of turn per metre
+    (the heading's for planar, the body rotation vector's for a pose or an axis).
+    """
+    if task.name == "planar":
+        pos, turn = pts[:, :2], pts[:, 2:3]
+        turns = [np.diff(turn[i : i + 2], axis=0)[0] for i in range(len(pts) - 1)]
+    elif task.name == "position":
+        pos, turns = pts[:, :3], [np.zeros(0)] * (len(pts) - 1)
+    else:
+        pos = pts[:, :3]
+        if task.name == "axis":
+            rots = _axis_rotations(np.asarray(task.tool_axis), pts[:, 3:6])
+        else:
+            rots = [pin.Quaternion(p[6], p[3], p[4], p[5]).toRotationMatrix() for p in pts]
+        turns = [pin.log3(rots[i].T @ rots[i + 1]) for i in range(len(pts) - 1)]
+    out = []
+    for i in range(len(pts) - 1):
+        d = np.diff(pos[i : i + 2], axis=0)[0]
+        length = float(np.linalg.norm(d))
+        safe = max(length, 1e-300)
+        out.append((length, np.concatenate([d / safe, np.asarray(turns[i]) / safe])))
+    return out
+
+
+def _same_direction(before: FloatArray, after: FloatArray, tol: float, dims: int) -> bool:
+    """Whether two chart directions per unit length agree, in position and rate of turn.
+
+    The first ``dims`` entries are the position's unit direction, the rest the turn rate.
+    """
+    return bool(
+        np.linalg.norm(before[:dims] - after[:dims]) <= tol
+        and np.linalg.norm(before[dims:] - after[dims:]) <= tol
+    )
+
+
 class TaskTrajectory:
     """An LSPB task trajectory: lines at constant speed, corners blended by quintics.
 
@@ -118,6 +174,7 @@ class TaskTrajectory:
         self.primitives = tuple(primitives)
         self.via = via
         self.speeds = speeds
+        self.fit: PathFit | None = None  # set by from_points
         self._t0 = np.array([p.t0 for p in primitives])
         self._derivatives = [[P.polyder(p.coef, k, axis=0) for k in range(4)] for p in primitives]
 
@@ -150,7 +207,8 @@ class TaskTrajectory:
             via: Via points, shape (N, len(task.value_names)); a pose's orientation is a
                 quaternion ``qx, qy, qz, qw``.
             speeds: Tool speed on each of the N-1 segments [m/s].
-            blend_radius: Blend radius delta at interior via points [m].
+            blend_radius: Blend radius delta at interior via points [m]: one for all, or
+                one per interior via point.
             start_at_rest: Ramp the speed up from 0 on the first segment.
             end_at_rest: Ramp the speed down to 0 on the last segment.
 
@@ -175,9 +233,24 @@ class TaskTrajectory:
         for i, s in enumerate(v):
             if not (np.isfinite(s) and s > 0):
                 raise TrajectoryError(f"speed {i} is {s}; speeds must be > 0 [m/s]")
-        delta = float(blend_radius)
-        if not (np.isfinite(delta) and delta >= 0):
-            raise TrajectoryError(f"blend radius {delta} must be >= 0 [m]")
+        radii = np.asarray(blend_radius, dtype=float).reshape(-1)
+        if radii.size == 1:
+            radii = np.full(max(len(pts) - 2, 0), float(radii[0]))
+        if radii.shape != (max(len(pts) - 2, 0),):
+            raise TrajectoryError(
+                f"blend_radius must be one number or one per interior via point "
+                f"({len(pts) - 2}); got {radii.size}"
+            )
+        for i, r in enumerate(radii):
+            if not (np.isfinite(r) and r >= 0):
+                raise TrajectoryError(f"blend radius {r} at via point {i + 1} must be >= 0 [m]")
+        blended = bool(radii.size and np.all(radii > 0))
+        if radii.size and not blended and np.any(radii > 0):
+            raise TrajectoryError(
+                "blend radii must be all > 0 (every corner blended) or all 0 (no blends)"
+            )
+        # delta[i] is the blend radius at via point i (none at the two ends)
+        delta_at = np.concatenate([[0.0], radii, [0.0]]) if len(pts) > 2 else np.zeros(2)
 
         # chart points: position (+ theta) for planar/position; for pose the position and
         # the body-frame rotation vector of each segment
@@ -212,9 +285,9 @@ class TaskTrajectory:
                 )
         for i in range(1, len(pts) - 1):
             for seg in (i - 1, i):
-                if delta > 0.5 * lengths[seg] + 1e-12:
+                if delta_at[i] > 0.5 * lengths[seg] + 1e-12:
                     raise TrajectoryError(
-                        f"blend radius {delta} is larger than half of segment {seg} "
+                        f"blend radius {delta_at[i]} is larger than half of segment {seg} "
                         f"(length {lengths[seg]:.6g}, so at most {0.5 * lengths[seg]:.6g})"
                     )
 
@@ -233,13 +306,12 @@ class TaskTrajectory:
             return p
 
         n_seg = len(lengths)
-        blended = delta > 0
         prims: list[Primitive] = []
         t = 0.0
         for seg in range(n_seg):
             base = rots[seg] if rots is not None else None
-            s_start = delta if (blended and seg > 0) else 0.0
-            s_end = lengths[seg] - (delta if (blended and seg < n_seg - 1) else 0.0)
+            s_start = delta_at[seg] if (blended and seg > 0) else 0.0
+            s_end = lengths[seg] - (delta_at[seg + 1] if (blended and seg < n_seg - 1) else 0.0)
             d = direction(seg)
             speed = v[seg]
             ramp_up = start_at_rest and seg == 0
@@ -261,8 +333,98 @@ class TaskTrajectory:
                 prims.append(Primitive("line", t, t + dur, coef, base, seg))
                 t += dur
             if blended and seg < n_seg - 1:
-                t = _blend(prims, t, seg, delta, lengths, v, chart, rot_steps, rots)
+                t = _blend(prims, t, seg, delta_at[seg + 1], lengths, v, chart, rot_steps, rots)
         return cls(task, prims, pts, v.copy())
+
+    @classmethod
+    def from_points(
+        cls,
+        task: TaskSpace,
+        points: ArrayLike,
+        speeds: ArrayLike,
+        blend_radius: float,
+        *,
+        start_at_rest: bool = False,
+        end_at_rest: bool = False,
+        angle_tol: float = 1e-6,
+    ) -> TaskTrajectory:
+        """Build the trajectory of a dense path (a CAM tool's output): lines, merged, blended.
+
+        Interior points on a straight run (the same direction and rate of turn of the tool
+        as the segment before, within ``angle_tol`` [rad], and the same speed) are dropped;
+        every corner left gets the blend radius, or less where a segment is too short to
+        hold two (at most 0.45 of each adjacent segment, so a straight part remains). What
+        was merged and reduced is in :attr:`fit`.
+
+        Args:
+            task: The task space.
+            points: The path's points, shape (N, len(task.value_names)).
+            speeds: Tool speed of the segment that starts at each point, shape (N,) or
+                (N - 1,), or one speed for all [m/s].
+            blend_radius: The blend radius at every corner [m].
+            start_at_rest: See :meth:`lspb`.
+            end_at_rest: See :meth:`lspb`.
+            angle_tol: Directions within this angle [rad] count as the same.
+
+        Raises:
+            TrajectoryError: As :meth:`lspb`, naming the point's row.
+        """
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[0] < 2:
+            raise TrajectoryError(f"a path needs at least two points; got shape {pts.shape}")
+        pts = np.stack([task.check_value(p, f"point {i}") for i, p in enumerate(pts)])
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        if v.size == 1:
+            v = np.full(len(pts) - 1, float(v[0]))
+        elif v.size == len(pts):
+            v = v[:-1]  # the last point's speed starts no segment
+        if v.shape != (len(pts) - 1,):
+            raise TrajectoryError(
+                f"{len(pts)} points need one speed, or one per point; got {v.size}"
+            )
+        steps = _chart_steps(task, pts)
+        for i, (d, _) in enumerate(steps):
+            if d < 1e-12:
+                raise TrajectoryError(
+                    f"points {i} and {i + 1} have the same position ({pts[i].tolist()}); "
+                    "consecutive points must differ in position (drop the duplicate row)"
+                )
+        dims = 2 if task.name == "planar" else 3
+        kept = [0]
+        # the run since the last kept point: its summed chart step and length
+        run, run_length = steps[0][0] * steps[0][1], steps[0][0]
+        for i in range(1, len(pts) - 1):
+            length, direction = steps[i]
+            same = _same_direction(run / run_length, direction, angle_tol, dims)
+            if v[i] == v[kept[-1]] and same:
+                run, run_length = run + length * direction, run_length + length
+            else:
+                kept.append(i)
+                run, run_length = length * direction, length
+        kept.append(len(pts) - 1)
+        via = pts[kept]
+        seg_speeds = np.array([v[k] for k in kept[:-1]])
+        pos = via[:, :2] if task.name == "planar" else via[:, :3]
+        lengths = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+        radii = np.full(len(kept) - 2, float(blend_radius))
+        limit = 0.45 * np.minimum(lengths[:-1], lengths[1:])
+        reduced = np.flatnonzero(radii > limit)
+        radii = np.minimum(radii, limit)
+        traj = cls.lspb(
+            task,
+            via,
+            seg_speeds,
+            radii if radii.size else float(blend_radius),
+            start_at_rest=start_at_rest,
+            end_at_rest=end_at_rest,
+        )
+        traj.fit = PathFit(
+            points=len(pts),
+            kept=tuple(kept),
+            radii=radii,
+            reduced=tuple(int(kept[j + 1]) for j in reduced),
+        )
+        return traj
 
     # ------------------------------------------------------------------ evaluation
     def _chart_jet(self, t: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:

@@ -19,7 +19,7 @@ from mjplan.compensator import (
     plan_reference,
     self_motion_poles,
 )
-from mjplan.config import from_dict, load_config
+from mjplan.config import ConfigError, from_dict, load_config
 from mjplan.disturbance import (
     TABLE_6_1_LENGTH_STD,
     TABLE_6_1_OFFSET_STD,
@@ -100,7 +100,7 @@ def test_config_with_an_unstable_pole_is_refused_before_planning() -> None:
     data = yaml.safe_load((ROOT / "configs" / "rrrrr_constrained.yaml").read_text())
     data["compensator"]["task_poles"] = [0.0, 1.5, 0.0]
     data["robot"]["urdf"] = str(ROOT / "urdf" / "rrrrr.urdf")
-    with pytest.raises(PoleError, match=r"1\.5"):
+    with pytest.raises(ConfigError, match=r"'compensator.task_poles\[1\]'.*1\.5.*\(-1, 1\)"):
         build(from_dict(data))
     assert cfg.compensator.length_std == TABLE_6_1_LENGTH_STD
 

@@ -156,14 +156,14 @@ def test_unreachable_via_point(tmp_path):
 
 
 def test_period_not_positive(tmp_path):
-    with pytest.raises(ShapeError, match=r"period T = 0\.0 must be > 0"):
+    with pytest.raises(ConfigError, match=r"'planner.period' .*0\.0 is out of range.* in \(0, 1\]"):
         _plan(_config(tmp_path, planner__period=0.0))
 
 
 def test_bad_Q(tmp_path):
     with pytest.raises(ShapeError, match="must have 5 entries > 0"):
         _plan(_config(tmp_path, planner__Q=[1.0, 1.0]))
-    with pytest.raises(ShapeError, match="must have 5 entries > 0"):
+    with pytest.raises(ConfigError, match=r"'planner.Q\[2\]' .*-1\.0 is out of range.*> 0"):
         _plan(_config(tmp_path, planner__Q=[1.0, 1.0, -1.0, 1.0, 1.0]))
 
 
@@ -173,7 +173,7 @@ def test_penalty_joint_missing(tmp_path):
 
 
 def test_trajectory_errors_through_the_config(tmp_path):
-    with pytest.raises(TrajectoryError, match=r"speed 0 is -1\.0"):
+    with pytest.raises(ConfigError, match=r"'trajectory.speeds\[0\]' .*-1\.0 is out of range"):
         _plan(_config(tmp_path, trajectory__speeds=[-1.0, 1, 1, 1, 1]))
     with pytest.raises(TrajectoryError, match="larger than half of segment"):
         _plan(_config(tmp_path, trajectory__blend_radius=0.5))

@@ -1,37 +1,159 @@
 """Run configuration: one YAML file read, in one place, into frozen, validated settings.
 
 The core never opens files: :func:`load_config` turns a YAML file into a
-:class:`RunConfig` and the pipeline takes that. Unknown keys and wrong types are errors
-naming the key and the file. ``mjplan keys`` prints the key reference that the README carries.
+:class:`RunConfig` and the pipeline takes that. Unknown keys, keys given twice, wrong
+types and numbers that are not finite or out of range are errors naming the key and the
+file. Each key's range is declared once, beside its doc, in :func:`_doc`; the sections
+check them in ``__post_init__`` (so settings built in code are checked too) and
+``mjplan keys`` prints them in the key reference that the README carries.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
+import reprlib
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Any, ClassVar, Literal, Union, get_args, get_origin
 
 import yaml
 
 from mjplan.exceptions import MjplanError
+
+#: Largest number of samples a run may have (``duration / planner.period + 1``); checked
+#: before anything is allocated: a 1000 s trajectory at T = 1 ms.
+MAX_SAMPLES = 1_000_000
 
 
 class ConfigError(MjplanError):
     """A run configuration that cannot be used: unreadable, unknown keys, wrong types."""
 
 
-def _doc(text: str, default: Any = dataclasses.MISSING, **kw: Any) -> Any:
-    if default is dataclasses.MISSING and "default_factory" not in kw:
-        return field(metadata={"doc": text}, **kw)
-    return field(default=default, metadata={"doc": text}, **kw)
+class _InvalidValue(ConfigError):
+    """A value out of its range; :func:`_build` adds the file to the message.
+
+    Attributes:
+        key: The dotted key. detail: What is wrong and what would be valid.
+    """
+
+    def __init__(self, key: str, detail: str) -> None:
+        super().__init__(f"key {key!r}: {detail}")
+        self.key = key
+        self.detail = detail
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 2, 6, 6, 6
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 60, 60, 40
+
+
+def short_repr(value: Any, limit: int = 100) -> str:
+    """Return ``repr(value)`` cut to about ``limit`` characters.
+
+    Quoted values in messages go through this: reprlib never builds the whole repr, so a
+    YAML alias bomb (a few lines that expand to billions of elements) stays one short line.
+    """
+    text = _REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 @dataclass(frozen=True)
-class RobotConfig:
+class Valid:
+    """The range a setting's numbers must lie in (every number must also be finite).
+
+    Attributes:
+        lo: Lower bound, or None. hi: Upper bound, or None.
+        lo_open: The lower bound itself is excluded. hi_open: The upper bound is excluded.
+    """
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __contains__(self, value: float) -> bool:
+        if self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo):
+            return False
+        return not (self.hi is not None and (value >= self.hi if self.hi_open else value > self.hi))
+
+    def __str__(self) -> str:
+        def num(v: float) -> str:
+            return str(v) if isinstance(v, int) else f"{v:g}"
+
+        if self.lo is not None and self.hi is not None:
+            left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+            return f"in {left}{num(self.lo)}, {num(self.hi)}{right}"
+        if self.lo is not None:
+            return f"{'>' if self.lo_open else '>='} {num(self.lo)}"
+        if self.hi is not None:
+            return f"{'<' if self.hi_open else '<='} {num(self.hi)}"
+        return "finite"
+
+
+POSITIVE = Valid(0.0, lo_open=True)
+NON_NEGATIVE = Valid(0.0)
+UNIT_OPEN = Valid(0.0, 1.0, lo_open=True, hi_open=True)
+
+
+def _doc(
+    text: str, default: Any = dataclasses.MISSING, *, valid: Valid | None = None, **kw: Any
+) -> Any:
+    meta = {"doc": text, "valid": valid}
+    if default is dataclasses.MISSING and "default_factory" not in kw:
+        return field(metadata=meta, **kw)
+    return field(default=default, metadata=meta, **kw)
+
+
+def _check_numbers(value: Any, valid: Valid | None, key: str, doc: str) -> None:
+    """Refuse a number (or one inside a list or mapping) that is not finite or in range."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return
+    if isinstance(value, int | float):
+        bad = isinstance(value, float) and not math.isfinite(value)
+        if bad or (valid is not None and value not in valid):
+            want = f"a finite number {valid}" if valid is not None else "a finite number"
+            raise _InvalidValue(
+                key, f"{short_repr(value)} is out of range; it must be {want} ({doc})"
+            )
+    elif isinstance(value, tuple | list):
+        for i, v in enumerate(value):
+            _check_numbers(v, valid, f"{key}[{i}]", doc)
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _check_numbers(v, valid, f"{key}.{k}", doc)
+
+
+class _Section:
+    """Checks its numbers against the ranges of its fields, and its cross-field rules.
+
+    Attributes:
+        _key: The section's key prefix in the YAML file (``"optimizer."``).
+    """
+
+    _key: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            if not f.metadata.get("internal"):
+                doc = f.metadata.get("doc", "")
+                _check_numbers(
+                    getattr(self, f.name), f.metadata.get("valid"), self._key + f.name, doc
+                )
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules; raise :class:`_InvalidValue` naming the key."""
+
+
+@dataclass(frozen=True)
+class RobotConfig(_Section):
     """Section ``robot``."""
+
+    _key: ClassVar[str] = "robot."
 
     urdf: str | None = _doc("URDF file, relative to the config file's folder", None)
     example: str | None = _doc("example-robot-data robot name instead of `urdf`", None)
@@ -41,16 +163,29 @@ class RobotConfig:
     )
     locked: dict[str, float] = _doc("values of joints locked off the chain", default_factory=dict)
 
+    def _check(self) -> None:
+        if self.joints is not None:
+            seen: set[str] = set()
+            for i, name in enumerate(self.joints):
+                if name in seen:
+                    raise _InvalidValue(
+                        f"robot.joints[{i}]",
+                        f"joint {short_repr(name)} is named twice; name each joint once",
+                    )
+                seen.add(name)
+
 
 @dataclass(frozen=True)
-class TrajectoryConfig:
+class TrajectoryConfig(_Section):
     """Section ``trajectory``."""
+
+    _key: ClassVar[str] = "trajectory."
 
     via: tuple[tuple[float, ...], ...] = _doc(
         "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation"
     )
-    speeds: tuple[float, ...] = _doc("tool speed per segment [m/s]")
-    blend_radius: float = _doc("blend radius delta [m]")
+    speeds: tuple[float, ...] = _doc("tool speed per segment [m/s]", valid=POSITIVE)
+    blend_radius: float = _doc("blend radius delta [m]", valid=NON_NEGATIVE)
     orientation: Literal["quaternion", "rpy"] = _doc(
         "pose via points: `quaternion` (qx,qy,qz,qw) or `rpy` (roll,pitch,yaw [rad])",
         "quaternion",
@@ -60,77 +195,128 @@ class TrajectoryConfig:
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
+class PlannerConfig(_Section):
     """Section ``planner`` (Algorithm 4.1)."""
 
-    period: float = _doc("interpolation period T [s]", 0.001)
+    _key: ClassVar[str] = "planner."
+
+    period: float = _doc("interpolation period T [s]", 0.001, valid=Valid(0.0, 1.0, lo_open=True))
     Q: tuple[float, ...] | None = _doc(
-        "joint weight diagonal, in joint order (default: ones)", None
+        "joint weight diagonal, in joint order (default: ones)", None, valid=POSITIVE
     )
-    gain: float = _doc("null-space gain K (0: unconstrained)", 0.0)
+    gain: float = _doc("null-space gain K (0: unconstrained)", 0.0, valid=NON_NEGATIVE)
     penalty: dict[str, tuple[float, float]] = _doc(
         "joint-limit penalty H: joint name -> stroke [lower, upper]", default_factory=dict
     )
     seed: tuple[float, ...] | None = _doc(
         "seed pose, projected onto the first via point (default: neutral)", None
     )
-    sigma_min: float = _doc("smallest admissible singular value of the task Jacobian", 1e-4)
+    sigma_min: float = _doc(
+        "smallest admissible singular value of the task Jacobian", 1e-4, valid=POSITIVE
+    )
+
+    def _check(self) -> None:
+        for name, (lo, hi) in self.penalty.items():
+            if not lo < hi:
+                raise _InvalidValue(
+                    f"planner.penalty.{name}",
+                    f"stroke [{lo}, {hi}] is empty; give [lower, upper] with lower < upper",
+                )
 
 
 @dataclass(frozen=True)
-class OptimizerConfig:
+class OptimizerConfig(_Section):
     """Section ``optimizer`` (Algorithms 3.1, 3.4)."""
 
-    threshold: float = _doc("instantaneous jerk cost that starts a window", 500.0)
-    lead: float = _doc("lead-in and lead-out time around a window [s]", 0.150)
+    _key: ClassVar[str] = "optimizer."
+
+    threshold: float = _doc(
+        "instantaneous jerk cost that starts a window", 500.0, valid=NON_NEGATIVE
+    )
+    lead: float = _doc("lead-in and lead-out time around a window [s]", 0.150, valid=NON_NEGATIVE)
     objective: Literal["squared", "norm"] = _doc(
         "`squared` (integral of ||q'''||_Q^2) or `norm` (the thesis's integral of ||q'''||_Q)",
         "squared",
     )
-    eps: float = _doc("relative convergence threshold of the mesh (eq. 3.3.29)", 1e-3)
-    rho: float = _doc("midpoint residual ratio that splits an element", 3.0)
-    order_step: int = _doc("orders added when an element is refined", 2)
-    max_order: int = _doc("largest polynomial order before splitting", 8)
-    line_order: int = _doc(
-        "starting order of the first mesh's elements off the blends (the thesis: 3)", 5
+    eps: float = _doc(
+        "relative convergence threshold of the mesh (eq. 3.3.29)", 1e-3, valid=UNIT_OPEN
     )
-    max_mesh_iterations: int | None = _doc("cap on mesh iterations (none: to convergence)", None)
-    workers: int | None = _doc("processes for independent windows (default: cores)", None)
+    rho: float = _doc("midpoint residual ratio that splits an element", 3.0, valid=POSITIVE)
+    order_step: int = _doc("orders added when an element is refined", 2, valid=Valid(1, 10))
+    max_order: int = _doc("largest polynomial order before splitting", 8, valid=Valid(3, 20))
+    line_order: int = _doc(
+        "starting order of the first mesh's elements off the blends (the thesis: 3), at most "
+        "`max_order`",
+        5,
+        valid=Valid(3, 20),
+    )
+    max_mesh_iterations: int | None = _doc(
+        "cap on mesh iterations (none: to convergence)", None, valid=Valid(1)
+    )
+    workers: int | None = _doc(
+        "processes for independent windows (default: cores)", None, valid=Valid(1, 256)
+    )
+
+    def _check(self) -> None:
+        if self.line_order > self.max_order:
+            raise _InvalidValue(
+                "optimizer.line_order",
+                f"{self.line_order} is above optimizer.max_order = {self.max_order}; "
+                f"give 3 to {self.max_order}",
+            )
 
 
 @dataclass(frozen=True)
-class CompensatorConfig:
-    """Section ``compensator`` (chapter 6: Algorithm 6.1 and the disturbance study)."""
+class CompensatorConfig(_Section):
+    """Section ``compensator`` (chapter 6: Algorithm 6.1 and the disturbance study).
+
+    What depends on the period (the poles the gains place, ``rate_time_constant`` against
+    T) is checked where the compensator is used, so a run that never compensates does not
+    fail on it.
+    """
+
+    _key: ClassVar[str] = "compensator."
 
     offset_std: tuple[float, ...] | None = _doc(
-        "std. deviation of each chain joint's offset [rad or m] (default: 0.001 each)", None
+        "std. deviation of each chain joint's offset [rad or m] (default: 0.001 each)",
+        None,
+        valid=NON_NEGATIVE,
     )
     length_std: tuple[float, ...] | None = _doc(
         "std. deviation of the length of the link after each chain joint [m] (default: 0.002 "
         "each, 0 on links of zero length)",
         None,
+        valid=NON_NEGATIVE,
     )
     sensor_noise: tuple[float, ...] | None = _doc(
         "sensor noise std. deviation per task velocity component [m or rad] (default: none)",
         None,
+        valid=NON_NEGATIVE,
     )
-    sensor_delay: int = _doc("sensor delay [periods]", 0)
+    sensor_delay: int = _doc(
+        "sensor delay [periods], fewer than the plan's samples", 0, valid=Valid(0, MAX_SAMPLES)
+    )
     predict_delay: bool = _doc("bring delayed readings forward (Smith predictor)", True)
     rate_time_constant: float | None = _doc(
-        "time constant of the disturbance-rate estimate [s] (none: the thesis's algorithm)", 0.01
+        "time constant of the disturbance-rate estimate [s], at least one period (none: the "
+        "thesis's algorithm)",
+        0.01,
+        valid=POSITIVE,
     )
     task_poles: tuple[float, float, float] = _doc(
-        "closed-loop poles of the task-space error, each in (-1, 1)", (0.0, 0.0, 0.0)
+        "closed-loop poles of the task-space error",
+        (0.0, 0.0, 0.0),
+        valid=Valid(-1.0, 1.0, lo_open=True, hi_open=True),
     )
     omega_n: float | None = _doc(
-        "self-motion natural frequency [rad/s] (default: pi / (100 T))", None
+        "self-motion natural frequency [rad/s] (default: pi / (100 T))", None, valid=POSITIVE
     )
-    zeta: float = _doc("self-motion damping ratio", 0.7)
+    zeta: float = _doc("self-motion damping ratio", 0.7, valid=UNIT_OPEN)
     align: bool = _doc("start each run with the disturbed tool tracking the plan's start", True)
 
 
 @dataclass(frozen=True)
-class RunConfig:
+class RunConfig(_Section):
     """A whole run: robot, task space, trajectory, planner and optimizer settings.
 
     Attributes:
@@ -148,6 +334,15 @@ class RunConfig:
     name: str | None = _doc("run name (default: the file name)", None)
     path: Path | None = field(default=None, metadata={"internal": True})
 
+    def _check(self) -> None:
+        rc = self.robot
+        if (rc.urdf is None) == (rc.example is None):
+            raise _InvalidValue(
+                "robot", "give exactly one of `urdf` (a file) or `example` (a name)"
+            )
+        if rc.urdf is not None and rc.tool_frame is None:
+            raise _InvalidValue("robot.tool_frame", "is required with robot.urdf; name the frame")
+
     @property
     def base_dir(self) -> Path:
         """Folder that relative paths in the config are relative to."""
@@ -162,6 +357,40 @@ class RunConfig:
 
 
 # ---------------------------------------------------------------------------- loading
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping.
+
+    PyYAML keeps the last of two equal keys without a word; a config where ``eps`` is set
+    twice would run with whichever came last. Merge keys (``<<``) still override as YAML
+    defines them: only keys written in the mapping itself are compared.
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                continue
+            key = self.construct_object(key_node, deep=False)
+            line = key_node.start_mark.line + 1
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    problem=f"key {short_repr(key)} appears twice (lines {seen[key]} and "
+                    f"{line}); give each key once"
+                )
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_message(e: yaml.YAMLError) -> str:
+    """One line for a PyYAML error (its own text spans several lines)."""
+    if isinstance(e, yaml.MarkedYAMLError):
+        what = e.problem or e.context or "malformed YAML"
+        mark = e.problem_mark or e.context_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        return f"{what}{where}"
+    return " ".join(str(e).split())
+
+
 def load_config(path: str | Path) -> RunConfig:
     """Read and validate a run configuration file.
 
@@ -169,35 +398,58 @@ def load_config(path: str | Path) -> RunConfig:
         path: The YAML file.
 
     Raises:
-        ConfigError: The file is missing or not YAML, a key is unknown or missing, or a
-            value has the wrong type; the message names the key and the file.
+        ConfigError: The file is missing, a folder, unreadable, not UTF-8 or not YAML, a
+            key is unknown, missing or given twice, or a value has the wrong type or is out
+            of range; the message names the key (and line) and the file.
     """
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"config {str(p)!r} is a folder; give the YAML file")
     if not p.is_file():
         raise ConfigError(f"config file {str(p)!r} does not exist")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ConfigError(
+            f"config file {str(p)!r} is not UTF-8 text (byte 0x{e.object[e.start]:02x} at "
+            f"offset {e.start}); save it as UTF-8"
+        ) from None
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {str(p)!r}: {e.strerror}") from None
+    try:
+        data = yaml.load(
+            text, Loader=_UniqueKeyLoader
+        )  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as e:
-        raise ConfigError(f"config file {str(p)!r} is not valid YAML: {e}") from e
+        raise ConfigError(f"config file {str(p)!r} is not valid YAML: {_yaml_message(e)}") from None
+    except RecursionError:
+        raise ConfigError(f"config file {str(p)!r} nests too deeply to be a config") from None
     cfg = from_dict(data, where=str(p))
     return dataclasses.replace(cfg, path=p.resolve())
 
 
 def from_dict(data: Any, where: str = "<dict>") -> RunConfig:
-    """Build a :class:`RunConfig` from plain data (as YAML gives it)."""
-    return _build(RunConfig, data, "", where)
+    """Build a :class:`RunConfig` from plain data (as YAML gives it).
+
+    Raises:
+        ConfigError: As :func:`load_config`, naming ``where``.
+    """
+    cfg: RunConfig = _build(RunConfig, data, "", where)
+    return cfg
 
 
 def _build(cls: type, data: Any, prefix: str, where: str) -> Any:
     if not isinstance(data, dict):
         name = prefix.rstrip(".") or "the top level"
-        raise ConfigError(f"{name} in {where} must be a mapping of keys; got {data!r}")
+        raise ConfigError(f"{name} in {where} must be a mapping of keys; got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted((k for k in data if k not in fields), key=str)
     if unknown:
+        names = [short_repr(prefix + str(k), 60) for k in unknown[:5]]
+        more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
         raise ConfigError(
-            f"unknown key(s) {[prefix + str(k) for k in unknown]} in {where}; valid keys "
+            f"unknown key(s) [{', '.join(names)}]{more} in {where}; valid keys "
             f"{'under ' + prefix.rstrip('.') + ' ' if prefix else ''}are {sorted(fields)}"
         )
     kwargs = {}
@@ -208,7 +460,14 @@ def _build(cls: type, data: Any, prefix: str, where: str) -> Any:
                 raise ConfigError(f"missing key {key!r} in {where} ({f.metadata.get('doc')})")
             continue
         kwargs[name] = _convert(hints[name], data[name], key, where)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except _InvalidValue as e:
+        raise ConfigError(f"key {e.key!r} in {where}: {e.detail}") from None
+
+
+# YAML 1.1 (PyYAML) reads a number with an exponent but no decimal point as text
+_EXPONENT_TEXT = re.compile(r"[-+]?(\d+|\d*\.\d*)[eE][-+]?\d+")
 
 
 def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
@@ -220,10 +479,20 @@ def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
         return _convert(inner[0], value, key, where)
     if dataclasses.is_dataclass(tp):
         return _build(tp, value if value is not None else {}, key + ".", where)  # type: ignore[arg-type]
-    bad = ConfigError(f"key {key!r} in {where}: expected {_type_name(tp)}, got {value!r}")
+    hint = ""
+    if tp in (float, int) and isinstance(value, str) and _EXPONENT_TEXT.fullmatch(value.strip()):
+        mantissa, _, exponent = value.strip().lower().partition("e")
+        if "." not in mantissa:
+            mantissa += ".0"
+        hint = f" (YAML reads {value.strip()} as text: write {mantissa}e{exponent})"
+    bad = ConfigError(
+        f"key {key!r} in {where}: expected {_type_name(tp)}, got {short_repr(value)}{hint}"
+    )
     if origin is Literal:
         if value not in args:
-            raise ConfigError(f"key {key!r} in {where}: {value!r} is not one of {list(args)}")
+            raise ConfigError(
+                f"key {key!r} in {where}: {short_repr(value)} is not one of {list(args)}"
+            )
         return value
     if tp is bool:
         if not isinstance(value, bool):
@@ -232,7 +501,12 @@ def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise bad
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond float's range
+            raise ConfigError(
+                f"key {key!r} in {where}: {short_repr(value)} is too large for a number"
+            ) from None
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad
@@ -256,7 +530,9 @@ def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
         if not isinstance(value, dict):
             raise bad
         return {
-            _convert(args[0], k, f"{key} key", where): _convert(args[1], v, f"{key}.{k}", where)
+            _convert(args[0], k, f"{key} key", where): _convert(
+                args[1], v, f"{key}.{str(k)[:40]}", where
+            )
             for k, v in value.items()
         }
     raise bad  # pragma: no cover - every field type is handled above
@@ -280,7 +556,7 @@ def _type_name(tp: Any) -> str:
 
 
 def reference_table() -> str:
-    """Return the Markdown table of every key, its type, default and meaning."""
+    """Return the Markdown table of every key, its type (and range), default and meaning."""
     rows = ["| key | type | default | meaning |", "|---|---|---|---|"]
 
     def walk(cls: type, prefix: str) -> None:
@@ -301,6 +577,10 @@ def reference_table() -> str:
             kind = _type_name(tp)
             if get_origin(tp) is Literal:
                 kind = " / ".join(f"`{a}`" for a in get_args(tp))
+            valid = f.metadata.get("valid")
+            if valid is not None:
+                each = "each " if kind.startswith("a list") else ""
+                kind += f", {each}{valid}"
             rows.append(f"| `{prefix}{f.name}` | {kind} | {default} | {f.metadata['doc']} |")
 
     walk(RunConfig, "")

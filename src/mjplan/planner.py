@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from mjplan.config import RunConfig
+from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
@@ -123,12 +123,8 @@ def build(cfg: RunConfig) -> Problem:
     Raises:
         MjplanError: Any of its subclasses for a bad robot, task, trajectory or setting.
     """
-    rc = cfg.robot
-    if (rc.urdf is None) == (rc.example is None):
-        raise ShapeError("robot: give exactly one of `urdf` (a file) or `example` (a name)")
-    if rc.urdf is not None:
-        if rc.tool_frame is None:
-            raise ShapeError("robot.tool_frame is required with robot.urdf")
+    rc = cfg.robot  # exactly one of urdf and example, and the tool frame: checked by RunConfig
+    if rc.urdf is not None and rc.tool_frame is not None:
         robot = Robot.from_urdf(
             cfg.base_dir / rc.urdf,
             rc.tool_frame,
@@ -154,6 +150,7 @@ def build(cfg: RunConfig) -> Problem:
         end_at_rest=tc.end_at_rest,
     )
     pc = cfg.planner
+    sample_count(trajectory.duration, pc.period)  # before anything of that size exists
     Q = pc.Q if pc.Q is not None else tuple([1.0] * robot.nq)
     if len(Q) != robot.nq or any(not w > 0 for w in Q):
         raise ShapeError(
@@ -177,21 +174,7 @@ def build(cfg: RunConfig) -> Problem:
         period=pc.period, Q=tuple(Q), gain=pc.gain, penalty=penalty, sigma_min=pc.sigma_min
     )
     seed = robot.check_q(pc.seed if pc.seed is not None else robot.neutral(), "planner.seed")
-    oc = cfg.optimizer
-    if not 3 <= oc.line_order <= oc.max_order:
-        raise ShapeError(
-            f"optimizer.line_order = {oc.line_order} must be between 3 and max_order "
-            f"({oc.max_order})"
-        )
-    if oc.order_step < 1 or oc.max_order < 3 or oc.eps <= 0 or oc.rho <= 0:
-        raise ShapeError(
-            f"optimizer settings order_step={oc.order_step} (>= 1), max_order={oc.max_order} "
-            f"(>= 3), eps={oc.eps} (> 0), rho={oc.rho} (> 0) are out of range"
-        )
-    if oc.max_mesh_iterations is not None and oc.max_mesh_iterations < 1:
-        raise ShapeError(f"optimizer.max_mesh_iterations = {oc.max_mesh_iterations} must be >= 1")
-    if oc.workers is not None and oc.workers < 1:
-        raise ShapeError(f"optimizer.workers = {oc.workers} must be >= 1")
+    oc = cfg.optimizer  # ranges checked by OptimizerConfig
     opt = OptimizerSettings(
         objective=oc.objective,
         eps=oc.eps,
@@ -225,8 +208,6 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
                 f"compensator.{key} = {list(vals)} must have {count} entries >= 0 (one per "
                 f"{'chain joint ' + str(robot.joint_names) if count == n else 'task component'})"
             )
-    if cc.sensor_delay < 0:
-        raise ShapeError(f"compensator.sensor_delay = {cc.sensor_delay} must be >= 0 periods")
     settings = CompensationSettings(
         offset_std=tuple(offsets),
         length_std=tuple(lengths),
@@ -239,13 +220,36 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
         zeta=cc.zeta,
         align=cc.align,
     )
-    settings.gains(cfg.planner.period)  # refuse unstable poles now, not after planning
-    if cc.rate_time_constant is not None and cc.rate_time_constant < cfg.planner.period:
-        raise ShapeError(
-            f"compensator.rate_time_constant = {cc.rate_time_constant} s must be at least one "
-            f"period ({cfg.planner.period} s), or null for the thesis's algorithm"
-        )
+    # what depends on the period is checked where it is used (CompensationSettings.check),
+    # so a run that never compensates does not fail on it
     return settings
+
+
+def sample_count(duration: float, period: float) -> int:
+    """Return the number of samples of a trajectory at period T, refusing too many.
+
+    Args:
+        duration: Trajectory duration [s].
+        period: T [s].
+
+    Raises:
+        ConfigError: Fewer than 5 samples (the five-point jerk needs them) or more than
+            :data:`~mjplan.config.MAX_SAMPLES`, naming ``planner.period``.
+    """
+    ratio = duration / period  # a float first: an absurd ratio must not overflow an int
+    if not (np.isfinite(ratio) and ratio + 1 <= MAX_SAMPLES):
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives "
+            f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed: raise planner.period "
+            "or shorten the trajectory (trajectory.speeds)"
+        )
+    n = int(np.floor(ratio + 1e-9)) + 1
+    if n < 5:
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives {n} "
+            "samples; the jerk measure needs at least 5: lower planner.period"
+        )
+    return n
 
 
 def check_reachable(problem: Problem) -> FloatArray:

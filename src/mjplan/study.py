@@ -24,6 +24,7 @@ from mjplan.compensator import (
     self_motion_poles,
 )
 from mjplan.disturbance import KinematicErrors, Sensor, disturbed_robot, perturb, sample_errors
+from mjplan.exceptions import ShapeError
 from mjplan.kinematics import jacobian_jets
 from mjplan.metrics import JerkCost, instantaneous_cost, jerk_cost
 from mjplan.projection import project_to_task
@@ -68,6 +69,33 @@ class CompensationSettings:
         return compensator_gains(
             period, self.task_poles, self_motion_poles(period, self.omega_n, self.zeta)
         )
+
+    def check(self, period: float, samples: int) -> None:
+        """Refuse what cannot work at this period on a plan of this many samples.
+
+        Called before planning by ``mjplan compensate`` and by :func:`compensation_study`:
+        only where the compensator is used, since these depend on the plan.
+
+        Args:
+            period: T [s].
+            samples: Number of samples of the plan.
+
+        Raises:
+            PoleError: A pole on or outside the unit circle at this period.
+            ShapeError: ``rate_time_constant`` shorter than one period, or a sensor delay
+                of the plan's length or more.
+        """
+        self.gains(period)
+        if self.rate_time_constant is not None and not self.rate_time_constant >= period:
+            raise ShapeError(
+                f"compensator.rate_time_constant = {self.rate_time_constant} s must be at "
+                f"least one period ({period} s), or null for the thesis's algorithm"
+            )
+        if self.delay >= samples:
+            raise ShapeError(
+                f"compensator.sensor_delay = {self.delay} periods is not shorter than the "
+                f"plan ({samples} samples); no reading would arrive in time"
+            )
 
 
 @dataclass(frozen=True)
@@ -265,6 +293,7 @@ def compensation_study(
     Run i draws its kinematic errors from ``numpy.random.default_rng([seed, i])``, so a
     run is reproducible on its own and independent of how many runs are asked for.
     """
+    settings.check(period, int(np.shape(q_nominal)[0]))
     gains = settings.gains(period)
     Qa = np.asarray(Q, dtype=float)
     refs = {

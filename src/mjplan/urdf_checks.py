@@ -64,7 +64,9 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
         UrdfParseError: The file is not well-formed XML, or its root is not ``<robot>``.
         UrdfStructureError: A link or joint is named twice, the tree has no single root, a
             joint names a missing link, a revolute or prismatic joint lacks finite limits
-            with lower < upper, or a joint axis is zero or not finite.
+            with lower < upper, a joint axis is zero or not finite, or an origin (of a
+            joint, or of a link's inertial, visual or collision element) is not three
+            finite numbers within :data:`MAX_ORIGIN`.
     """
     if not path.is_file():
         raise UrdfNotFoundError(f"URDF file {str(path)!r} does not exist (or is not a file)")
@@ -92,6 +94,10 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
     if not links:
         raise UrdfStructureError(f"no <link> {where}; a robot needs at least one link")
 
+    for el in root.findall("link"):
+        for part in ("inertial", "visual", "collision"):
+            for sub in el.findall(part):
+                _check_origins(sub, f"link {el.get('name')!r} ({part})", where)
     link_set = set(links)
     info: dict[str, UrdfJointInfo] = {}
     children: list[str] = []
@@ -115,6 +121,7 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
             _check_limits(el, name, jtype, where)
         if jtype in ("revolute", "prismatic", "continuous"):
             _check_axis(el, name, where)
+        _check_origins(el, f"joint {name!r}", where)
         mimic_el = el.find("mimic")
         mimic = mimic_el.get("joint") if mimic_el is not None else None
         info[name] = UrdfJointInfo(name, jtype, parent, child, mimic)
@@ -154,6 +161,37 @@ def _check_limits(el: ET.Element, name: str, jtype: str, where: str) -> None:
             f"{jtype} joint {name!r} has lower={lower} >= upper={upper} {where} (a missing "
             "attribute reads as 0); limits must satisfy lower < upper"
         )
+
+
+#: Largest origin coordinate accepted [m] and angle [rad]: a joint a kilometre from its
+#: parent is a unit error (millimetres written as metres), not a robot.
+MAX_ORIGIN = 1000.0
+
+
+def _check_origins(el: ET.Element, what: str, where: str) -> None:
+    """Refuse an ``<origin>`` whose xyz or rpy is not three finite, plausible numbers."""
+    origin = el.find("origin")
+    if origin is None:
+        return
+    for attr, unit in (("xyz", "m"), ("rpy", "rad")):
+        raw = origin.get(attr)
+        if raw is None:
+            continue
+        try:
+            values = [float(v) for v in raw.split()]
+        except ValueError:
+            values = []
+        shown = raw if len(raw) <= 60 else raw[:57] + "..."
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise UrdfStructureError(
+                f"{what} has origin {attr}={shown!r} {where}; an origin's {attr} is three "
+                "finite numbers"
+            )
+        if max(abs(v) for v in values) > MAX_ORIGIN:
+            raise UrdfStructureError(
+                f"{what} has origin {attr}={shown!r} {where}; each value must be within "
+                f"+-{MAX_ORIGIN:g} {unit} (is it in the wrong unit?)"
+            )
 
 
 def _check_axis(el: ET.Element, name: str, where: str) -> None:

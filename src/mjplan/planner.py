@@ -7,8 +7,12 @@ returns a :class:`PlanResult`. The segment optimizer plugs in after the windows.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing as mp
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -419,12 +423,54 @@ def _optimize_windows(
     done: dict[int, WindowResult] = {}
     try:
         ctx = mp.get_context("fork") if fork else None
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(jobs)),
+            mp_context=ctx,
+            initializer=_worker_init,
+            # a forkserver's workers are its children, not ours: nothing to tie them to
+            initargs=(os.getpid() if mp.get_start_method() != "forkserver" else None,),
+        )
+        try:
             futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
             for fut in as_completed(futures):
                 done[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(len(done), len(jobs))
+        except BaseException:
+            # an error, Ctrl-C or the CLI's SIGTERM: stop the workers now rather than wait
+            # for the windows they are solving (shutdown alone waits for running jobs)
+            procs = getattr(pool, "_processes", None) or {}
+            for proc in list(procs.values()):
+                proc.kill()
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     finally:
         _FORKED_JOBS.clear()
     return [done[i] for i in range(len(jobs))]
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent: int | None) -> None:
+    """Tie a pool worker's life to the process that started it.
+
+    On Linux the kernel kills the worker when its parent dies, however it dies (SIGKILL
+    included), so no worker outlives a killed run; elsewhere the pool's own shutdown is
+    what stops it. Ctrl-C goes to the whole terminal's process group: the parent handles
+    it (and stops the workers), so a worker ignores it instead of printing a traceback.
+
+    Args:
+        parent: The planning process's id, or None when the worker is not its child.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a handler inherited by fork
+    if parent is None:
+        return
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        os._exit(1)

@@ -1,33 +1,66 @@
-"""Run outputs: CSV samples and a JSON report, written atomically.
+"""Run outputs: CSV samples and a JSON report, written atomically and never over a user's files.
 
 Every file of a run is written into a temporary folder beside the output folder, which
-is renamed into place when all files are complete, so a run's folder is either whole or
-absent (an existing folder is replaced only after the new one is complete).
-See the README's "Outputs" section for the format.
+is swapped into place when all files are complete, so a run's folder is either whole or
+absent (an existing folder is replaced only after the new one is complete). mjplan
+replaces only what it wrote itself: a folder holding anything else, the current folder
+or one of its parents, and the config's folder are refused; a run of another config is
+replaced only when asked (``force``). See the README's "Outputs" and "Errors" sections.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import hashlib
 import json
+import math
 import os
+import re
 import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mjplan.config import load_config
+from mjplan.config import load_config, short_repr
 from mjplan.exceptions import MjplanError
-from mjplan.planner import PlanResult, Problem, build
+from mjplan.planner import PlanResult, Problem, build, sample_count
+from mjplan.robot import Robot
 from mjplan.study import SimulationResult, StudyResult
+from mjplan.tasks import TASK_SPACES, TaskSpace
 
 FORMAT_VERSION = 1
+
+RUN_FILES = ("task.csv", "nominal.csv", "plan.csv", "report.json")
+#: The figures ``mjplan plot`` writes into ``RUN/figures`` (``mjplan.viz.figures``).
+FIGURE_FILES = ("path.png", "robot.png", "joints.png", "cost.png", "mesh.png", "z.png")
+_COMPENSATE_FILE = re.compile(r"compensate\.json|run_\d{2,}_(nominal|optimized)\.csv")
+#: Text near the end of every HTML replay mjplan writes (``mjplan.viz.replay``).
+REPLAY_MARKER = "mjplan replay"
+Layout = Literal["run", "figures", "compensate"]
+
+
+class RunFolderError(MjplanError):
+    """A folder that is not a complete mjplan run, or whose config cannot be found."""
+
+
+class RunMismatchError(RunFolderError):
+    """A run read back against a config (or model) that did not make it."""
+
+
+class OutputError(MjplanError):
+    """An output mjplan refuses to write, or whose writing failed.
+
+    Refused: writing would destroy what mjplan did not write. In both cases what was there
+    is left as it was.
+    """
 
 
 def _write_csv(path: Path, header: list[str], columns: NDArray[np.float64]) -> None:
@@ -36,11 +69,25 @@ def _write_csv(path: Path, header: list[str], columns: NDArray[np.float64]) -> N
     )  # round-trips float64 exactly
 
 
+def file_digest(path: str | Path | None) -> str | None:
+    """Return the SHA-256 of a file's bytes (None without a file)."""
+    if path is None or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def config_digest(config_path: str | Path | None) -> str | None:
     """Return the SHA-256 of a config file's bytes (None without a file)."""
-    if config_path is None or not Path(config_path).is_file():
-        return None
-    return hashlib.sha256(Path(config_path).read_bytes()).hexdigest()
+    return file_digest(config_path)
+
+
+def model_digest(robot: Robot) -> str | None:
+    """Return the SHA-256 of the URDF file the robot was loaded from.
+
+    For an example-robot-data robot this is the wheel's URDF that was loaded. The plan
+    depends on the kinematics only, which the URDF holds whole (meshes do not move it).
+    """
+    return file_digest(robot.urdf_path)
 
 
 def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
@@ -51,6 +98,8 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
         "config": config_path,
         "config_resolved": str(Path(config_path).resolve()) if config_path else None,
         "config_sha256": config_digest(config_path),
+        "model_file": str(Path(p.robot.urdf_path).resolve()),
+        "model_sha256": model_digest(p.robot),
         "robot": p.robot.name,
         "joints": p.robot.joint_names,
         "tool_frame": p.robot.tool_frame,
@@ -122,14 +171,203 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
     return out
 
 
-def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None = None) -> Path:
+# ---------------------------------------------------------------------------- targets
+@dataclass(frozen=True)
+class RunTarget:
+    """What an output folder holds, checked before a run is written into it.
+
+    Attributes:
+        path: The folder (absolute).
+        previous: None when the folder is absent or empty; else how its run relates to
+            the config being written: ``"same"`` (same file and bytes), ``"edited"`` (same
+            file, changed since), ``"other"`` (another config: replaced only with force),
+            ``"damaged"`` (mjplan's files, but not a readable run: only with force).
+        report: The run's ``report.json`` when it could be read, else None.
+    """
+
+    path: Path
+    previous: Literal["same", "edited", "other", "damaged"] | None
+    report: dict[str, Any] | None
+
+    @property
+    def notice(self) -> str | None:
+        """One line saying what was replaced, for the CLI once the new run is written."""
+        why = {
+            "same": "the same config",
+            "edited": "the config as it was before an edit",
+            "other": "another config (--force)",
+            "damaged": "a damaged run (--force)",
+        }
+        if self.previous is None:
+            return None
+        return f"replaced the run in {str(self.path)!r} (it was made from {why[self.previous]})"
+
+
+def _resolve(path: str | Path) -> Path:
+    return Path(os.path.abspath(Path(path).expanduser())).resolve()
+
+
+def _foreign_entries(folder: Path, layout: Layout) -> list[str]:
+    """Entries of ``folder`` that mjplan does not write there (relative paths)."""
+    foreign: list[str] = []
+    for entry in sorted(os.listdir(folder)):
+        path = folder / entry
+        if layout == "figures":
+            ok = entry in FIGURE_FILES and path.is_file()
+        elif layout == "compensate":
+            ok = bool(_COMPENSATE_FILE.fullmatch(entry)) and path.is_file()
+        elif entry in ("figures", "compensate") and path.is_dir() and not path.is_symlink():
+            sub: Layout = "figures" if entry == "figures" else "compensate"
+            foreign += [f"{entry}/{e}" for e in _foreign_entries(path, sub)]
+            continue
+        else:
+            ok = (entry in RUN_FILES and path.is_file()) or is_replay_html(path)
+        if not ok:
+            foreign.append(entry)
+    return foreign
+
+
+def is_replay_html(path: Path) -> bool:
+    """True for an HTML replay mjplan wrote (its marker sits near the end)."""
+    if path.suffix != ".html" or not path.is_file() or path.is_symlink():
+        return False
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, path.stat().st_size - 16384))
+            return REPLAY_MARKER.encode() in f.read()
+    except OSError:
+        return False
+
+
+def _protected(target: Path, config_path: str | Path | None) -> str | None:
+    """Why ``target`` must never be replaced whole, or None."""
+    cwd = _resolve(Path.cwd())
+    if target == cwd or target in cwd.parents:
+        return "is the current folder or one of its parents"
+    if config_path is not None:
+        cfg_dir = _resolve(config_path).parent
+        if target == cfg_dir or target in cfg_dir.parents:
+            return f"holds the config {str(config_path)!r}"
+    return None
+
+
+def check_replaceable(
+    target: str | Path, layout: Layout, *, config_path: str | Path | None = None
+) -> Path:
+    """Refuse a folder that mjplan must not replace with a freshly written one.
+
+    Args:
+        target: The folder.
+        layout: What mjplan writes there: ``"run"`` (the run files, ``figures/``,
+            ``compensate/``, HTML replays), ``"figures"`` or ``"compensate"``.
+        config_path: The config being run; its folder (and every folder above it) is refused.
+
+    Returns:
+        The folder, absolute.
+
+    Raises:
+        OutputError: The path is a file, the current folder or one of its parents, the
+            config's folder or one above it, or a folder holding anything mjplan did not
+            write there (named).
+    """
+    out = _resolve(target)
+    why = _protected(out, config_path)
+    if why is not None:
+        raise OutputError(f"output folder {str(out)!r} {why}; give a folder of its own")
+    if os.path.lexists(out) and not out.is_dir():
+        raise OutputError(f"output {str(out)!r} is a file, not a folder; mjplan never replaces it")
+    if out.is_dir():
+        foreign = _foreign_entries(out, layout)
+        if foreign:
+            shown = ", ".join(short_repr(e, 60) for e in foreign[:3])
+            more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+            raise OutputError(
+                f"output folder {str(out)!r} holds files mjplan did not write ({shown}{more}); "
+                "mjplan replaces only its own folders: choose another folder or move them out"
+            )
+    return out
+
+
+def check_run_target(
+    out_dir: str | Path, config_path: str | Path | None, *, force: bool = False
+) -> RunTarget:
+    """Check, before planning, that a run may be written into ``out_dir``.
+
+    Args:
+        out_dir: The output folder.
+        config_path: The config file the run is made from (None: built in code).
+        force: Replace a run of another config, or a damaged one.
+
+    Returns:
+        What the folder holds (:attr:`RunTarget.notice` says what would be replaced).
+
+    Raises:
+        OutputError: See :func:`check_replaceable`; or the folder holds a run of another
+            config, or a damaged run, and ``force`` is not set.
+    """
+    out = check_replaceable(out_dir, "run", config_path=config_path)
+    if not out.is_dir() or not os.listdir(out):
+        return RunTarget(out, None, None)
+    try:
+        report = read_report(out)
+        missing = [f for f in RUN_FILES if not (out / f).is_file()]
+        if missing:
+            raise RunFolderError(f"missing {missing}")
+    except RunFolderError as e:
+        if not force:
+            raise OutputError(
+                f"output folder {str(out)!r} holds mjplan files but not a readable run ({e}); "
+                "pass --force to replace it"
+            ) from None
+        return RunTarget(out, "damaged", None)
+    digest = config_digest(config_path)
+    same_file = config_path is not None and report.get("config_resolved") == str(
+        _resolve(config_path)
+    )
+    if digest is not None and report.get("config_sha256") == digest:
+        previous: Literal["same", "edited", "other"] = "same"
+    elif same_file:
+        previous = "edited"
+    else:
+        previous = "other"
+        if not force:
+            made = report.get("config_resolved") or report.get("config")
+            raise OutputError(
+                f"output folder {str(out)!r} holds a run of another config ({short_repr(made)}); "
+                "pass --force to replace it (with its figures/ and compensate/), or choose "
+                "another folder"
+            )
+    return RunTarget(out, previous, report)
+
+
+def write_run(
+    out_dir: str | Path,
+    result: PlanResult,
+    config_path: str | None = None,
+    *,
+    force: bool = False,
+) -> Path:
     """Write ``task.csv``, ``nominal.csv``, ``plan.csv`` and ``report.json`` atomically.
+
+    An existing run in ``out_dir`` is replaced whole (its ``figures/`` and
+    ``compensate/`` show the old plan, so they go with it); see :func:`check_run_target`
+    for what is refused.
+
+    Args:
+        out_dir: The output folder.
+        result: The plan.
+        config_path: The config it was made from (recorded in ``report.json``).
+        force: Replace a run of another config, or a damaged one.
 
     Returns:
         The output folder.
+
+    Raises:
+        OutputError: The folder may not be replaced, or writing failed (then nothing
+            there changed).
     """
-    out = Path(out_dir).resolve()
-    with atomic_folder(out) as tmp:
+    out = check_run_target(out_dir, config_path, force=force).path
+    with atomic_folder(out, "run", config_path=config_path) as tmp:
         nom = result.nominal
         t = nom.t[:, None]
         task_names = list(result.problem.task.value_names)
@@ -142,26 +380,142 @@ def write_run(out_dir: str | Path, result: PlanResult, config_path: str | None =
     return out
 
 
+# ---------------------------------------------------------------------------- atomic writes
+_TMP_TAG = "mjplan-tmp"
+
+
+def _tmp_pattern(name: str) -> re.Pattern[str]:
+    return re.compile(rf"\.{re.escape(name)}\.{_TMP_TAG}-(\d+)-[A-Za-z0-9_]+")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def clean_stale(target: Path) -> list[Path]:
+    """Remove the temporary folders a killed mjplan left beside ``target``.
+
+    Only folders named as mjplan names them (``.NAME.mjplan-tmp-PID-XXXX``) whose writing
+    process no longer runs are removed; a concurrent writer's folder is left alone.
+
+    Returns:
+        The folders removed.
+    """
+    pattern = _tmp_pattern(target.name)
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in target.parent.iterdir():
+            m = pattern.fullmatch(entry.name)
+            if m and entry.is_dir() and not entry.is_symlink() and not _alive(int(m.group(1))):
+                shutil.rmtree(entry, ignore_errors=True)
+                removed.append(entry)
+    return removed
+
+
+def _umask() -> int:
+    """The process's umask (read without changing it where Linux allows)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
-def atomic_folder(target: Path) -> Iterator[Path]:
+def atomic_folder(
+    target: Path, layout: Layout, *, config_path: str | Path | None = None
+) -> Iterator[Path]:
     """Yield a fresh folder beside ``target``; on success it replaces ``target`` whole.
 
-    On any error the temporary folder is removed and ``target`` is left as it was.
+    ``target`` is checked first (:func:`check_replaceable`): mjplan replaces only folders
+    it wrote. The new folder gets the user's umask (not ``mkdtemp``'s 0700). Temporary
+    folders a killed run left beside ``target`` are removed first (:func:`clean_stale`).
+    On any error or interrupt the temporary folder is removed and ``target`` is left as
+    it was.
+
+    Args:
+        target: The folder to write.
+        layout: What mjplan writes there (see :func:`check_replaceable`).
+        config_path: The config being run (its folder is never replaced).
+
+    Raises:
+        OutputError: ``target`` may not be replaced, or writing failed (full disk, file
+            size limit, permissions); nothing there changed.
     """
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    target = check_replaceable(target, layout, config_path=config_path)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(target)
+        prefix = f".{target.name}.{_TMP_TAG}-{os.getpid()}-"
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=target.parent))
+        os.chmod(tmp, 0o777 & ~_umask())
+    except OSError as e:
+        raise OutputError(f"cannot write {str(target)!r}: {_os_reason(e)}") from e
     try:
         yield tmp
         _replace_dir(tmp, target)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(
+            f"cannot write {str(target)!r}: {_os_reason(e)}; nothing there was changed"
+        ) from e
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 
+def _os_reason(e: OSError) -> str:
+    reason = e.strerror or str(e)
+    return f"{reason} ({e.filename})" if e.filename else reason
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``).
+
+    Returns:
+        False where the system or file system cannot (then nothing was moved).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):  # glibc before 2.28, or another libc
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
 def _replace_dir(new: Path, target: Path) -> None:
-    """Move ``new`` to ``target``, replacing an existing folder only once ``new`` is whole."""
-    if target.exists():
-        trash = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+    """Move ``new`` to ``target``, replacing an existing folder only once ``new`` is whole.
+
+    Where Linux allows, the two are swapped in one step, so there is no instant at which
+    ``target`` is missing even under SIGKILL; the old folder is then removed from the
+    temporary name (or by the next write, if the process dies first).
+    """
+    if os.path.lexists(target) and not (target.is_dir() and not os.listdir(target)):
+        if _exchange(new, target):
+            shutil.rmtree(new, ignore_errors=True)  # now holds the old folder
+            return
+        trash = Path(
+            tempfile.mkdtemp(prefix=f".{target.name}.{_TMP_TAG}-{os.getpid()}-", dir=target.parent)
+        )
         os.replace(target, trash / "old")
         os.replace(new, target)
         shutil.rmtree(trash, ignore_errors=True)
@@ -169,12 +523,126 @@ def _replace_dir(new: Path, target: Path) -> None:
         os.replace(new, target)
 
 
-def read_csv(path: str | Path) -> tuple[list[str], NDArray[np.float64]]:
-    """Read one of mjplan's CSV files: its header and its rows."""
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+# ---------------------------------------------------------------------------- reading
+def read_csv(
+    path: str | Path, *, columns: list[str] | None = None, rows: int | None = None
+) -> tuple[list[str], NDArray[np.float64]]:
+    """Read one of mjplan's CSV files: its header and its rows.
+
+    Args:
+        path: The file.
+        columns: The header it must have; default any.
+        rows: How many rows it must have (``report.json``'s ``samples``); default any.
+
+    Raises:
+        RunFolderError: The file is unreadable, its header or row count is not the one
+            expected, or a row has a wrong number of values, text, or a value that is not
+            finite; the message names the file and the row.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise RunFolderError(f"cannot read {str(p)!r}: {e}") from None
+    lines = text.splitlines()
+    if not lines:
+        raise RunFolderError(f"{str(p)!r} is empty; the run is damaged (make it again)")
+    header = lines[0].strip().split(",")
+    if columns is not None and header != columns:
+        raise RunFolderError(
+            f"{str(p)!r} has header {short_repr(header)}; the report says {short_repr(columns)}"
+        )
+    body = lines[1:]
+    if rows is not None and len(body) != rows:
+        raise RunFolderError(
+            f"{str(p)!r} has {len(body)} rows; report.json says {rows} samples (the file is "
+            "truncated or not from this run)"
+        )
+    if not body:
+        raise RunFolderError(f"{str(p)!r} has a header and no rows")
+    try:
+        data = np.loadtxt(body, delimiter=",", ndmin=2, dtype=float)
+    except ValueError:
+        raise RunFolderError(_bad_row(p, body, len(header))) from None
+    if data.shape[1] != len(header):
+        raise RunFolderError(
+            f"{str(p)!r} has {data.shape[1]} values per row; its header names {len(header)}"
+        )
+    finite = np.isfinite(data).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise RunFolderError(
+            f"{str(p)!r} row {i + 1} (line {i + 2}) holds a value that is not finite: "
+            f"{short_repr(body[i], 80)}"
+        )
     return header, data
+
+
+def _bad_row(path: Path, body: list[str], width: int) -> str:
+    """The message for the first row numpy could not read."""
+    for i, line in enumerate(body):
+        parts = line.split(",")
+        where = f"{str(path)!r} row {i + 1} (line {i + 2})"
+        if len(parts) != width:
+            return f"{where} has {len(parts)} values; the header names {width}"
+        for part in parts:
+            try:
+                float(part)
+            except ValueError:
+                return f"{where} holds {short_repr(part, 40)}, which is not a number"
+    return f"{str(path)!r} cannot be read as numbers"
+
+
+def _check_report(report: Any, path: Path) -> dict[str, Any]:
+    """Refuse a ``report.json`` that is not one mjplan writes (the keys it is read for)."""
+    where = f"{str(path)!r}"
+    if not isinstance(report, dict):
+        raise RunFolderError(f"{where} holds {type(report).__name__}, not a report object")
+    version = report.get("format_version")
+    if version != FORMAT_VERSION:
+        raise RunFolderError(
+            f"{where} has format_version {short_repr(version)}; this mjplan reads version "
+            f"{FORMAT_VERSION}"
+        )
+    checks = {
+        "samples": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 5,
+        "T": lambda v: isinstance(v, int | float) and math.isfinite(v) and v > 0,
+        "joints": lambda v: isinstance(v, list) and v and all(isinstance(j, str) for j in v),
+        "task_space": lambda v: v in TASK_SPACES,
+        "robot": lambda v: isinstance(v, str),
+    }
+    for key, ok in checks.items():
+        if not ok(report.get(key)):
+            raise RunFolderError(
+                f"{where} has {key} = {short_repr(report.get(key))}, which mjplan does not "
+                "write; the run is damaged (make it again)"
+            )
+    return report
+
+
+def read_report(run_dir: str | Path) -> dict[str, Any]:
+    """Read and check a run folder's ``report.json``.
+
+    Raises:
+        RunFolderError: Missing, unreadable, not JSON, or without the keys mjplan writes.
+    """
+    path = Path(run_dir) / "report.json"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RunFolderError(f"{str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise RunFolderError(f"cannot read {str(path)!r}: {e}") from None
+    try:
+        report = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise RunFolderError(
+            f"{str(path)!r} is not valid JSON ({e.msg} at line {e.lineno}, column {e.colno}); "
+            "the run is damaged (make it again)"
+        ) from None
+    except RecursionError:
+        raise RunFolderError(f"{str(path)!r} nests too deeply to be a report") from None
+    return _check_report(report, path)
 
 
 # ---------------------------------------------------------------------------- chapter 6
@@ -270,13 +738,17 @@ def write_compensation(
 ) -> Path:
     """Write ``RUN_DIR/compensate/`` (``compensate.json`` and one CSV per run and plan).
 
-    The folder is built beside its final place and moved in when complete.
+    The folder is built beside its final place and moved in when complete; an existing
+    ``compensate/`` is replaced only if it holds nothing but mjplan's files.
 
     Returns:
         The ``compensate`` folder.
+
+    Raises:
+        OutputError: ``compensate/`` holds other files, or writing failed.
     """
-    out = Path(run_dir).resolve() / "compensate"
-    with atomic_folder(out) as tmp:
+    out = _resolve(run_dir) / "compensate"
+    with atomic_folder(out, "compensate") as tmp:
         for r in study.runs:
             for name, sim in (("nominal", r.nominal), ("optimized", r.optimized)):
                 header = ["t", *joints, *error_names(sim.error.shape[1], task_name)]
@@ -288,17 +760,35 @@ def write_compensation(
 
 
 def read_run(run_dir: str | Path) -> dict[str, Any]:
-    """Read a run folder's report and samples (``task``, ``nominal``, ``plan``)."""
+    """Read a run folder's report and samples (``task``, ``nominal``, ``plan``).
+
+    Every CSV is checked against the report: its header, ``samples`` rows, finite
+    values, and the same times in each file.
+
+    Raises:
+        RunFolderError: A file is missing, unreadable or does not match the report; the
+            message names the file (and the row).
+    """
     d = Path(run_dir)
-    report = json.loads((d / "report.json").read_text())
+    missing = [f for f in RUN_FILES if not (d / f).is_file()]
+    if missing:
+        raise RunFolderError(
+            f"{str(d)!r} is not a complete mjplan run folder: missing {missing} (make one with "
+            "`mjplan run CONFIG --out DIR`)"
+        )
+    report = read_report(d)
+    n = report["samples"]
+    joints = ["t", *report["joints"]]
+    values = ["t", *TaskSpace(report["task_space"]).value_names]
     out: dict[str, Any] = {"report": report}
-    for name in ("task", "nominal", "plan"):
-        out[name] = read_csv(d / f"{name}.csv")[1]
+    for name, columns in (("task", values), ("nominal", joints), ("plan", joints)):
+        out[name] = read_csv(d / f"{name}.csv", columns=columns, rows=n)[1]
+        if not np.array_equal(out[name][:, 0], out["task"][:, 0]):
+            raise RunFolderError(
+                f"{str(d / (name + '.csv'))!r} has other sample times than task.csv; the run "
+                "is damaged (make it again)"
+            )
     return out
-
-
-class RunFolderError(MjplanError):
-    """A folder that is not a complete mjplan run, or whose config cannot be found."""
 
 
 @dataclass(frozen=True)
@@ -309,6 +799,8 @@ class RunData:
         folder: The run folder. report: ``report.json``. problem: The rebuilt problem.
         t: Sample times [s], shape (N,). x: Task values, shape (N, len(value_names)).
         q_nominal: The nominal, shape (N, n). q_plan: The plan, shape (N, n).
+        warnings: What differs between the config and the run without changing what is
+            drawn (the config's bytes); one line each, for the caller to show.
     """
 
     folder: Path
@@ -318,46 +810,70 @@ class RunData:
     x: NDArray[np.float64]
     q_nominal: NDArray[np.float64]
     q_plan: NDArray[np.float64]
+    warnings: tuple[str, ...] = ()
 
 
 def load_run(run_dir: str | Path, config: str | Path | None = None) -> RunData:
     """Read a run folder written by :func:`write_run` and rebuild its problem.
+
+    The rebuilt problem must be the run's: the same robot, joints, task space, period
+    and number of samples, and (when the report records it) the same URDF bytes, else
+    the figures or the replay would show the run on another robot.
 
     Args:
         run_dir: The folder.
         config: The config to rebuild the robot from; default the one the report names.
 
     Raises:
-        RunFolderError: A file is missing, or the config cannot be found.
+        RunFolderError: A file is missing or damaged, or the config cannot be found.
+        RunMismatchError: The config (or its URDF) is not the one the run was made from.
     """
     d = Path(run_dir)
-    missing = [f for f in RUN_FILES if not (d / f).is_file()]
-    if missing:
-        raise RunFolderError(
-            f"{str(d)!r} is not a complete mjplan run folder: missing {missing} (make one with "
-            "`mjplan run CONFIG --out DIR`)"
-        )
-    report = json.loads((d / "report.json").read_text())
+    files = read_run(d)
+    report = files["report"]
     cfg_path = Path(config) if config is not None else None
     if cfg_path is None:
         for cand in (report.get("config_resolved"), report.get("config")):
-            if cand and Path(cand).is_file():
+            if isinstance(cand, str) and cand and Path(cand).is_file():
                 cfg_path = Path(cand)
                 break
     if cfg_path is None or not cfg_path.is_file():
+        named = report.get("config_resolved") or report.get("config")
         raise RunFolderError(
-            f"cannot find the config of run {str(d)!r} (report names "
-            f"{report.get('config_resolved') or report.get('config')!r}); pass it with --config"
+            f"cannot find the config of run {str(d)!r} (report names {short_repr(named)}); "
+            "pass it with --config"
         )
     problem = build(load_config(cfg_path))
-    if problem.robot.joint_names != report.get("joints"):
-        raise RunFolderError(
-            f"config {str(cfg_path)!r} plans for joints {problem.robot.joint_names}, but run "
-            f"{str(d)!r} has {report.get('joints')}"
-        )
-    files = read_run(d)
+    warnings = _compare(report, problem, cfg_path, d)
     task, nom, pl = files["task"], files["nominal"], files["plan"]
-    return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:])
+    return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:], warnings)
 
 
-RUN_FILES = ("task.csv", "nominal.csv", "plan.csv", "report.json")
+def _compare(report: dict[str, Any], problem: Problem, cfg: Path, run: Path) -> tuple[str, ...]:
+    """Refuse a config that does not describe the run; return the lesser differences."""
+    robot = problem.robot
+    T = problem.settings.period
+    samples = sample_count(problem.trajectory.duration, T)
+    rows = [
+        ("robot", robot.name, report["robot"]),
+        ("joints", robot.joint_names, report["joints"]),
+        ("task space", problem.task.name, report["task_space"]),
+        ("period T", T, report["T"]),
+        ("number of samples", samples, report["samples"]),
+    ]
+    recorded = report.get("model_sha256")
+    if recorded is not None:
+        rows.append(("URDF (model_sha256)", model_digest(robot), recorded))
+    for what, here, there in rows:
+        if here != there:
+            raise RunMismatchError(
+                f"config {str(cfg)!r} gives {what} {short_repr(here)}, but run {str(run)!r} "
+                f"was made with {short_repr(there)}: it is not this run's config; pass the "
+                "right one with --config, or plan it again"
+            )
+    if report.get("config_sha256") not in (None, config_digest(cfg)):
+        return (
+            f"config {str(cfg)!r} has changed since run {str(run)!r} was made (config_sha256 "
+            "differs); robot, period and samples match, so the run is drawn with it",
+        )
+    return ()

@@ -31,13 +31,13 @@ import pinocchio as pin
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from mjplan.io import RunData, atomic_folder
+from mjplan.io import FIGURE_FILES, RunData, atomic_folder
 from mjplan.metrics import instantaneous_cost
 from mjplan.robot import Robot
 
 FloatArray = NDArray[np.float64]
 
-FIGURES = ("path.png", "robot.png", "joints.png", "cost.png", "mesh.png", "z.png")
+FIGURES = FIGURE_FILES  # io knows them too: it replaces only mjplan's own figures
 NOMINAL = "#7f7f7f"
 PLAN = "#1f5fbf"
 
@@ -245,10 +245,13 @@ def write_figures(run: RunData, out_dir: str | Path | None = None) -> list[Path]
 
     Returns:
         The written files.
+
+    Raises:
+        OutputError: ``out_dir`` holds files other than these figures, or writing failed.
     """
     out = Path(out_dir) if out_dir is not None else run.folder / "figures"
     out = out.resolve()
-    with atomic_folder(out) as tmp:
+    with atomic_folder(out, "figures") as tmp:
         for draw in (
             _path_figure,
             _robot_figure,

@@ -15,7 +15,10 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import subprocess
+import sys
 import tempfile
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,8 +31,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
+import mjplan
 from mjplan.exceptions import MjplanError
-from mjplan.io import RunData
+from mjplan.io import REPLAY_MARKER, RunData, is_replay_html
 from mjplan.robot import Robot
 
 FloatArray = NDArray[np.float64]
@@ -87,18 +91,70 @@ class ReplayScene:
     nominal_offset: FloatArray | None
 
 
-def new_viewer() -> meshcat.Visualizer:
-    """Start a local meshcat server and return a viewer on it (its URL: ``viewer.url()``)."""
-    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we do not
-        return meshcat.Visualizer()
+def new_viewer(host: str = "127.0.0.1") -> meshcat.Visualizer:
+    """Start a local meshcat server and return a viewer on it (its URL: ``viewer.url()``).
+
+    The server (:mod:`mjplan.viz.meshcat_server`) listens on ``host`` only, loopback by
+    default, so the viewer is not offered to the network unless asked; on Linux it ends
+    with this process however this process ends. Stop it with :func:`close_viewer`.
+
+    Args:
+        host: Address the web and ZeroMQ servers bind to (``0.0.0.0``: every interface).
+
+    Raises:
+        ReplayError: The server did not start (the message has its last error line).
+    """
+    env = dict(os.environ)
+    roots = {str(Path(str(p.__file__)).resolve().parents[1]) for p in (meshcat, mjplan)}
+    env["PYTHONPATH"] = os.pathsep.join([*sorted(roots), env.get("PYTHONPATH", "")]).rstrip(
+        os.pathsep
+    )
+    cmd = [sys.executable, "-u", "-m", "mjplan.viz.meshcat_server"]
+    log = tempfile.TemporaryFile()  # its stderr: read on failure, never a pipe that fills
+    proc = subprocess.Popen(
+        [*cmd, "--host", host, "--parent", str(os.getpid())],
+        stdout=subprocess.PIPE,
+        stderr=log,
+        env=env,
+        start_new_session=True,  # Ctrl-C in a notebook cell must not take the viewer down
+    )
+    try:
+        urls: dict[str, str] = {}
+        stdout: typing.IO[bytes] = proc.stdout  # type: ignore[assignment]  # PIPE above
+        while len(urls) < 2:
+            line = stdout.readline().decode(errors="replace").strip()
+            if not line:
+                proc.wait(timeout=10)
+                log.seek(0)
+                lines = log.read().decode(errors="replace").strip().splitlines() or ["no output"]
+                raise ReplayError(
+                    f"the meshcat server did not start on host {host!r}: {lines[-1][:200]}"
+                )
+            key, _, value = line.partition("=")
+            urls[key] = value
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we do not
+            viewer = meshcat.Visualizer(zmq_url=urls["zmq_url"])
+        viewer.window.server_proc = proc
+        viewer.window.web_url = urls["web_url"]
+        return viewer
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        log.close()
 
 
 def close_viewer(viewer: meshcat.Visualizer) -> None:
     """Stop the meshcat server that :func:`new_viewer` started."""
     proc = getattr(viewer.window, "server_proc", None)
-    if proc is not None:
-        proc.kill()
-        proc.wait()
+    if proc is not None and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def _full_q(robot: Robot, q: FloatArray) -> FloatArray:
@@ -111,18 +167,31 @@ def _full_q(robot: Robot, q: FloatArray) -> FloatArray:
 
 
 def _visualizer(robot: Robot, viewer: meshcat.Visualizer, root: str) -> MeshcatVisualizer:
+    """The robot's URDF visuals in the viewer, under ``root``.
+
+    Raises:
+        ReplayError: A mesh the URDF names is missing or unreadable (Pinocchio and
+            meshcat raise several kinds of error for it; all mean the same here).
+    """
     dirs = [str(p) for p in robot.package_dirs]
     model = robot.full_model
-    visual = pin.buildGeomFromUrdf(
-        model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
-    )
-    collision = pin.buildGeomFromUrdf(
-        model, str(robot.urdf_path), pin.GeometryType.COLLISION, package_dirs=dirs
-    )
-    viz = MeshcatVisualizer(model, collision, visual)
-    with contextlib.redirect_stdout(io.StringIO()):
-        viz.initViewer(viewer=viewer)
-        viz.loadViewerModel(rootNodeName=root)
+    try:
+        visual = pin.buildGeomFromUrdf(
+            model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
+        )
+        collision = pin.buildGeomFromUrdf(
+            model, str(robot.urdf_path), pin.GeometryType.COLLISION, package_dirs=dirs
+        )
+        viz = MeshcatVisualizer(model, collision, visual)
+        with contextlib.redirect_stdout(io.StringIO()):
+            viz.initViewer(viewer=viewer)
+            viz.loadViewerModel(rootNodeName=root)
+    except Exception as e:  # any failure here is a geometry the URDF names
+        reason = " ".join(str(e).split())[:200]
+        raise ReplayError(
+            f"cannot load the visual geometry of {str(robot.urdf_path)!r} (package dirs "
+            f"{dirs}): {type(e).__name__}: {reason}"
+        ) from e
     return viz
 
 
@@ -204,37 +273,82 @@ def build_scene(
     return ReplayScene(vis, n_frames, fps, duration, offset)
 
 
+def check_html_target(path: str | Path, *, force: bool = False) -> Path:
+    """Check, before anything is drawn, that an HTML replay may be written at ``path``.
+
+    Args:
+        path: The HTML file.
+        force: Replace an existing file that is not an mjplan replay.
+
+    Returns:
+        The file, absolute.
+
+    Raises:
+        ReplayError: ``path`` is a folder, its folder does not exist, or it is a file
+            mjplan did not write (unless ``force``).
+    """
+    out = Path(os.path.abspath(Path(path).expanduser()))
+    if out.is_dir():
+        raise ReplayError(f"{str(out)!r} is a folder; give the HTML file's name")
+    if not out.parent.is_dir():
+        raise ReplayError(f"folder {str(out.parent)!r} of the HTML file does not exist")
+    if os.path.lexists(out) and not force and not is_replay_html(out):
+        raise ReplayError(
+            f"{str(out)!r} exists and is not an mjplan replay; mjplan does not replace it: "
+            "choose another name, or pass --force"
+        )
+    return out
+
+
 def write_html(
     run: RunData,
     path: str | Path,
     *,
     show_nominal: bool = True,
     fps: float = 30.0,
+    force: bool = False,
+    host: str = "127.0.0.1",
 ) -> Path:
     """Write a standalone HTML replay of the run (plays offline; see the module docs).
 
-    The file is written beside its place and renamed into it when complete.
+    The file is written beside its place and renamed into it when complete; it has the
+    user's umask. An existing file is replaced only if it is an mjplan replay (or with
+    ``force``).
+
+    Args:
+        run: The run.
+        path: The HTML file.
+        show_nominal: Also animate the nominal.
+        fps: Animation frames per second of motion.
+        force: Replace an existing file that is not an mjplan replay.
+        host: Address of the meshcat server the scene is built in (it runs meanwhile).
 
     Returns:
         The file.
+
+    Raises:
+        ReplayError: See :func:`check_html_target`; or a mesh cannot be loaded, or
+            writing failed (then the file there is unchanged).
     """
-    out = Path(path).resolve()
-    if out.is_dir():
-        raise ReplayError(f"{str(out)!r} is a folder; give the HTML file's name")
-    if not out.parent.is_dir():
-        raise ReplayError(f"folder {str(out.parent)!r} of the HTML file does not exist")
-    scene = build_scene(run, show_nominal=show_nominal, fps=fps)
+    out = check_html_target(path, force=force)
+    scene = build_scene(run, viewer=new_viewer(host), show_nominal=show_nominal, fps=fps)
     try:
         html = scene.viewer.static_html()
     finally:
         close_viewer(scene.viewer)
-    html = html.replace("</body>", _SEEK_SCRIPT + "</body>", 1)
+    # the marker tells a later write (and a run folder's check) that mjplan wrote this file
+    html = html.replace("</body>", _SEEK_SCRIPT + f"<!-- {REPLAY_MARKER} -->\n</body>", 1)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
     try:
         with os.fdopen(fd, "w") as f:
             f.write(html)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a replay is for sharing
+        mask = os.umask(0o022)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes it private; a replay is for sharing
         os.replace(tmp, out)
+    except OSError as e:
+        Path(tmp).unlink(missing_ok=True)
+        raise ReplayError(f"cannot write {str(out)!r}: {e.strerror or e}; it is unchanged") from e
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

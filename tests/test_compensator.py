@@ -293,8 +293,7 @@ def test_mjplan_compensate_bad_input_leaves_nothing(
     assert "compensator.sensor_noise" in err and "3 entries" in err
     assert not out.exists()
     assert list(tmp_path.iterdir()) == [cfg]
-    with pytest.raises(SystemExit) as exc:  # refused by the parser, before any planning
-        main(["compensate", str(cfg), "--out", str(out), "--runs", "0"])
-    assert exc.value.code == 2
-    assert "'0' is not a whole number >= 1" in capsys.readouterr().err
+    # refused by the parser, before any planning
+    assert main(["compensate", str(cfg), "--out", str(out), "--runs", "0"]) == 2
+    assert "'0' is not a whole number from 1 to 1000" in capsys.readouterr().err
     assert not out.exists()

@@ -211,7 +211,8 @@ def test_rerun_replaces_the_folder_whole(tmp_path):
     out = tmp_path / "out"
     p = _config(tmp_path)
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    (out / "stale.txt").write_text("old")
+    (out / "figures").mkdir()  # figures of the old plan: they go with it
+    (out / "figures" / "cost.png").write_bytes(b"old")
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
     assert sorted(f.name for f in out.iterdir()) == [
         "nominal.csv",

@@ -1,21 +1,40 @@
 """The ``mjplan`` command line: ``run``, ``compensate``, ``plot``, ``replay`` and ``keys``.
 
-Only this module prints. Errors from mjplan are reported as one line on stderr with exit
-status 2; nothing is left half-written.
+Only this module prints. Every argument is checked before anything is planned or
+written. An expected failure (bad input, a damaged run folder, a refused or failed write)
+is one line ``mjplan: error: ...`` on stderr with exit status 2; an interrupt (Ctrl-C,
+SIGTERM) is one line saying what was written, with status 130 or 143. Nothing is left
+half-written, and no worker or viewer process outlives the command.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import math
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 from mjplan.config import load_config, reference_table
 from mjplan.exceptions import MjplanError
-from mjplan.io import config_digest, load_run, read_run, write_compensation, write_run
-from mjplan.planner import PlanResult, build, plan
+from mjplan.io import (
+    RunFolderError,
+    check_replaceable,
+    check_run_target,
+    load_run,
+    model_digest,
+    read_run,
+    write_compensation,
+    write_run,
+)
+from mjplan.planner import PlanResult, build, plan, sample_count
 from mjplan.study import StudyResult, compensation_study
 
 
@@ -75,53 +94,89 @@ def _progress(label: str, quiet: bool) -> Callable[[int, int], None] | None:
     return progress
 
 
-def _run(args: argparse.Namespace) -> int:
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``finally`` runs (pool, viewer)."""
+
+
+def _say(message: str) -> None:
+    print(f"mjplan: {message}", file=sys.stderr)
+
+
+def _check_viz(module: str, what: str) -> None:
+    if importlib.util.find_spec(module) is None:
+        raise MjplanError(f"{what} needs {module}: pip install 'mjplan[viz]'")
+
+
+def _run(args: argparse.Namespace, written: list[str]) -> int:
     cfg = load_config(args.config)
+    problem = build(cfg)
+    target = check_run_target(args.out, args.config, force=args.force)
+    if args.plots:
+        _check_viz("matplotlib", "--plots")
     progress = _progress("optimizing windows", args.quiet)
-    result = plan(build(cfg), optimize=not args.nominal_only, progress=progress)
-    out = write_run(args.out, result, config_path=str(Path(args.config)))
+    result = plan(problem, optimize=not args.nominal_only, progress=progress)
+    out = write_run(args.out, result, config_path=str(Path(args.config)), force=args.force)
+    written.append(f"the run in {str(out)!r}")
+    if target.notice is not None:
+        _say(target.notice)
     if not args.quiet:
         print(summary(result))
         print(f"\nwrote {out}/task.csv, nominal.csv, plan.csv, report.json")
     if args.plots:
-        _plot_folder(out, args.config, args.quiet)
+        _plot_folder(out, args.config, args.quiet, written)
     return 0
 
 
-def _plot_folder(folder: Path, config: str | None, quiet: bool) -> None:
+def _plot_folder(folder: Path, config: str | None, quiet: bool, written: list[str]) -> None:
+    _check_viz("matplotlib", "mjplan plot")
+    run = load_run(folder, config)
+    for warning in run.warnings:
+        _say(f"warning: {warning}")
+    check_replaceable(run.folder / "figures", "figures")  # before drawing, not after
     from mjplan.viz.figures import write_figures  # matplotlib: only when asked for
 
-    files = write_figures(load_run(folder, config))
+    files = write_figures(run)
+    written.append(f"the figures in {str(files[0].parent)!r}")
     if not quiet:
         print(f"wrote {len(files)} figures to {files[0].parent}")
 
 
-def _plot(args: argparse.Namespace) -> int:
-    _plot_folder(Path(args.dir), args.config, args.quiet)
+def _plot(args: argparse.Namespace, written: list[str]) -> int:
+    _plot_folder(Path(args.dir), args.config, args.quiet, written)
     return 0
 
 
-def _replay(args: argparse.Namespace) -> int:
+def _replay(args: argparse.Namespace, written: list[str]) -> int:
+    _check_viz("meshcat", "mjplan replay")
     from mjplan.viz import replay  # meshcat: only when asked for
 
+    html = replay.check_html_target(args.html, force=args.force) if args.html else None
     run = load_run(args.dir, args.config)
-    if args.html:
-        out = replay.write_html(run, args.html, show_nominal=not args.no_nominal, fps=args.fps)
+    for warning in run.warnings:
+        _say(f"warning: {warning}")
+    if html is not None:
+        out = replay.write_html(
+            run, html, show_nominal=not args.no_nominal, fps=args.fps, force=args.force
+        )
+        written.append(f"{str(out)!r}")
         print(f"wrote {out} (open it in a browser; add #t=SECONDS to its address to pause there)")
         return 0
-    viewer = replay.new_viewer()
+    viewer = replay.new_viewer(args.host)
     try:
         scene = replay.build_scene(
             run, viewer=viewer, show_nominal=not args.no_nominal, fps=args.fps
         )
-        print(f"meshcat viewer: {viewer.url()}")
-        print(f"playing {scene.duration:.2f} s of motion ({scene.frames} frames); Ctrl-C to stop")
+        print(f"meshcat viewer: {viewer.url()}", flush=True)
+        print(
+            f"playing {scene.duration:.2f} s of motion ({scene.frames} frames); Ctrl-C to stop",
+            flush=True,
+        )
         if not args.no_browser:
             viewer.open()
         while True:
             time.sleep(3600)
-    except KeyboardInterrupt:
-        return 0
+    except (KeyboardInterrupt, Terminated):
+        return 0  # the way to stop a live replay: not an error
     finally:
         replay.close_viewer(viewer)
 
@@ -147,23 +202,38 @@ def compensation_summary(study: StudyResult) -> str:
     return "\n".join(lines)
 
 
-def _compensate(args: argparse.Namespace) -> int:
+def _compensate(args: argparse.Namespace, written: list[str]) -> int:
     cfg = load_config(args.config)
     problem = build(cfg)
-    out = Path(args.out)
-    digest = config_digest(args.config)
-    reused = False
-    if (out / "report.json").is_file():
-        try:
-            run = read_run(out)
-            reused = run["report"].get("config_sha256") == digest
-        except (OSError, ValueError):
-            reused = False
-    if not reused:
+    if problem.compensation is None:  # build always sets it; a Problem made in code may not
+        raise MjplanError("the problem has no compensator settings")
+    T = problem.settings.period
+    problem.compensation.check(T, sample_count(problem.trajectory.duration, T))
+    target = check_run_target(args.out, args.config, force=args.force)
+    out = target.path
+    had_study = (out / "compensate").is_dir()
+    check_replaceable(out / "compensate", "compensate")
+    run = None
+    notice = target.notice
+    if target.previous == "same" and target.report is not None:
+        # reuse a plan only when it was made from these config bytes and this URDF
+        recorded = target.report.get("model_sha256")
+        if recorded is not None and recorded == model_digest(problem.robot):
+            try:
+                run = read_run(out)
+            except RunFolderError as e:
+                notice = f"replaced the run in {str(out)!r} (it was damaged: {e})"
+        else:
+            why = "its URDF has changed since" if recorded else "it records no URDF digest"
+            notice = f"replaced the run in {str(out)!r} (same config, but {why})"
+    reused = run is not None
+    if run is None:
         result = plan(problem, progress=_progress("optimizing windows", args.quiet))
-        write_run(out, result, config_path=str(Path(args.config)))
+        write_run(out, result, config_path=str(Path(args.config)), force=args.force)
+        written.append(f"the run in {str(out)!r}")
+        if notice is not None:
+            _say(notice)
         run = read_run(out)
-    assert problem.compensation is not None
     progress = _progress("compensating runs", args.quiet)
     study = compensation_study(
         problem.robot,
@@ -186,6 +256,9 @@ def _compensate(args: argparse.Namespace) -> int:
         problem.task.name,
         config_path=str(Path(args.config)),
     )
+    written.append(f"the study in {str(folder)!r}")
+    if had_study and reused:  # a replaced run took its old study with it
+        _say(f"replaced the study in {str(folder)!r}")
     if not args.quiet:
         print(f"plan {'reused from' if reused else 'written to'} {out}")
         print(compensation_summary(study))
@@ -193,26 +266,73 @@ def _compensate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
+# ---------------------------------------------------------------------------- arguments
+def _whole(low: int, high: int | None = None) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low or (high is not None and value > high):
+            span = f"from {low} to {high}" if high is not None else f">= {low}"
+            raise argparse.ArgumentTypeError(f"{text[:40]!r} is not a whole number {span}")
+        return value
+
+    return parse
+
+
+def _fps(text: str) -> float:
     try:
-        value = int(text)
+        value = float(text)
     except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+        value = math.nan
+    if not (math.isfinite(value) and 1.0 <= value <= 240.0):
+        raise argparse.ArgumentTypeError(f"{text[:40]!r} is not a frame rate from 1 to 240")
     return value
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``mjplan`` command."""
-    parser = argparse.ArgumentParser(
+def _nonempty(what: str) -> Callable[[str], str]:
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"an empty {what} is not a path")
+        return text
+
+    return parse
+
+
+def _host(text: str) -> str:
+    if not text.strip() or ":" in text or any(c.isspace() for c in text):
+        raise argparse.ArgumentTypeError(
+            f"{text[:60]!r} is not a host name or IPv4 address (meshcat's server does not "
+            "take IPv6 addresses)"
+        )
+    return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like mjplan's others."""
+
+    def error(self, message: str) -> Any:  # argparse's signature returns NoReturn
+        self.exit(2, f"mjplan: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+_POSITIVE = _whole(1)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(
         prog="mjplan",
         description="Minimum-jerk joint motion for redundant robots on a task trajectory.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    force_help = "replace a run of another config (or a damaged one) in --out, with its figures"
+    out = _nonempty("--out")
     run = sub.add_parser("run", help="plan a configured run and write its outputs")
     run.add_argument("config", help="run configuration (YAML)")
-    run.add_argument("--out", required=True, help="output folder (replaced when complete)")
+    run.add_argument(
+        "--out", required=True, type=out, help="output folder (replaced when complete)"
+    )
+    run.add_argument("--force", action="store_true", help=force_help)
     run.add_argument("--quiet", action="store_true", help="print nothing on success")
     run.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
     run.add_argument("--plots", action="store_true", help="also draw the figures (DIR/figures)")
@@ -220,9 +340,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "compensate", help="run the plans through the compensator on disturbed robots"
     )
     comp.add_argument("config", help="run configuration (YAML)")
-    comp.add_argument("--out", required=True, help="run folder (a plan there is reused)")
-    comp.add_argument("--runs", type=_positive_int, default=5, help="disturbed robots (default 5)")
-    comp.add_argument("--seed", type=int, default=0, help="seed of the disturbances")
+    comp.add_argument("--out", required=True, type=out, help="run folder (a plan there is reused)")
+    comp.add_argument("--force", action="store_true", help=force_help)
+    comp.add_argument(
+        "--runs", type=_whole(1, 1000), default=5, help="disturbed robots, 1 to 1000 (default 5)"
+    )
+    comp.add_argument("--seed", type=_whole(0), default=0, help="seed of the disturbances, >= 0")
     comp.add_argument("--quiet", action="store_true", help="print nothing on success")
     plot_p = sub.add_parser("plot", help="draw the figures of a run into DIR/figures")
     plot_p.add_argument("dir", help="a run folder written by `mjplan run`")
@@ -230,27 +353,90 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot_p.add_argument("--quiet", action="store_true", help="print nothing on success")
     rep = sub.add_parser("replay", help="replay a run in meshcat, or write it as HTML")
     rep.add_argument("dir", help="a run folder written by `mjplan run`")
-    rep.add_argument("--html", help="write a standalone HTML replay to this file instead")
+    rep.add_argument(
+        "--html", type=_nonempty("--html"), help="write a standalone HTML replay to this file"
+    )
+    rep.add_argument(
+        "--force", action="store_true", help="replace an --html file mjplan did not write"
+    )
     rep.add_argument("--no-nominal", action="store_true", help="show the plan only")
-    rep.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    rep.add_argument("--fps", type=_fps, default=30.0, help="animation frames per second, 1-240")
     rep.add_argument("--config", help="the run's config (default: the one it names)")
     rep.add_argument("--no-browser", action="store_true", help="print the URL, open nothing")
+    rep.add_argument(
+        "--host",
+        type=_host,
+        default="127.0.0.1",
+        help="address the live viewer listens on (default 127.0.0.1; 0.0.0.0: every interface)",
+    )
     sub.add_parser("keys", help="print the reference of every configuration key")
-    args = parser.parse_args(argv)
+    return parser
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while the command runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
     try:
-        if args.command == "keys":
-            print(reference_table())
-            return 0
-        if args.command == "compensate":
-            return _compensate(args)
-        if args.command == "plot":
-            return _plot(args)
-        if args.command == "replay":
-            return _replay(args)
-        return _run(args)
-    except MjplanError as e:
-        print(f"mjplan: error: {e}", file=sys.stderr)
-        return 2
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line(text: str, limit: int = 2000) -> str:
+    line = " ".join(text.split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def _interrupted(written: list[str]) -> str:
+    if not written:
+        return "interrupted; nothing was written"
+    return f"interrupted; wrote {' and '.join(written)}, nothing after"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mjplan`` command.
+
+    Returns:
+        0 on success, 2 on an error (one line on stderr), 130 after Ctrl-C, 143 after
+        SIGTERM.
+    """
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:  # a bad argument (one line already printed), or --help
+        return e.code if isinstance(e.code, int) else 2
+    written: list[str] = []
+    commands: dict[str, Callable[[argparse.Namespace, list[str]], int]] = {
+        "run": _run,
+        "compensate": _compensate,
+        "plot": _plot,
+        "replay": _replay,
+    }
+    with _sigterm_raises():
+        try:
+            if args.command == "keys":
+                print(reference_table())
+                return 0
+            return commands[args.command](args, written)
+        except MjplanError as e:
+            _say(f"error: {_one_line(str(e))}")
+        except OSError as e:  # the library wraps its writes; this is the edge's last net
+            reason = e.strerror or str(e)
+            _say(f"error: {_one_line(reason + (f' ({e.filename})' if e.filename else ''))}")
+        except KeyboardInterrupt:
+            _say(f"error: {_interrupted(written)}")
+            return 130
+        except Terminated:
+            _say(f"error: {_interrupted(written)} (terminated)")
+            return 143
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,459 @@
+"""The bad-input corpus: every case is one line ``mjplan: error: ...``, exit 2, nothing lost.
+
+Each case sets up one bad input (an argument, a setting, a URDF, an output folder, a
+damaged run) next to a previous run, runs the CLI in this process, and checks that the
+exit status is 2, stderr is a single line naming the bad value, nothing was printed on
+stdout, no traceback appeared, and the previous run and its folder are byte for byte as
+they were (no file changed, none added, no temporary folder left beside them).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from conftest import ROOT
+
+from mjplan.cli import main
+
+BASE = ROOT / "configs" / "rrrtt_constrained.yaml"
+
+
+def _base_data() -> dict[str, Any]:
+    """The constrained RRRTT run cut to three via points (one corner): a second to plan."""
+    data = yaml.safe_load(BASE.read_text())
+    data["robot"]["urdf"] = str(ROOT / "urdf" / "rrrtt.urdf")
+    data["trajectory"]["via"] = data["trajectory"]["via"][:3]
+    data["trajectory"]["speeds"] = data["trajectory"]["speeds"][:2]
+    return data
+
+
+@pytest.fixture(scope="module")
+def previous(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A run of the base config, made once: (its config, its folder)."""
+    tmp = tmp_path_factory.mktemp("previous")
+    cfg = tmp / "base.yaml"
+    cfg.write_text(yaml.safe_dump(_base_data()))
+    out = tmp / "run"
+    assert main(["run", str(cfg), "--out", str(out), "--nominal-only", "--quiet"]) == 0
+    return cfg, out
+
+
+@dataclass
+class Ctx:
+    """One case's world: a folder holding the base config and a copy of the previous run."""
+
+    tmp: Path
+    base: Path
+    run: Path
+    monkeypatch: pytest.MonkeyPatch
+
+    def config(self, text: str | None = None, name: str = "bad.yaml", **changes: Any) -> str:
+        """Write a config: raw ``text``, or the base with ``a__b=value`` changes."""
+        path = self.tmp / name
+        if text is None:
+            data = _base_data()
+            for dotted, value in changes.items():
+                node = data
+                *parents, last = dotted.split("__")
+                for k in parents:
+                    node = node.setdefault(k, {})
+                node[last] = value
+            text = yaml.safe_dump(data)
+        path.write_text(text)
+        return str(path)
+
+    def urdf(self, old: str, new: str) -> str:
+        """A copy of rrrtt.urdf with one text replaced."""
+        text = (ROOT / "urdf" / "rrrtt.urdf").read_text()
+        assert old in text
+        path = self.tmp / "bad.urdf"
+        path.write_text(text.replace(old, new, 1))
+        return str(path)
+
+    def damage(self, name: str, text: str) -> None:
+        """Overwrite one file of the previous run (the damaged run is then the 'previous')."""
+        (self.run / name).write_text(text)
+
+    def damage_row(self, name: str, row: int, column: int, value: str | None) -> None:
+        """Put ``value`` in one cell of a CSV of the previous run (None: remove the cell)."""
+        lines = (self.run / name).read_text().splitlines()
+        cells = lines[row + 1].split(",")  # row 0 is the first sample, under the header
+        if value is None:
+            del cells[column]
+        else:
+            cells[column] = value
+        lines[row + 1] = ",".join(cells)
+        self.damage(name, "\n".join(lines) + "\n")
+
+
+def _base_text() -> str:
+    return yaml.safe_dump(_base_data())
+
+
+def _bomb() -> str:
+    """A YAML alias bomb: nine anchors that expand to 9^9 strings if anything walks them.
+
+    They are anchored inside ``planner.seed`` (read after the trajectory) and the bomb is
+    the value of ``trajectory.blend_radius``, so the error message quotes it.
+    """
+    names = "abcdefghi"
+    anchors = ['&a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for prev, name in itertools.pairwise(names):
+        anchors.append(f"&{name} [{', '.join([f'*{prev}'] * 9)}]")
+    return (
+        "robot: {urdf: rrrtt.urdf, tool_frame: tool}\n"
+        "task_space: planar\n"
+        f"planner: {{seed: [{', '.join(anchors)}]}}\n"
+        "trajectory: {via: [[1, 0, 0], [1, 1, 0]], speeds: [1.0], blend_radius: *i}\n"
+    )
+
+
+Case = Callable[[Ctx], list[str]]
+
+
+def _out(ctx: Ctx) -> list[str]:
+    return ["--out", str(ctx.run)]
+
+
+CASES: dict[str, tuple[Case, str]] = {
+    # ---------------------------------------------------------------- --out and arguments
+    "out is a file": (
+        lambda c: ["run", str(c.base), "--out", str(c.run / "report.json")],
+        "is a file",
+    ),
+    "out is the cwd": (
+        lambda c: (c.monkeypatch.chdir(c.run), ["run", str(c.base), "--out", "."])[1],
+        "is the current folder",
+    ),
+    "out is a parent of the cwd": (
+        lambda c: (c.monkeypatch.chdir(c.run), ["run", str(c.base), "--out", ".."])[1],
+        "is the current folder or one of its parents",
+    ),
+    "out is empty": (lambda c: ["run", str(c.base), "--out", ""], "empty --out"),
+    "out holds the config": (
+        lambda c: (
+            (c.tmp / "cfgs").mkdir(),
+            ["run", c.config(name="cfgs/c.yaml"), "--out", str(c.tmp / "cfgs")],
+        )[1],
+        "holds the config",
+    ),
+    "out is above the config": (
+        lambda c: (
+            (c.tmp / "a" / "b").mkdir(parents=True),
+            ["run", c.config(name="a/b/c.yaml"), "--out", str(c.tmp / "a")],
+        )[1],
+        "holds the config",
+    ),
+    "out holds a user's files": (
+        lambda c: (
+            (c.tmp / "thesis").mkdir(),
+            (c.tmp / "thesis" / "thesis.tex").write_text("x"),
+            (c.tmp / "thesis" / "sub").mkdir(),
+            ["run", str(c.base), "--out", str(c.tmp / "thesis")],
+        )[-1],
+        "'sub', 'thesis.tex'",
+    ),
+    "out holds a run plus a user's file": (
+        lambda c: ((c.run / "notes.txt").write_text("mine"), ["run", str(c.base), *_out(c)])[1],
+        "'notes.txt'",
+    ),
+    "out holds a run of another config": (
+        lambda c: ["run", c.config(trajectory__blend_radius=0.05), *_out(c)],
+        "another config",
+    ),
+    "compensate --seed -1": (
+        lambda c: ["compensate", str(c.base), *_out(c), "--seed", "-1"],
+        "'-1' is not a whole number >= 0",
+    ),
+    "compensate --runs 0": (
+        lambda c: ["compensate", str(c.base), *_out(c), "--runs", "0"],
+        "'0' is not a whole number from 1 to 1000",
+    ),
+    "replay --fps nan": (
+        lambda c: ["replay", str(c.run), "--html", str(c.tmp / "r.html"), "--fps", "nan"],
+        "'nan' is not a frame rate",
+    ),
+    "replay --host ipv6": (
+        lambda c: ["replay", str(c.run), "--host", "::1"],
+        "'::1' is not a host name",
+    ),
+    "replay --html over a user's file": (
+        lambda c: (
+            (c.tmp / "notes.html").write_text("<html>mine</html>"),
+            ["replay", str(c.run), "--html", str(c.tmp / "notes.html")],
+        )[1],
+        "is not an mjplan replay",
+    ),
+    # ---------------------------------------------------------------- settings
+    "threshold nan": (
+        lambda c: ["run", c.config(optimizer__threshold=float("nan")), *_out(c)],
+        "'optimizer.threshold' in ",
+    ),
+    "eps nan": (lambda c: ["run", c.config(optimizer__eps=float("nan")), *_out(c)], "nan"),
+    "rho negative": (
+        lambda c: ["run", c.config(optimizer__rho=-3.0), *_out(c)],
+        "'optimizer.rho' in",
+    ),
+    "sigma_min negative": (
+        lambda c: ["run", c.config(planner__sigma_min=-1.0), *_out(c)],
+        "'planner.sigma_min' in",
+    ),
+    "sigma_min nan": (
+        lambda c: ["run", c.config(planner__sigma_min=float("nan")), *_out(c)],
+        "planner.sigma_min",
+    ),
+    "lead negative": (
+        lambda c: ["run", c.config(optimizer__lead=-0.1), *_out(c)],
+        "'optimizer.lead' in",
+    ),
+    "lead infinite": (
+        lambda c: ["run", c.config(optimizer__lead=float("inf")), *_out(c)],
+        "inf is out of range",
+    ),
+    "period 1e-9: too many samples": (
+        lambda c: ["run", c.config(planner__period=1e-9), *_out(c)],
+        "at most 1,000,000",
+    ),
+    "period 1e300": (
+        lambda c: ["run", c.config(planner__period=1e300), *_out(c)],
+        "'planner.period' in",
+    ),
+    "speed 1e-300: too many samples": (
+        lambda c: ["run", c.config(trajectory__speeds=[1e-300, 1.0]), *_out(c)],
+        "at most 1,000,000",
+    ),
+    "sensor_delay 1e9": (
+        lambda c: ["compensate", c.config(compensator__sensor_delay=10**9), *_out(c)],
+        "'compensator.sensor_delay' in",
+    ),
+    "sensor_delay longer than the plan": (
+        lambda c: ["compensate", c.config(compensator__sensor_delay=100_000), *_out(c)],
+        "not shorter than the plan",
+    ),
+    "rate_time_constant below the period, at compensate": (
+        lambda c: ["compensate", c.config(planner__period=0.02), *_out(c)],
+        "compensator.rate_time_constant = 0.01",
+    ),
+    "task pole outside the unit circle": (
+        lambda c: ["run", c.config(compensator__task_poles=[0.0, 1.5, 0.0]), *_out(c)],
+        "'compensator.task_poles[1]'",
+    ),
+    "zeta above 1": (
+        lambda c: ["run", c.config(compensator__zeta=1.5), *_out(c)],
+        "'compensator.zeta'",
+    ),
+    "line_order above max_order": (
+        lambda c: ["run", c.config(optimizer__line_order=7, optimizer__max_order=6), *_out(c)],
+        "'optimizer.line_order'",
+    ),
+    "workers 0": (
+        lambda c: ["run", c.config(optimizer__workers=0), *_out(c)],
+        "'optimizer.workers'",
+    ),
+    "via point infinite": (
+        lambda c: [
+            "run",
+            c.config(trajectory__via=[[1.0, 0.0, 0.0], [1.0, float("inf"), 0.0]]),
+            *_out(c),
+        ],
+        "'trajectory.via[1][1]'",
+    ),
+    "duplicate YAML key": (
+        lambda c: [
+            "run",
+            c.config(_base_text().replace("  eps: 0.001\n", "  eps: 0.001\n  eps: 0.01\n")),
+            *_out(c),
+        ],
+        "key 'eps' appears twice (lines",
+    ),
+    "1e-3 is text in YAML 1.1": (
+        lambda c: ["run", c.config(_base_text().replace("eps: 0.001", "eps: 1e-3")), *_out(c)],
+        "write 1.0e-3",
+    ),
+    "alias bomb": (
+        lambda c: ["run", c.config(_bomb()), *_out(c)],
+        "'trajectory.blend_radius' in",
+    ),
+    "duplicate joint in robot.joints": (
+        lambda c: [
+            "run",
+            c.config(robot__joints=["joint1", "joint2", "joint2", "joint4", "joint5"]),
+            *_out(c),
+        ],
+        "'joint2' is named twice",
+    ),
+    "config not UTF-8": (
+        lambda c: (
+            (c.tmp / "latin1.yaml").write_bytes(_base_text().encode() + b"# caf\xe9\n"),
+            ["run", str(c.tmp / "latin1.yaml"), *_out(c)],
+        )[1],
+        "not UTF-8",
+    ),
+    "config is a folder": (lambda c: ["run", str(c.tmp), *_out(c)], "is a folder"),
+    "config missing": (
+        lambda c: ["run", str(c.tmp / "nope.yaml"), *_out(c)],
+        "nope.yaml' does not exist",
+    ),
+    # ---------------------------------------------------------------- URDFs
+    "URDF origin nan": (
+        lambda c: [
+            "run",
+            c.config(robot__urdf=c.urdf('origin xyz="1 0 0"', 'origin xyz="nan 0 0"')),
+            *_out(c),
+        ],
+        "joint 'joint2' has origin xyz='nan 0 0'",
+    ),
+    "URDF origin inf": (
+        lambda c: [
+            "run",
+            c.config(robot__urdf=c.urdf('origin xyz="1 0 0"', 'origin xyz="1 inf 0"')),
+            *_out(c),
+        ],
+        "joint 'joint2' has origin xyz='1 inf 0'",
+    ),
+    "URDF origin absurd": (
+        lambda c: [
+            "run",
+            c.config(robot__urdf=c.urdf('origin xyz="1 0 0"', 'origin xyz="1e300 0 0"')),
+            *_out(c),
+        ],
+        "joint 'joint2' has origin xyz='1e300 0 0'",
+    ),
+    # ---------------------------------------------------------------- damaged runs
+    "report.json truncated": (
+        lambda c: (
+            c.damage("report.json", (c.run / "report.json").read_text()[:100]),
+            ["plot", str(c.run)],
+        )[1],
+        "report.json' is not valid JSON",
+    ),
+    "report.json not an object": (
+        lambda c: (c.damage("report.json", "[1, 2]\n"), ["replay", str(c.run)])[1],
+        "holds list, not a report object",
+    ),
+    "report.json samples wrong type": (
+        lambda c: (
+            c.damage(
+                "report.json",
+                json.dumps({**json.loads((c.run / "report.json").read_text()), "samples": "x"}),
+            ),
+            ["plot", str(c.run)],
+        )[1],
+        "samples = 'x'",
+    ),
+    "CSV truncated": (
+        lambda c: (
+            c.damage("plan.csv", (c.run / "plan.csv").read_text()[:5000]),
+            ["plot", str(c.run)],
+        )[1],
+        "plan.csv' has",
+    ),
+    "CSV header only": (
+        lambda c: (
+            c.damage("task.csv", (c.run / "task.csv").read_text().splitlines()[0] + "\n"),
+            ["plot", str(c.run)],
+        )[1],
+        "task.csv' has 0 rows",
+    ),
+    "CSV with NaN": (
+        lambda c: (c.damage_row("nominal.csv", 3, 2, "nan"), ["plot", str(c.run)])[1],
+        "nominal.csv' row 4 (line 5) holds a value that is not finite",
+    ),
+    "CSV with text": (
+        lambda c: (c.damage_row("task.csv", 2, 1, "x1"), ["plot", str(c.run)])[1],
+        "task.csv' row 3 (line 4) holds 'x1'",
+    ),
+    "CSV with a short row": (
+        lambda c: (c.damage_row("plan.csv", 7, 5, None), ["plot", str(c.run)])[1],
+        "plan.csv' row 8 (line 9) has 5 values; the header names 6",
+    ),
+    "CSV empty": (
+        lambda c: (c.damage("plan.csv", ""), ["plot", str(c.run)])[1],
+        "plan.csv' is empty",
+    ),
+    "plot with another robot's config": (
+        lambda c: [
+            "plot",
+            str(c.run),
+            "--config",
+            c.config(robot__urdf=str(ROOT / "urdf" / "rrrrr.urdf"), planner__penalty={}),
+        ],
+        "gives robot 'rrrrr', but run",
+    ),
+    "replay with a config of another period": (
+        lambda c: ["replay", str(c.run), "--config", c.config(planner__period=0.002)],
+        "gives period T 0.002",
+    ),
+    "plot a folder that is no run": (
+        lambda c: ["plot", str(c.tmp)],
+        "is not a complete mjplan run folder",
+    ),
+}
+
+
+def _snapshot(folder: Path) -> dict[str, bytes | None]:
+    """Every path under ``folder`` (a folder as None) with its bytes."""
+    return {
+        str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(folder.rglob("*"))
+    }
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_bad_input_is_one_line_and_loses_nothing(
+    name: str,
+    previous: tuple[Path, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    base_cfg, base_run = previous
+    base = tmp_path / "base.yaml"
+    shutil.copy(base_cfg, base)
+    run = tmp_path / "run"
+    shutil.copytree(base_run, run)
+    # the previous run's report names its config: this copy is a run of base.yaml here
+    report = json.loads((run / "report.json").read_text())
+    report["config_resolved"] = str(base)
+    (run / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    # a folder of its own as the current folder: a case that escaped its checks could
+    # replace the current folder, and that must never be the repository (it once was)
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")
+    case, expected = CASES[name]
+    args = case(Ctx(tmp_path, base, run, monkeypatch))
+    before = _snapshot(tmp_path)
+    code = main(args)
+    out, err = capsys.readouterr()
+    assert code == 2, err
+    assert err.startswith("mjplan: error: ") and err.endswith("\n")
+    assert err.count("\n") == 1, err  # one line
+    assert "Traceback" not in err and out == ""
+    assert len(err) < 1000, err[:300]  # quoted values are shortened
+    assert expected in err, err
+    assert _snapshot(tmp_path) == before  # nothing changed, added or left behind
+
+
+def test_the_corpus_covers_every_class() -> None:
+    """One case or more for each class of bad input the README's Errors section names."""
+    kinds = {
+        "out": 7,
+        "compensate --": 2,
+        "replay --": 3,
+        "nan": 3,
+        "URDF origin": 3,
+        "report.json": 3,
+        "CSV": 4,
+        "YAML": 2,
+        "config": 4,
+    }
+    for word, least in kinds.items():
+        assert sum(word in name for name in CASES) >= least, word

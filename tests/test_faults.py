@@ -321,6 +321,25 @@ def test_stale_temporary_folders_of_dead_writers_only_are_removed(
     assert not dead.exists() and live.is_dir() and user.is_dir()
 
 
+def test_a_run_killed_between_two_renames_is_put_back(
+    previous: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import mjplan.io as mio
+
+    cfg, run = previous
+    before = _snapshot(run)
+    # where the system cannot swap in one step, a replacement is two renames; a SIGKILL
+    # between them leaves the previous run in .run.mjplan-old-PID-XXXX and no run folder
+    trash = run.parent / ".run.mjplan-old-999999999-abc"
+    trash.mkdir()
+    run.rename(trash / "old")
+    target = mio.check_run_target(run, cfg)  # what the next write checks first
+    assert target.previous == "same" and _snapshot(run) == before and not trash.exists()
+    monkeypatch.setattr(mio, "_exchange", lambda a, b: False)  # the two-rename path itself
+    assert main(["run", str(cfg), "--out", str(run), "--nominal-only", "--quiet"]) == 0
+    assert sorted(p.name for p in run.parent.iterdir()) == ["run", "short.yaml"]
+
+
 def test_run_ignores_compensator_settings_that_depend_on_the_period(tmp_path: Path) -> None:
     # the default rate_time_constant (0.01 s) is below this period: only compensate minds
     cfg = _short(tmp_path, planner__period=0.02)

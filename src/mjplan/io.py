@@ -256,6 +256,9 @@ def check_replaceable(
 ) -> Path:
     """Refuse a folder that mjplan must not replace with a freshly written one.
 
+    Temporary folders that a killed mjplan left beside it are cleaned up first
+    (:func:`clean_stale`), so what is checked is what a finished write had left.
+
     Args:
         target: The folder.
         layout: What mjplan writes there: ``"run"`` (the run files, ``figures/``,
@@ -271,6 +274,7 @@ def check_replaceable(
             write there (named).
     """
     out = _resolve(target)
+    clean_stale(out)
     why = _protected(out, config_path)
     if why is not None:
         raise OutputError(f"output folder {str(out)!r} {why}; give a folder of its own")
@@ -381,11 +385,12 @@ def write_run(
 
 
 # ---------------------------------------------------------------------------- atomic writes
-_TMP_TAG = "mjplan-tmp"
+_TMP_TAG = "mjplan-tmp"  # a folder being written (or, after a swap, the replaced one)
+_OLD_TAG = "mjplan-old"  # holds the replaced folder as ``old`` between two renames
 
 
 def _tmp_pattern(name: str) -> re.Pattern[str]:
-    return re.compile(rf"\.{re.escape(name)}\.{_TMP_TAG}-(\d+)-[A-Za-z0-9_]+")
+    return re.compile(rf"\.{re.escape(name)}\.(mjplan-tmp|mjplan-old)-(\d+)-[A-Za-z0-9_]+")
 
 
 def _alive(pid: int) -> bool:
@@ -402,7 +407,10 @@ def clean_stale(target: Path) -> list[Path]:
     """Remove the temporary folders a killed mjplan left beside ``target``.
 
     Only folders named as mjplan names them (``.NAME.mjplan-tmp-PID-XXXX``) whose writing
-    process no longer runs are removed; a concurrent writer's folder is left alone.
+    process no longer runs are removed; a concurrent writer's folder is left alone. A run
+    killed between the two renames of a replacement (where the system cannot swap in one
+    step) left ``target`` missing and the previous folder in ``.NAME.mjplan-old-...``:
+    that folder is put back first.
 
     Returns:
         The folders removed.
@@ -410,11 +418,15 @@ def clean_stale(target: Path) -> list[Path]:
     pattern = _tmp_pattern(target.name)
     removed = []
     with contextlib.suppress(OSError):
-        for entry in target.parent.iterdir():
+        for entry in sorted(target.parent.iterdir()):
             m = pattern.fullmatch(entry.name)
-            if m and entry.is_dir() and not entry.is_symlink() and not _alive(int(m.group(1))):
-                shutil.rmtree(entry, ignore_errors=True)
-                removed.append(entry)
+            if not m or not entry.is_dir() or entry.is_symlink() or _alive(int(m.group(2))):
+                continue
+            old = entry / "old"
+            if m.group(1) == _OLD_TAG and old.is_dir() and not os.path.lexists(target):
+                os.replace(old, target)
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
     return removed
 
 
@@ -437,7 +449,7 @@ def atomic_folder(
 
     ``target`` is checked first (:func:`check_replaceable`): mjplan replaces only folders
     it wrote. The new folder gets the user's umask (not ``mkdtemp``'s 0700). Temporary
-    folders a killed run left beside ``target`` are removed first (:func:`clean_stale`).
+    folders a killed run left beside ``target`` are removed by that check.
     On any error or interrupt the temporary folder is removed and ``target`` is left as
     it was.
 
@@ -453,7 +465,6 @@ def atomic_folder(
     target = check_replaceable(target, layout, config_path=config_path)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        clean_stale(target)
         prefix = f".{target.name}.{_TMP_TAG}-{os.getpid()}-"
         tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=target.parent))
         os.chmod(tmp, 0o777 & ~_umask())
@@ -514,7 +525,7 @@ def _replace_dir(new: Path, target: Path) -> None:
             shutil.rmtree(new, ignore_errors=True)  # now holds the old folder
             return
         trash = Path(
-            tempfile.mkdtemp(prefix=f".{target.name}.{_TMP_TAG}-{os.getpid()}-", dir=target.parent)
+            tempfile.mkdtemp(prefix=f".{target.name}.{_OLD_TAG}-{os.getpid()}-", dir=target.parent)
         )
         os.replace(target, trash / "old")
         os.replace(new, target)

@@ -152,6 +152,40 @@ def test_a_signal_mid_optimization_leaves_no_process_behind(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pool.yaml"]  # and no temp folder
 
 
+_SWALLOWS = """
+import os, signal, time
+from mjplan.cli import _Interrupts
+with _Interrupts([]):
+    sent, end = False, time.monotonic() + 30
+    while time.monotonic() < end:  # drops every exception, as Python does in C callbacks
+        try:
+            if not sent:
+                sent = True
+                os.kill(os.getpid(), signal.SIGTERM)  # once: the grace period must end it
+            time.sleep(0.01)
+        except BaseException:
+            pass
+print("never stopped")
+"""
+
+
+def test_a_signal_whose_exception_is_lost_still_ends_the_command(reap: Any) -> None:
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    start = time.monotonic()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SWALLOWS],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    reap(proc.pid)
+    out, err = proc.communicate(timeout=10)
+    assert 3 <= time.monotonic() - start < 5 + 2  # the grace period, and Python's start-up
+    assert proc.returncode == 143 and out == ""
+    assert err == "mjplan: error: interrupted; nothing was written (terminated)\n"
+
+
 # ---------------------------------------------------------------------------- writes
 @pytest.fixture
 def previous(tmp_path: Path) -> tuple[Path, Path]:
@@ -285,7 +319,7 @@ def test_force_replaces_a_run_of_another_config_with_its_figures_and_study(
     assert "holds a run of another config" in capsys.readouterr().err
     assert main([*args, "--force"]) == 0
     assert capsys.readouterr().err == (
-        f"mjplan: replaced the run in {str(run)!r} (it was made from another config (--force))\n"
+        f"mjplan: replaced the run in {str(run)!r} (made from another config; --force)\n"
     )
     assert sorted(p.name for p in run.iterdir()) == [
         "nominal.csv",
@@ -294,6 +328,19 @@ def test_force_replaces_a_run_of_another_config_with_its_figures_and_study(
         "task.csv",
     ]
     assert json.loads((run / "report.json").read_text())["config"] == str(other)
+
+
+def test_runs_built_in_code_replace_each_other(tmp_path: Path) -> None:
+    from mjplan.config import load_config
+    from mjplan.io import OutputError, write_run
+    from mjplan.planner import build, plan
+
+    result = plan(build(load_config(_short(tmp_path))), optimize=False)
+    out = tmp_path / "run"
+    write_run(out, result)
+    write_run(out, result)  # no config file either time: the caller chose the folder
+    with pytest.raises(OutputError, match="holds a run of another config"):
+        write_run(out, result, config_path=str(tmp_path / "short.yaml"))
 
 
 def test_output_folders_get_the_users_umask(tmp_path: Path) -> None:
@@ -369,7 +416,7 @@ def test_compensate_reuses_a_plan_only_for_the_same_config_and_urdf(
     assert main(args) == 0
     captured = capsys.readouterr()
     assert f"plan written to {out}" in captured.out
-    assert "same config, but its URDF has changed since" in captured.err
+    assert "made from the same config, but its URDF has changed since" in captured.err
     assert json.loads((out / "report.json").read_text())["model_sha256"] != report["model_sha256"]
 
 

@@ -10,14 +10,16 @@ half-written, and no worker or viewer process outlives the command.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import math
+import multiprocessing
+import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -173,10 +175,8 @@ def _replay(args: argparse.Namespace, written: list[str]) -> int:
         )
         if not args.no_browser:
             viewer.open()
-        while True:
+        while True:  # until Ctrl-C or SIGTERM (main returns 0 for those here)
             time.sleep(3600)
-    except (KeyboardInterrupt, Terminated):
-        return 0  # the way to stop a live replay: not an error
     finally:
         replay.close_viewer(viewer)
 
@@ -222,10 +222,10 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
             try:
                 run = read_run(out)
             except RunFolderError as e:
-                notice = f"replaced the run in {str(out)!r} (it was damaged: {e})"
+                notice = f"replaced the run in {str(out)!r} (damaged: {e})"
         else:
             why = "its URDF has changed since" if recorded else "it records no URDF digest"
-            notice = f"replaced the run in {str(out)!r} (same config, but {why})"
+            notice = f"replaced the run in {str(out)!r} (made from the same config, but {why})"
     reused = run is not None
     if run is None:
         result = plan(problem, progress=_progress("optimizing windows", args.quiet))
@@ -313,10 +313,9 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like mjplan's others."""
 
     def error(self, message: str) -> Any:  # argparse's signature returns NoReturn
-        self.exit(2, f"mjplan: error: {self.prog}: {message} (see {self.prog} --help)\n")
-
-
-_POSITIVE = _whole(1)
+        command = self.prog.removeprefix("mjplan").strip()
+        where = f"{command}: " if command else ""
+        self.exit(2, f"mjplan: error: {where}{message} (see {self.prog} --help)\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -325,7 +324,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Minimum-jerk joint motion for redundant robots on a task trajectory.",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    force_help = "replace a run of another config (or a damaged one) in --out, with its figures"
+    force_help = "replace a run of another config (or a damaged run) in --out"
     out = _nonempty("--out")
     run = sub.add_parser("run", help="plan a configured run and write its outputs")
     run.add_argument("config", help="run configuration (YAML)")
@@ -373,21 +372,73 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-@contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """Turn SIGTERM into :class:`Terminated` while the command runs (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+#: Seconds a first Ctrl-C or SIGTERM leaves for cleaning up before the process ends anyway.
+_GRACE_S = 3.0
 
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise Terminated
 
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+class _Interrupts:
+    """Ctrl-C and SIGTERM while a command runs (installed from the main thread only).
+
+    A signal raises :class:`KeyboardInterrupt` or :class:`Terminated` in the main thread,
+    so that every ``finally`` on the way out runs: the pool's workers are stopped, the
+    viewer's server too, a half-written temporary folder is removed. Python drops an
+    exception raised inside a callback that C code calls (``os.fork`` runs some while
+    the pool starts its workers), and the command would then go on; so the first signal
+    also starts a timer, and when it runs out (or at a second signal) the process kills
+    its children and ends with the one line it would have printed.
+
+    The timer stays armed after a signal until the process ends, since ending can hang
+    too (a pool's threads joined at exit); it is cancelled when the signal was the
+    expected way to stop (a live replay).
+
+    Attributes:
+        signum: The signal received, or None.
+        reported: The line for it was printed.
+        expected: The signal was the way to stop the command, not an interruption.
+    """
+
+    def __init__(self, written: list[str]) -> None:
+        self.written = written
+        self.signum: int | None = None
+        self.reported = False
+        self.expected = False
+        self._timer: threading.Timer | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        if self._timer is not None and self.expected:
+            self._timer.cancel()
+
+    def message(self) -> str:
+        """The line for the signal received."""
+        end = " (terminated)" if self.signum == signal.SIGTERM else ""
+        return f"error: {_interrupted(self.written)}{end}"
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signum is not None:
+            self._exit_now()
+        self.signum = signum
+        self._timer = threading.Timer(_GRACE_S, self._exit_now)
+        self._timer.daemon = True
+        self._timer.start()
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+    def _exit_now(self) -> None:
+        for child in multiprocessing.active_children():  # the pool's workers
+            child.kill()
+        if not self.reported:
+            _say(self.message())
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os._exit(128 + (self.signum or signal.SIGTERM))
 
 
 def _one_line(text: str, limit: int = 2000) -> str:
@@ -419,24 +470,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         "plot": _plot,
         "replay": _replay,
     }
-    with _sigterm_raises():
+    with _Interrupts(written) as interrupts:
         try:
             if args.command == "keys":
                 print(reference_table())
                 return 0
-            return commands[args.command](args, written)
+            code = commands[args.command](args, written)
         except MjplanError as e:
             _say(f"error: {_one_line(str(e))}")
+            return 2
         except OSError as e:  # the library wraps its writes; this is the edge's last net
             reason = e.strerror or str(e)
             _say(f"error: {_one_line(reason + (f' ({e.filename})' if e.filename else ''))}")
-        except KeyboardInterrupt:
-            _say(f"error: {_interrupted(written)}")
-            return 130
-        except Terminated:
-            _say(f"error: {_interrupted(written)} (terminated)")
-            return 143
-    return 2
+            return 2
+        except (KeyboardInterrupt, Terminated) as e:
+            if args.command == "replay" and not args.html:
+                interrupts.expected = True
+                return 0  # the way to stop a live replay: not an error
+            interrupts.signum = interrupts.signum or (
+                signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+            )
+        if interrupts.signum is None:
+            return code
+        # interrupted: the exception came through, or Python dropped it and the command
+        # finished; either way say so, and what was written
+        _say(interrupts.message())
+        interrupts.reported = True
+        return 128 + interrupts.signum
 
 
 if __name__ == "__main__":  # pragma: no cover

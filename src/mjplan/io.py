@@ -181,7 +181,8 @@ class RunTarget:
         previous: None when the folder is absent or empty; else how its run relates to
             the config being written: ``"same"`` (same file and bytes), ``"edited"`` (same
             file, changed since), ``"other"`` (another config: replaced only with force),
-            ``"damaged"`` (mjplan's files, but not a readable run: only with force).
+            ``"damaged"`` (mjplan's files, but not a readable run: only with force). Two
+            runs built in code (no config file) count as ``"same"``.
         report: The run's ``report.json`` when it could be read, else None.
     """
 
@@ -193,14 +194,14 @@ class RunTarget:
     def notice(self) -> str | None:
         """One line saying what was replaced, for the CLI once the new run is written."""
         why = {
-            "same": "the same config",
-            "edited": "the config as it was before an edit",
-            "other": "another config (--force)",
-            "damaged": "a damaged run (--force)",
+            "same": "made from the same config",
+            "edited": "made from this config before it was edited",
+            "other": "made from another config; --force",
+            "damaged": "damaged; --force",
         }
         if self.previous is None:
             return None
-        return f"replaced the run in {str(self.path)!r} (it was made from {why[self.previous]})"
+        return f"replaced the run in {str(self.path)!r} ({why[self.previous]})"
 
 
 def _resolve(path: str | Path) -> Path:
@@ -328,7 +329,9 @@ def check_run_target(
     same_file = config_path is not None and report.get("config_resolved") == str(
         _resolve(config_path)
     )
-    if digest is not None and report.get("config_sha256") == digest:
+    in_code = config_path is None and report.get("config") is None
+    if (digest is not None and report.get("config_sha256") == digest) or in_code:
+        # two problems built in code cannot be told apart: the caller chose the folder
         previous: Literal["same", "edited", "other"] = "same"
     elif same_file:
         previous = "edited"
@@ -396,7 +399,7 @@ def _tmp_pattern(name: str) -> re.Pattern[str]:
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):  # no such process (or no such pid at all)
         return False
     except PermissionError:  # another user's process
         return True

@@ -14,7 +14,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
@@ -431,23 +431,60 @@ def _optimize_windows(
             initargs=(os.getpid() if mp.get_start_method() != "forkserver" else None,),
         )
         try:
-            futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
+            with _signals_held():  # the workers are forked here
+                futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
             for fut in as_completed(futures):
                 done[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(len(done), len(jobs))
         except BaseException:
-            # an error, Ctrl-C or the CLI's SIGTERM: stop the workers now rather than wait
-            # for the windows they are solving (shutdown alone waits for running jobs)
-            procs = getattr(pool, "_processes", None) or {}
-            for proc in list(procs.values()):
-                proc.kill()
+            _stop_pool(pool)
             raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown(wait=True)
     finally:
         _FORKED_JOBS.clear()
     return [done[i] for i in range(len(jobs))]
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM back while the pool forks its workers.
+
+    ``os.fork`` runs Python callbacks in the parent right after the fork, and Python
+    drops (prints and forgets) an exception that a signal handler raises inside one: a
+    signal arriving during a fork would be lost and the run would go on. Held, it is
+    delivered when the workers have started, where its exception stops the pool.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool after an error, Ctrl-C or the CLI's SIGTERM, without waiting on it.
+
+    ``shutdown`` alone waits for the windows being solved; the workers are killed
+    instead. The exception may have struck the pool halfway through starting (then
+    ``shutdown(wait=True)`` fails, or waits on a thread that never ran), and what is
+    being raised matters more than any cleanup error, so nothing here raises. The
+    pool's manager thread, which ends once its workers are gone, is given a moment to:
+    Python wakes it again at exit through a pipe it may be closing (3.11 prints an
+    ignored ``OSError`` then).
+    """
+    procs = getattr(pool, "_processes", None) or {}
+    manager = getattr(pool, "_executor_manager_thread", None)
+    for proc in list(procs.values()):
+        with contextlib.suppress(Exception):
+            proc.kill()
+    with contextlib.suppress(Exception):
+        pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None and manager.is_alive():
+        manager.join(timeout=2.0)
 
 
 _PR_SET_PDEATHSIG = 1
@@ -466,6 +503,8 @@ def _worker_init(parent: int | None) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a handler inherited by fork
+    if hasattr(signal, "pthread_sigmask"):  # forked while the parent held them back
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     if parent is None:
         return
     if sys.platform.startswith("linux"):

@@ -12,6 +12,7 @@ Open the file with ``#t=SECONDS`` after its name to show the motion paused at th
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import os
@@ -136,6 +137,7 @@ def new_viewer(host: str = "127.0.0.1") -> meshcat.Visualizer:
             viewer = meshcat.Visualizer(zmq_url=urls["zmq_url"])
         viewer.window.server_proc = proc
         viewer.window.web_url = urls["web_url"]
+        atexit.register(close_viewer, viewer)  # where no kernel ties it to this process
         return viewer
     except BaseException:
         proc.kill()

@@ -123,7 +123,7 @@ def _out(ctx: Ctx) -> list[str]:
     return ["--out", str(ctx.run)]
 
 
-CASES: dict[str, tuple[Case, str]] = {
+CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
     # ---------------------------------------------------------------- --out and arguments
     "out is a file": (
         lambda c: ["run", str(c.base), "--out", str(c.run / "report.json")],
@@ -195,68 +195,71 @@ CASES: dict[str, tuple[Case, str]] = {
     # ---------------------------------------------------------------- settings
     "threshold nan": (
         lambda c: ["run", c.config(optimizer__threshold=float("nan")), *_out(c)],
-        "'optimizer.threshold' in ",
+        ("'optimizer.threshold' in ", ": nan is out of range", ">= 0"),
     ),
-    "eps nan": (lambda c: ["run", c.config(optimizer__eps=float("nan")), *_out(c)], "nan"),
+    "eps nan": (
+        lambda c: ["run", c.config(optimizer__eps=float("nan")), *_out(c)],
+        ("'optimizer.eps' in ", ": nan is out of range", "in (0, 1)"),
+    ),
     "rho negative": (
         lambda c: ["run", c.config(optimizer__rho=-3.0), *_out(c)],
-        "'optimizer.rho' in",
+        ("'optimizer.rho' in ", ": -3.0 is out of range", "> 0"),
     ),
     "sigma_min negative": (
         lambda c: ["run", c.config(planner__sigma_min=-1.0), *_out(c)],
-        "'planner.sigma_min' in",
+        ("'planner.sigma_min' in ", ": -1.0 is out of range", "> 0"),
     ),
     "sigma_min nan": (
         lambda c: ["run", c.config(planner__sigma_min=float("nan")), *_out(c)],
-        "planner.sigma_min",
+        ("'planner.sigma_min' in ", ": nan is out of range"),
     ),
     "lead negative": (
         lambda c: ["run", c.config(optimizer__lead=-0.1), *_out(c)],
-        "'optimizer.lead' in",
+        ("'optimizer.lead' in ", ": -0.1 is out of range", ">= 0"),
     ),
     "lead infinite": (
         lambda c: ["run", c.config(optimizer__lead=float("inf")), *_out(c)],
-        "inf is out of range",
+        ("'optimizer.lead' in ", ": inf is out of range"),
     ),
     "period 1e-9: too many samples": (
         lambda c: ["run", c.config(planner__period=1e-9), *_out(c)],
-        "at most 1,000,000",
+        ("planner.period = 1e-09 s", "2.4e+09 samples", "at most 1,000,000"),
     ),
     "period 1e300": (
         lambda c: ["run", c.config(planner__period=1e300), *_out(c)],
-        "'planner.period' in",
+        ("'planner.period' in ", ": 1e+300 is out of range", "in (0, 1]"),
     ),
     "speed 1e-300: too many samples": (
         lambda c: ["run", c.config(trajectory__speeds=[1e-300, 1.0]), *_out(c)],
-        "at most 1,000,000",
+        ("trajectory.speeds", "e+303 samples", "at most 1,000,000"),
     ),
     "sensor_delay 1e9": (
         lambda c: ["compensate", c.config(compensator__sensor_delay=10**9), *_out(c)],
-        "'compensator.sensor_delay' in",
+        ("'compensator.sensor_delay' in ", ": 1000000000 is out of range", "[0, 1000000]"),
     ),
     "sensor_delay longer than the plan": (
         lambda c: ["compensate", c.config(compensator__sensor_delay=100_000), *_out(c)],
-        "not shorter than the plan",
+        ("compensator.sensor_delay = 100000 periods", "not shorter than the plan"),
     ),
     "rate_time_constant below the period, at compensate": (
         lambda c: ["compensate", c.config(planner__period=0.02), *_out(c)],
-        "compensator.rate_time_constant = 0.01",
+        ("compensator.rate_time_constant = 0.01 s", "one period (0.02 s)"),
     ),
     "task pole outside the unit circle": (
         lambda c: ["run", c.config(compensator__task_poles=[0.0, 1.5, 0.0]), *_out(c)],
-        "'compensator.task_poles[1]'",
+        ("'compensator.task_poles[1]' in ", ": 1.5 is out of range", "in (-1, 1)"),
     ),
     "zeta above 1": (
         lambda c: ["run", c.config(compensator__zeta=1.5), *_out(c)],
-        "'compensator.zeta'",
+        ("'compensator.zeta' in ", ": 1.5 is out of range", "in (0, 1)"),
     ),
     "line_order above max_order": (
         lambda c: ["run", c.config(optimizer__line_order=7, optimizer__max_order=6), *_out(c)],
-        "'optimizer.line_order'",
+        ("'optimizer.line_order' in ", ": 7 is above optimizer.max_order = 6"),
     ),
     "workers 0": (
         lambda c: ["run", c.config(optimizer__workers=0), *_out(c)],
-        "'optimizer.workers'",
+        ("'optimizer.workers' in ", ": 0 is out of range", "in [1, 256]"),
     ),
     "via point infinite": (
         lambda c: [
@@ -438,7 +441,8 @@ def test_bad_input_is_one_line_and_loses_nothing(
     assert err.count("\n") == 1, err  # one line
     assert "Traceback" not in err and out == ""
     assert len(err) < 1000, err[:300]  # quoted values are shortened
-    assert expected in err, err
+    for fragment in (expected,) if isinstance(expected, str) else expected:
+        assert fragment in err, err  # names the key and the bad value, says what is valid
     assert _snapshot(tmp_path) == before  # nothing changed, added or left behind
 
 

@@ -154,8 +154,9 @@ def test_a_signal_mid_optimization_leaves_no_process_behind(
 
 _SWALLOWS = """
 import os, signal, time
-from mjplan.cli import _Interrupts
-with _Interrupts([]):
+from mjplan import cli
+cli._GRACE_S = 0.5  # the command's 3 s, shortened for the test
+with cli._Interrupts([]):
     sent, end = False, time.monotonic() + 30
     while time.monotonic() < end:  # drops every exception, as Python does in C callbacks
         try:
@@ -181,7 +182,7 @@ def test_a_signal_whose_exception_is_lost_still_ends_the_command(reap: Any) -> N
     )
     reap(proc.pid)
     out, err = proc.communicate(timeout=10)
-    assert 3 <= time.monotonic() - start < 5 + 2  # the grace period, and Python's start-up
+    assert 0.5 <= time.monotonic() - start < 5  # the grace period, and Python's start-up
     assert proc.returncode == 143 and out == ""
     assert err == "mjplan: error: interrupted; nothing was written (terminated)\n"
 

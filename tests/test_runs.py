@@ -131,7 +131,7 @@ def test_wrong_type_names_key_and_file(tmp_path):
         load_config(p)
     p = _config(tmp_path, task_space="joint")
     with pytest.raises(
-        ConfigError, match=r"'joint' is not one of \['planar', 'position', 'pose'\]"
+        ConfigError, match=r"'joint' is not one of \['planar', 'position', 'pose', 'axis'\]"
     ):
         load_config(p)
 
@@ -141,11 +141,13 @@ def test_unreachable_via_point(tmp_path):
     p = _config(tmp_path, trajectory__via=via, trajectory__speeds=[1, 1, 1])
     with pytest.raises(
         UnreachableError,
-        match=r"via point 2 \[8\.0, 1\.5, 0\.0\] is out of reach.*"
-        r"joint4 = 6 \(limits \[-3, 3\]\).*task error stays",
+        match=r"via point 2 \[8\.0, 1\.5, 0\.0\] is out of reach.*within its joint limits.*"
+        r"task error of 1\.98\de\+00 with \['joint4', 'joint5'\] at their limits",
     ) as e:
         _plan(p)
-    assert e.value.index == 2 and e.value.residual > 0.1
+    # 2 m of arm and both 3 m strokes at their ends reach 2 + 3 sqrt(2) = 6.24 m of 8.14 m
+    assert e.value.index == 2 and e.value.residual > 1.9
+    assert e.value.pinned == ("joint4", "joint5")
     # beyond any joint values: the projection itself fails
     via = [[3.0, 0.0, 0.0], [10.0, 0.0, 0.0]]
     p = _config(tmp_path, name="rrrrr_unconstrained", trajectory__via=via, trajectory__speeds=[1.0])
@@ -192,7 +194,8 @@ def test_singularity_is_named(tmp_path):
         planner__seed=[0.3, -0.6, 0.3, 0.0, 0.0],
     )
     with pytest.raises(
-        SingularityError, match=r"singularity at t = \d+\.\d+ s: smallest singular value"
+        SingularityError,
+        match=r"singularity at t = \d+\.\d+ s \(the blend at via point 1\): smallest singular",
     ) as e:
         _plan(p)
     assert 1.0 < e.value.time < 1.5 and 0.2 < e.value.sigma_min < 0.3
@@ -241,3 +244,25 @@ def test_panda_pose_runs_with_r_equal_one():
     assert problem.task.redundancy(problem.robot.nq) == 1
     R = pin.Quaternion(*np.roll(problem.trajectory.via[0, 3:], 1)).toRotationMatrix()
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-6)  # tool z axis points down
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
+def test_every_config_plans_without_its_seed(config, tmp_path):
+    # the start is found inside the limits: a seed is a preference, never a requirement
+    data = yaml.safe_load(config.read_text())
+    data.get("planner", {}).pop("seed", None)
+    p = tmp_path / config.name
+    if "urdf" in data["robot"]:
+        data["robot"]["urdf"] = str(config.parent / data["robot"]["urdf"])
+    p.write_text(yaml.safe_dump(data))
+    result = _plan(p)
+    problem = result.problem
+    assert problem.seed is None
+    lim = problem.settings.limits_of(problem.robot)
+    start = result.nominal.q_start
+    assert np.all(start >= lim.lower) and np.all(start <= lim.upper)
+    task = problem.task
+    x0 = task.value(problem.robot.placement(result.q[0]))
+    assert np.linalg.norm(task.error(x0, problem.trajectory.via[0])) <= 1e-10
+    assert result.plan_tracking_error <= 1e-5
+    assert not result.usage_plan.violations

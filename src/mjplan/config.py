@@ -182,7 +182,8 @@ class TrajectoryConfig(_Section):
     _key: ClassVar[str] = "trajectory."
 
     via: tuple[tuple[float, ...], ...] = _doc(
-        "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation"
+        "via points: planar x,y,theta; position x,y,z; pose x,y,z + orientation; axis "
+        "x,y,z,nx,ny,nz"
     )
     speeds: tuple[float, ...] = _doc("tool speed per segment [m/s]", valid=POSITIVE)
     blend_radius: float = _doc("blend radius delta [m]", valid=NON_NEGATIVE)
@@ -209,10 +210,20 @@ class PlannerConfig(_Section):
         "joint-limit penalty H: joint name -> stroke [lower, upper]", default_factory=dict
     )
     seed: tuple[float, ...] | None = _doc(
-        "seed pose, projected onto the first via point (default: neutral)", None
+        "preferred start pose: the start is the pose on the first via point nearest to it "
+        "inside the limits (default: the middle of each stroke, or the penalty's dead zone)",
+        None,
     )
     sigma_min: float = _doc(
         "smallest admissible singular value of the task Jacobian", 1e-4, valid=POSITIVE
+    )
+    track_tol: float = _doc(
+        "largest task error of any written sample [m or rad]; a larger one is an error",
+        1e-5,
+        valid=POSITIVE,
+    )
+    ramp: float = _doc(
+        "time over which the null-space term fades in from zero [s]", 0.1, valid=NON_NEGATIVE
     )
 
     def _check(self) -> None:
@@ -221,6 +232,41 @@ class PlannerConfig(_Section):
                 raise _InvalidValue(
                     f"planner.penalty.{name}",
                     f"stroke [{lo}, {hi}] is empty; give [lower, upper] with lower < upper",
+                )
+
+
+@dataclass(frozen=True)
+class LimitsConfig(_Section):
+    """Section ``limits``: joint limits beyond (or tighter than) the URDF's."""
+
+    _key: ClassVar[str] = "limits."
+
+    position: dict[str, tuple[float, float]] = _doc(
+        "joint name -> [lower, upper] [rad or m], inside the URDF's range (default: the URDF)",
+        default_factory=dict,
+    )
+    velocity: dict[str, float] = _doc(
+        "joint name -> largest speed [rad/s or m/s], at most the URDF's (default: the URDF)",
+        default_factory=dict,
+        valid=POSITIVE,
+    )
+    acceleration: dict[str, float] = _doc(
+        "joint name -> largest acceleration [rad/s^2 or m/s^2] (default: none)",
+        default_factory=dict,
+        valid=POSITIVE,
+    )
+    jerk: dict[str, float] = _doc(
+        "joint name -> largest jerk [rad/s^3 or m/s^3] (default: none)",
+        default_factory=dict,
+        valid=POSITIVE,
+    )
+
+    def _check(self) -> None:
+        for name, (lo, hi) in self.position.items():
+            if not lo < hi:
+                raise _InvalidValue(
+                    f"limits.position.{name}",
+                    f"range [{lo}, {hi}] is empty; give [lower, upper] with lower < upper",
                 )
 
 
@@ -324,9 +370,16 @@ class RunConfig(_Section):
     """
 
     robot: RobotConfig = _doc("the robot")
-    task_space: Literal["planar", "position", "pose"] = _doc("`planar`, `position` or `pose`")
+    task_space: Literal["planar", "position", "pose", "axis"] = _doc(
+        "`planar`, `position`, `pose` or `axis` (position and the direction of `tool_axis`)"
+    )
     trajectory: TrajectoryConfig = _doc("the task trajectory")
+    tool_axis: tuple[float, float, float] = _doc(
+        "the tool axis whose direction an `axis` task follows, in the tool frame",
+        (0.0, 0.0, 1.0),
+    )
     planner: PlannerConfig = _doc("the nominal planner", default_factory=PlannerConfig)
+    limits: LimitsConfig = _doc("joint limits", default_factory=LimitsConfig)
     optimizer: OptimizerConfig = _doc("the segment optimizer", default_factory=OptimizerConfig)
     compensator: CompensatorConfig = _doc(
         "the real-time compensator and its disturbance study", default_factory=CompensatorConfig
@@ -579,7 +632,7 @@ def reference_table() -> str:
                 kind = " / ".join(f"`{a}`" for a in get_args(tp))
             valid = f.metadata.get("valid")
             if valid is not None:
-                each = "each " if kind.startswith("a list") else ""
+                each = "each " if kind.startswith(("a list", "a mapping")) else ""
                 kind += f", {each}{valid}"
             rows.append(f"| `{prefix}{f.name}` | {kind} | {default} | {f.metadata['doc']} |")
 

@@ -10,35 +10,52 @@ with :math:`J_Q^+` the Q-weighted pseudo-inverse (:mod:`mjplan.projection`) and 
 unweighted null-space projector, as Algorithm 4.1 writes them. READING-NOTES note 4: the
 start velocity is :math:`q'_0 = J_Q^+ x'_0`. The sign of the error term makes the filter
 pull the tool back onto the task (the printed ``x' - e/T`` uses the opposite sign for e).
-With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner. The
-null-space term is applied from the first sample on: Algorithm 4.1 starts from
-:math:`J^+ x'_0` alone, which, when the penalty is already active at the start pose, makes
-the null-space velocity jump at k = 1, an impulsive jerk in the first samples that no
-window can remove (its boundary states would straddle the jump).
+With K = 0 (:math:`q'_0 = 0` in the thesis) it is the "unconstrained" planner.
 
-The filter sits off the task by about :math:`T^2 |x''| / 2` after each step, since it
-steps with the velocity at the start of the period.
+What mjplan adds, so that the nominal is a motion the robot can execute:
+
+* **The start** is found, not supplied: a pose on the first via point inside the joint
+  limits, nearest the seed or the middle of each stroke (:mod:`mjplan.ik`).
+* **The null-space term fades in** with a C2 smoothstep over ``ramp`` seconds. Applied in
+  full from k = 0 (or from k = 1, as the printed algorithm does) a penalty that is active
+  at the start makes the null-space velocity jump, an impulsive jerk in the first samples
+  that no window can remove.
+* **Limits held at every sample.** A joint whose next step would leave its position range
+  or pass its speed limit is held at that bound, and the task is solved again on the other
+  joints: saturation in the null space (Flacco, De Luca and Khatib, 2012). The path and its
+  time law are kept; when the free joints cannot carry the task the path is refused with
+  the time, the place, the joint and the limit (:class:`~mjplan.limits.LimitError`).
+* **Samples on the task.** The explicit step sits off the task by about
+  :math:`T^2 |x''| / 2` (it steps with the velocity at the start of the period), 4e-5 on a
+  fast, tight blend. Each written sample is the filter's state moved onto the task by one
+  weighted Newton step, :math:`q_k + J_Q^+ e_k`, which the filter computes anyway
+  (:math:`T q'_k` contains it), so the samples stay smooth and the filter is unchanged.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 
+from mjplan._jit import njit
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.projection import project_to_task
+from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
+from mjplan.kinematics import chain_state, chain_work, kernel_constants, task_value_jacobian
+from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
 from mjplan.robot import Robot
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, stereographic
 from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 _PLANAR_ROWS = np.array([0, 1, 5])
+#: The speed limits the filter holds are this fraction below the limits, so that the
+#: finite differences of the written samples (which average two commands and include the
+#: Newton step onto the task) stay inside them.
+SPEED_MARGIN = 1e-3
 
 
 class SingularityError(MjplanError):
@@ -121,6 +138,10 @@ class NominalSettings:
         gain: Null-space gain K (0: the "unconstrained" planner).
         penalty: The joint-limit penalty, or None.
         sigma_min: Smallest admissible singular value of the task Jacobian.
+        limits: Joint limits held at every sample (position and speed) and checked on
+            the plan (acceleration and jerk); None: the robot's URDF limits.
+        track_tol: Largest task error of a written sample [m or rad].
+        ramp: Time over which the null-space term fades in [s] (0: from the first sample).
     """
 
     period: float
@@ -128,6 +149,9 @@ class NominalSettings:
     gain: float = 0.0
     penalty: JointLimitPenalty | None = None
     sigma_min: float = 1e-4
+    limits: JointLimits | None = None
+    track_tol: float = 1e-5
+    ramp: float = 0.1
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0):
@@ -136,6 +160,14 @@ class NominalSettings:
             raise ShapeError(f"Q = {list(self.Q)} must have finite entries > 0")
         if not np.isfinite(self.gain) or self.gain < 0:
             raise ShapeError(f"gain K = {self.gain} must be >= 0")
+        if not (np.isfinite(self.track_tol) and self.track_tol > 0):
+            raise ShapeError(f"track_tol = {self.track_tol} must be > 0 [m or rad]")
+        if not (np.isfinite(self.ramp) and self.ramp >= 0):
+            raise ShapeError(f"ramp = {self.ramp} must be >= 0 [s]")
+
+    def limits_of(self, robot: Robot) -> JointLimits:
+        """The limits in force for ``robot``: the configured ones, or its URDF's."""
+        return self.limits if self.limits is not None else JointLimits.of_robot(robot)
 
 
 @dataclass(frozen=True)
@@ -144,11 +176,14 @@ class NominalTrajectory:
 
     Attributes:
         t: Sample times [s], shape (N,).
-        q: Joint positions, shape (N, n) [rad or m].
+        q: Joint positions, shape (N, n) [rad or m]: the filter's state moved onto the task.
         qd: Joint velocity commands of the filter, shape (N, n).
         x: Desired task values at the samples, shape (N, len(value_names)).
-        tracking_error: Largest task error norm over the samples.
-        q_start: The start pose (the seed projected onto the first via point).
+        tracking_error: Largest task error norm of the written samples ``q`` [m or rad].
+        q_start: The start pose.
+        filter_error: Largest task error norm of the filter's own state (before each
+            sample is moved onto the task), the T^2 |x''| / 2 of the explicit step.
+        saturated: Samples at which a joint was held at a position or speed limit.
     """
 
     t: FloatArray
@@ -157,6 +192,23 @@ class NominalTrajectory:
     x: FloatArray
     tracking_error: float
     q_start: FloatArray
+    filter_error: float = 0.0
+    saturated: int = 0
+
+
+class TrackingError(MjplanError):
+    """The written samples leave the task by more than the tracking tolerance.
+
+    Attributes:
+        time: Time of the worst sample [s]. error: Its task error norm [m or rad].
+        sigma_min: Smallest singular value of the task Jacobian there.
+    """
+
+    def __init__(self, message: str, time: float, error: float, sigma_min: float) -> None:
+        super().__init__(message)
+        self.time = time
+        self.error = error
+        self.sigma_min = sigma_min
 
 
 def sample_times(duration: float, period: float) -> FloatArray:
@@ -165,30 +217,129 @@ def sample_times(duration: float, period: float) -> FloatArray:
     return np.arange(n, dtype=float) * period
 
 
+def preference(
+    robot: Robot, settings: NominalSettings, seed: ArrayLike | None
+) -> tuple[FloatArray, FloatArray]:
+    """The preferred start pose and the weights of the distance to it.
+
+    The target is the seed when one is given; otherwise the middle of each stroke, or of
+    the penalty's dead zone for the joints it acts on. Distances are measured in units of
+    each joint's half-stroke (of the dead zone's width for penalty joints; pi for a joint
+    without limits), so no joint's units or weight dominate: the jerk weight Q would let
+    the light joints wander by whole turns to spare the heavy ones a fraction of one.
+
+    Returns:
+        ``(q_pref, weights)``, both shape (n,).
+    """
+    lim = settings.limits_of(robot)
+    centre, half = stroke(lim.lower, lim.upper, unbounded=np.pi)
+    if settings.penalty is not None and settings.gain > 0:
+        for i, c, dead, _ in settings.penalty.terms():
+            centre[i], half[i] = c, 2.0 * dead
+    target = robot.check_q(seed, "seed") if seed is not None else centre
+    return target, 1.0 / half**2
+
+
+def find_start(
+    robot: Robot,
+    task: TaskSpace,
+    x0: ArrayLike,
+    settings: NominalSettings,
+    seed: ArrayLike | None = None,
+    guesses: tuple[ArrayLike, ...] = (),
+) -> FloatArray:
+    """A start pose on the task value ``x0`` inside the limits, near the preferred pose.
+
+    A seed that is already on ``x0`` inside the limits is the start itself.
+
+    Raises:
+        UnreachableError: No pose inside the limits reaches ``x0``; the message names the
+            smallest residual and the joints pinned at their limits.
+    """
+    lim = settings.limits_of(robot)
+    x = task.check_value(x0, "first via point")
+    if seed is not None:
+        q = robot.check_q(seed, "seed")
+        inside = bool(np.all(q >= lim.lower) and np.all(q <= lim.upper))
+        if inside and np.linalg.norm(task.error(task.value(robot.placement(q)), x)) <= REACH_TOL:
+            return q
+    q_pref, weights = preference(robot, settings, seed)
+    # A seed asks for the pose nearest to it along the way the projection of Algorithm 3.3
+    # would go, not for a better one on the far side of the manifold: polish only the pose
+    # reached from it. The middle of the strokes can be a stationary point of the distance
+    # (a stretched arm), so from there a few reached poses are polished.
+    res = start_pose(
+        robot,
+        task,
+        x,
+        lim.lower,
+        lim.upper,
+        q_pref,
+        weights,
+        guesses,
+        polish_starts=1 if seed is not None else 4,
+    )
+    if not res.reached:
+        raise unreachable(robot, 0, x, res)
+    return res.q
+
+
+def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> UnreachableError:
+    """The error for a via point that no pose inside the limits reaches."""
+    pinned = tuple(robot.joint_names[i] for i in res.pinned)
+    return UnreachableError(
+        f"via point {index} {np.round(x, 6).tolist()} is out of reach of robot "
+        f"{robot.name!r} within its joint limits: the closest of {res.starts} starts leaves "
+        f"a task error of {res.residual:.3e}"
+        + (f" with {list(pinned)} at their limits" if pinned else "")
+        + "; move the via point, or widen the limits (limits.position)",
+        index=index,
+        residual=res.residual,
+        pinned=pinned,
+    )
+
+
 def plan_nominal(
     robot: Robot,
     task: TaskSpace,
     trajectory: TaskTrajectory,
-    q_seed: ArrayLike,
+    q_seed: ArrayLike | None,
     settings: NominalSettings,
+    *,
+    q_start: ArrayLike | None = None,
 ) -> NominalTrajectory:
-    """Run Algorithm 4.1 along a task trajectory.
+    """Run Algorithm 4.1 along a task trajectory, inside the joint limits.
+
+    Beyond the printed algorithm (see the module docstring):
+
+    * the start is a pose on the first via point inside the limits (:func:`find_start`);
+    * the null-space term fades in over ``settings.ramp`` (no impulse at the start);
+    * a joint whose next step would leave its position range or pass its speed limit is
+      held at that bound and the task is shared among the other joints (saturation in the
+      null space); when they cannot carry it, :class:`~mjplan.limits.LimitError`;
+    * each written sample is the filter's state moved onto the task by one weighted Newton
+      step (the explicit step alone sits off the task by about T^2 |x''| / 2).
 
     Args:
         robot: The robot.
         task: The task space (must be the trajectory's).
         trajectory: The task trajectory.
-        q_seed: Seed configuration, projected onto the first via point (Algorithm 3.3).
-        settings: Period, weight, gain and penalty.
+        q_seed: Preferred start pose, or None (see :func:`preference`).
+        settings: Period, weight, gain, penalty, limits and tolerances.
+        q_start: A start pose already found (on the first via point, inside the limits);
+            skips the search.
 
     Returns:
         The nominal trajectory.
 
     Raises:
         ShapeError: Q has the wrong length.
-        ConvergenceError: The seed cannot be projected onto the first via point.
+        UnreachableError: No pose inside the limits reaches the first via point.
+        LimitError: The path cannot be followed within the position or speed limits; the
+            message names the time, the place on the path, the joint and the limit.
         SingularityError: The task Jacobian's smallest singular value falls below
             ``settings.sigma_min``; the message names the time and the value.
+        TrackingError: A written sample is off the task by more than ``settings.track_tol``.
     """
     n, m = robot.nq, task.m
     if len(settings.Q) != n:
@@ -200,98 +351,692 @@ def plan_nominal(
     T = settings.period
     t = sample_times(trajectory.duration, T)
     ref = trajectory.sample(t)
-    start = project_to_task(robot, task, q_seed, ref.value[0], Q=np.array(settings.Q))
+    if q_start is None:
+        start = find_start(robot, task, ref.value[0], settings, q_seed)
+    else:
+        start = robot.check_q(q_start, "q_start")
+    limits = settings.limits_of(robot)
 
-    model, data, fid = robot.model, robot.data, robot.tool_frame_id
     K = settings.gain
     penalty = settings.penalty if K > 0 else None
-    if penalty is not None:
-        # the penalty gradient, unrolled here because it runs at every sample
-        p_terms = [(i, c, half, -K * slope) for i, c, half, slope in penalty.terms()]
-    error_and_jacobian = _kernel(task)
-
+    terms = penalty.terms() if penalty is not None else ()
     N = t.size
     qs = np.empty((N, n))
     qds = np.empty((N, n))
-    Js = np.empty((N, m, n))
+    Js = np.zeros((N, m, n))
     Es = np.zeros((N, m))
-    inv_T = 1.0 / T
-    q = start.q.copy()
-    qd = np.zeros(n)
-    h = np.zeros(n)
-    xd_ref, x_ref = ref.xd[0], ref.value
+    xd_ref = np.ascontiguousarray(ref.xd[0])
     w_inv = 1.0 / np.array(settings.Q)  # W = Q^-1: J_Q^+ = W J^T (J W J^T)^-1
-    failed = -1
-    for k in range(N):
-        if k:
-            q = q + T * qd
-        J6 = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-        e, J = error_and_jacobian(data.oMf[fid], J6, x_ref[k])
-        Js[k] = J
-        Es[k] = e
-        JW = J * w_inv
-        _, y, info = lapack.dposv(JW @ J.T, xd_ref[k] + e * inv_T if k else xd_ref[k], lower=1)
-        if info != 0:  # J lost rank: reported below with the first ill-conditioned sample
-            failed = k
-            break
-        qd = JW.T @ y
-        if penalty is not None:  # from k = 0 on: see the module docstring
-            active = False
-            for i, c, half, scale in p_terms:  # scalar loop: 1-3 joints, hot path
-                d = float(q[i]) - c
-                over = abs(d) - half
-                if over > 0.0:
-                    h[i] = scale * over * (1.0 if d > 0 else -1.0)
-                    active = True
-                else:
-                    h[i] = 0.0
-            if active:  # inside the dead zone h = 0
-                # unweighted null-space projector (I - J^+ J), as Algorithm 4.1 writes it
-                _, v, _ = lapack.dposv(J @ J.T, J @ h, lower=1)
-                qd = qd + h - J.T @ v
-        qs[k] = q
-        qds[k] = qd
+    lo, hi = limits.lower, limits.upper
+    vmax = limits.velocity * (1.0 - SPEED_MARGIN)
+    kind, x_ref, R_ref = _reference(task, ref.value)
+    status, failed, saturated = _filter(
+        kind,
+        start.astype(float),
+        x_ref,
+        R_ref,
+        xd_ref,
+        T,
+        w_inv,
+        lo,
+        hi,
+        vmax,
+        np.array([tm[0] for tm in terms], dtype=np.int64),
+        np.array([tm[1] for tm in terms], dtype=float),
+        np.array([tm[2] for tm in terms], dtype=float),
+        np.array([-K * tm[3] for tm in terms], dtype=float),
+        settings.ramp / T,
+        task.chart,
+        np.asarray(task.tool_axis, dtype=float),
+        kernel_constants(robot),
+        qs,
+        qds,
+        Js,
+        Es,
+    )
+    if status == 2:
+        k = failed
+        rhs = np.stack((xd_ref[k] + (Es[k] / T if k else 0.0), Es[k]), axis=1)
+        q = qs[k]
+        ub = np.minimum(vmax, (hi - q) / T)
+        lb = np.maximum(-vmax, (lo - q) / T)
+        err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub)
+        if err.fit_speed is not None and np.isfinite(limits.velocity).any():
+            # (the run without speed limits that sharpens the estimate has none)
+            raise _segment_speed(robot, task, trajectory, settings, start, err)
+        raise err
     # singularity check on every sample at once, after the (cheap) filter has run
-    last = failed if failed >= 0 else N - 1
-    sv = np.linalg.svd(Js[: last + 1], compute_uv=False)[:, -1]
-    bad = np.flatnonzero(sv < settings.sigma_min)
-    if bad.size or failed >= 0:
+    last = failed if status == 1 else N - 1
+    bad = below_singular_value(Js[: last + 1], settings.sigma_min)
+    if bad.size or status == 1:
         k = int(bad[0]) if bad.size else failed
+        sv = {k: _sigma_min(Js[k])}
         raise SingularityError(
             f"the trajectory drives robot {robot.name!r} into a singularity at "
-            f"t = {t[k]:.4f} s: smallest singular value of the task Jacobian "
-            f"{sv[k]:.3e} < sigma_min {settings.sigma_min:.1e}",
+            f"t = {t[k]:.4f} s ({trajectory.where(t[k])[0]}): smallest singular value of the "
+            f"task Jacobian {sv[k]:.3e} < sigma_min {settings.sigma_min:.1e}; move the path "
+            "away from the workspace boundary there",
             time=float(t[k]),
             sigma_min=float(sv[k]),
+        )
+    # the Newton step can push a joint resting on a limit past it by round-off
+    np.clip(qs, lo, hi, out=qs)
+    errors = tracking_errors(robot, task, qs, ref.value)
+    worst = int(np.argmax(errors))
+    if errors[worst] > settings.track_tol:
+        sv = {worst: _sigma_min(Js[worst])}
+        raise TrackingError(
+            f"the tool leaves the path by {errors[worst]:.3e} at t = {t[worst]:.4f} s "
+            f"({trajectory.where(t[worst])[0]}), more than planner.track_tol = "
+            f"{settings.track_tol:.1e}; the task Jacobian's smallest singular value there is "
+            f"{sv[worst]:.3e}: the path passes near a singularity (move it away from the "
+            "workspace boundary, or slow down there)",
+            time=float(t[worst]),
+            error=float(errors[worst]),
+            sigma_min=float(sv[worst]),
         )
     return NominalTrajectory(
         t=t,
         q=qs,
         qd=qds,
         x=ref.value,
-        tracking_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
-        q_start=start.q,
+        tracking_error=float(errors[worst]),
+        q_start=start,
+        filter_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
+        saturated=saturated,
     )
 
 
-Kernel = Callable[[pin.SE3, FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+def _sigma_min(J: FloatArray) -> float:
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
-def _kernel(task: TaskSpace) -> Kernel:
-    """Return ``f(oMtool, J6, x_desired) -> (error, J)`` for the task, lean for the loop."""
-    if task.name == "planar":
+def below_singular_value(Js: FloatArray, floor: float) -> NDArray[np.intp]:
+    """Indices of the Jacobians (B, m, n) whose smallest singular value is below ``floor``.
 
-        def planar(M: pin.SE3, J6: FloatArray, xd: FloatArray) -> tuple[FloatArray, FloatArray]:
-            H = M.homogeneous  # one copy out of Pinocchio for R and p
-            u0, u1, u2 = H[0, 0], H[1, 0], H[2, 0]
-            J = J6[_PLANAR_ROWS]
-            if u2 != 0.0:  # the tool x axis leaves the plane: theta' is not w_z
-                J[2] -= u2 * (u0 * J6[3] + u1 * J6[4]) / (u0 * u0 + u1 * u1)
-            dth = xd[2] - math.atan2(u1, u0)
-            dth = math.atan2(math.sin(dth), math.cos(dth))
-            return np.array((xd[0] - H[0, 3], xd[1] - H[1, 3], dth)), J
+    With ``A = J J^T`` and its eigenvalues l_1 <= ... <= l_m, the arithmetic-geometric mean
+    inequality gives ``l_1 >= det A / (tr A / (m - 1))^(m - 1)``: a bound from a
+    determinant and a trace, which clears almost every sample; only those it does not clear
+    get their eigenvalues computed.
+    """
+    A = Js @ np.swapaxes(Js, 1, 2)
+    m = A.shape[1]
+    if m == 1:
+        return np.flatnonzero(np.sqrt(A[:, 0, 0]) < floor)
+    tr = np.trace(A, axis1=1, axis2=2)
+    bound = np.linalg.det(A) / np.maximum(tr / (m - 1), 1e-300) ** (m - 1)
+    suspect = np.flatnonzero(~(bound >= floor * floor))
+    if not suspect.size:
+        return suspect
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(A[suspect])[:, 0], 0.0))
+    return suspect[smallest < floor]
 
-        return planar
-    if task.name == "position":
-        return lambda M, J6, xd: (xd - M.translation, J6[:3])
-    return lambda M, J6, xd: (task.error(task.value(M), xd), J6)
+
+def tracking_errors(robot: Robot, task: TaskSpace, q: FloatArray, x: FloatArray) -> FloatArray:
+    """How far each sample's tool is from the task (:meth:`TaskSpace.deviation`).
+
+    Forward kinematics against the desired values: the task error norm [m or rad], with
+    an axis's direction error as an angle.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        q: Joint samples, shape (N, n).
+        x: Desired task values, shape (N, len(value_names)).
+    """
+    out = np.empty(q.shape[0])
+    for a in range(0, q.shape[0], 4096):  # batched jets; blocks bound the memory
+        value, _ = task_value_jacobian(robot, task, q[a : a + 4096])
+        out[a : a + 4096] = task.deviation(value, x[a : a + 4096])
+    return out
+
+
+def _limit_error(
+    trajectory: TaskTrajectory,
+    limits: JointLimits,
+    time: float,
+    q: FloatArray,
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    xd_path: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+) -> LimitError:
+    """Say which limit stops the path at this sample and what speed would fit."""
+    place, segments = trajectory.where(time)
+    # the fraction of the path's velocity (the feed-forward term) that fits within the
+    # bounds, by bisection: speed limits scale with it, position limits do not
+    lo_s, hi_s = 0.0, 1.0
+    feed = rhs.copy()
+    feedback = rhs[:, 0] - xd_path
+    for _ in range(30):
+        mid = 0.5 * (lo_s + hi_s)
+        feed[:, 0] = mid * xd_path + feedback
+        trial_qd, trial_corr = np.zeros(J.shape[1]), np.zeros(J.shape[1])
+        no_h = np.zeros(J.shape[1])
+        if _saturate(J, w_inv, feed, no_h, False, lb, ub, trial_qd, trial_corr):
+            lo_s = mid
+        else:
+            hi_s = mid
+    unconstrained = (J * w_inv).T @ np.linalg.solve((J * w_inv) @ J.T, rhs[:, 0])
+    at_position = (np.isfinite(limits.upper) & (q >= limits.upper - 1e-9)) | (
+        np.isfinite(limits.lower) & (q <= limits.lower + 1e-9)
+    )
+    ratio = np.abs(unconstrained) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
+    held = [limits.names[i] for i in np.flatnonzero(at_position)]
+    if lo_s <= 0.0:  # not even a standing path fits: the position limits block it
+        j = int(np.flatnonzero(at_position)[0]) if at_position.any() else int(np.argmax(ratio))
+        bound = (
+            limits.upper[j]
+            if q[j] >= 0.5 * (limits.lower[j] + limits.upper[j])
+            else (limits.lower[j])
+        )
+        v = LimitViolation("position", j, limits.names[j], -1, float(q[j]), float(bound), 1.0)
+        return LimitError(
+            f"the path cannot be followed within the joint limits at t = {time:.4f} s "
+            f"({place}): {limits.names[j]} is held at its position limit "
+            f"{bound:.6g} {limits.units('position', j)} and the other joints cannot carry the "
+            "task there; no speed helps: move the path, choose another start "
+            "(planner.seed), or keep the joint away with a penalty (planner.gain, "
+            "planner.penalty)",
+            v,
+            time,
+            None,
+        )
+    # the joint that most needs more speed, among those not held at a position limit
+    j = int(np.argmax(np.where(at_position, -np.inf, ratio)))
+    speeds = trajectory.speeds
+    now = max(float(speeds[s]) for s in segments) if speeds is not None else 1.0
+    v = LimitViolation(
+        "velocity",
+        j,
+        limits.names[j],
+        -1,
+        float(unconstrained[j]),
+        float(limits.velocity[j]),
+        float(ratio[j]),
+    )
+    return _speed_error(trajectory, limits, v, time, now, now * lo_s, tuple(held))
+
+
+def _speed_error(
+    trajectory: TaskTrajectory,
+    limits: JointLimits,
+    v: LimitViolation,
+    time: float,
+    now: float,
+    fit: float,
+    held: tuple[str, ...] = (),
+) -> LimitError:
+    place, segments = trajectory.where(time)
+    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
+    j = v.joint
+    also = f" with {list(held)} held at their position limits" if held else ""
+    return LimitError(
+        f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
+        f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
+        f"{v.limit:.4g}){also} and the other joints cannot take it over; it would fit at "
+        f"about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})",
+        v,
+        time,
+        fit,
+        held,
+    )
+
+
+def _segment_speed(
+    robot: Robot,
+    task: TaskSpace,
+    trajectory: TaskTrajectory,
+    settings: NominalSettings,
+    start: FloatArray,
+    err: LimitError,
+) -> MjplanError:
+    """Sharpen a speed-limit error with the whole segment's need, from a run without them.
+
+    The error names the speed that fits at the failing sample; nearer a singularity the
+    need keeps growing, so the path is planned again without speed limits and the largest
+    ratio of speed to limit over the samples of the same segment (or blend) sets the
+    estimate. When that run meets a singularity, the singularity is the error to report.
+    """
+    limits = settings.limits_of(robot)
+    relaxed = replace(settings, limits=replace(limits, velocity=np.full(robot.nq, np.inf)))
+    try:
+        free = plan_nominal(robot, task, trajectory, None, relaxed, q_start=start)
+    except SingularityError as e:
+        return e
+    except MjplanError:
+        return err
+    segments = trajectory.where(err.time)[1]
+    on = np.array([trajectory.primitive_at(tk).segment in segments for tk in free.t])
+    vel = motion_rates(free.q, settings.period)[0][on]
+    ratio = np.abs(vel) / limits.velocity
+    k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    worst = float(ratio[k, j])
+    if worst <= 1.0 or err.fit_speed is None:
+        return err
+    speeds = trajectory.speeds
+    now = max(float(speeds[s]) for s in segments) if speeds is not None else 1.0
+    v = LimitViolation(
+        "velocity",
+        int(j),
+        limits.names[int(j)],
+        -1,
+        float(vel[k, j]),
+        float(limits.velocity[int(j)]),
+        worst,
+    )
+    fit = min(err.fit_speed, now / worst)
+    return _speed_error(trajectory, limits, v, err.time, now, fit, err.held)
+
+
+def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, FloatArray]:
+    """The desired task values as the compiled filter takes them: kind, vectors, rotations."""
+    N = values.shape[0]
+    if task.name == "pose":
+        quat = values[:, 3:7]  # qx, qy, qz, qw
+        R = np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for x, y, z, w in quat])
+        return _POSE, np.ascontiguousarray(values[:, :3]), np.ascontiguousarray(R)
+    if task.name == "axis":
+        chart = np.concatenate([values[:, :3], stereographic(values[:, 3:6], task.chart)], axis=1)
+        return _AXIS, np.ascontiguousarray(chart), np.zeros((N, 3, 3))
+    kind = _PLANAR if task.name == "planar" else _POSITION
+    return kind, np.ascontiguousarray(values), np.zeros((N, 3, 3))
+
+
+# ---------------------------------------------------------------------------- compiled
+# The filter runs one small dense step per sample, tens of thousands of times: it is
+# compiled (numba), with the chain kinematics of mjplan.kinematics as its forward model.
+_PLANAR, _POSITION, _POSE, _AXIS = 0, 1, 2, 3
+
+
+@njit
+def _chol(A: FloatArray, L: FloatArray) -> bool:  # pragma: no cover - compiled
+    """Cholesky factor of a symmetric positive definite A into L; False when near singular.
+
+    Near singular means a pivot below 1e-12 of A's largest diagonal entry: the smallest
+    singular value of the Jacobian behind A is then below 1e-6 of its largest.
+    """
+    m = A.shape[0]
+    big = 0.0
+    for i in range(m):
+        big = max(big, A[i, i])
+    for j in range(m):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 1e-12 * big:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, m):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return True
+
+
+@njit
+def _chol_apply(L: FloatArray, B: FloatArray, X: FloatArray) -> None:  # pragma: no cover
+    """Solve ``L L^T X = B`` column by column, into X."""
+    m = L.shape[0]
+    for c in range(B.shape[1]):
+        for i in range(m):
+            acc = B[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / L[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = X[i, c]
+            for k in range(i + 1, m):
+                acc -= L[k, i] * X[k, c]
+            X[i, c] = acc / L[i, i]
+
+
+@njit
+def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pragma: no cover
+    """Solve ``A X = B`` for a symmetric positive definite A; False when near singular."""
+    m = A.shape[0]
+    L = np.zeros((m, m))
+    X = np.zeros(B.shape)
+    if not _chol(A, L):
+        return False, X
+    _chol_apply(L, B, X)
+    return True, X
+
+
+@njit
+def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the pose plans
+    """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
+    theta = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-4:  # theta / (2 sin theta) by its series
+        return w * (0.5 + theta * theta / 12.0)
+    if theta < np.pi - 1e-4:
+        return w * (0.5 * theta / np.sin(theta))
+    # near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis, w = 2 sin(theta) a its sign
+    a = np.zeros(3)
+    i = 0
+    for r in range(3):
+        if R[r, r] > R[i, i]:
+            i = r
+    a[i] = np.sqrt(max(0.0, (R[i, i] - c) / (1.0 - c)))
+    for r in range(3):
+        if r != i:
+            a[r] = 0.5 * (R[i, r] + R[r, i]) / ((1.0 - c) * a[i])
+    a /= np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
+        a = -a
+    return a * theta
+
+
+@njit
+def _task_error_jacobian(
+    kind: int,
+    R: FloatArray,
+    p: FloatArray,
+    Jv: FloatArray,
+    Jw: FloatArray,
+    x: FloatArray,
+    R_desired: FloatArray,
+    chart: FloatArray,
+    tool_axis: FloatArray,
+    e: FloatArray,
+    J: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested through the nominal's tracking
+    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) from the chain.
+
+    ``x`` is the desired value in the filter's coordinates: (x, y, theta), a position, a
+    position with the rotation ``R_desired``, or a position with the axis chart
+    coordinates (frame ``chart``, tool axis ``tool_axis``; see :mod:`mjplan.tasks`).
+    """
+    n = Jv.shape[1]
+    if kind == _PLANAR:
+        u0, u1, u2 = R[0, 0], R[1, 0], R[2, 0]
+        e[0] = x[0] - p[0]
+        e[1] = x[1] - p[1]
+        d = x[2] - np.arctan2(u1, u0)
+        e[2] = np.arctan2(np.sin(d), np.cos(d))
+        den = u0 * u0 + u1 * u1
+        for j in range(n):
+            J[0, j] = Jv[0, j]
+            J[1, j] = Jv[1, j]
+            # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis
+            J[2, j] = Jw[2, j] - u2 * (u0 * Jw[0, j] + u1 * Jw[1, j]) / den
+    else:
+        for r in range(3):
+            e[r] = x[r] - p[r]
+            for j in range(n):
+                J[r, j] = Jv[r, j]
+        if kind == _POSE:
+            w = _log3(R_desired @ R.T)
+            for r in range(3):
+                e[3 + r] = w[r]
+                for j in range(n):
+                    J[3 + r, j] = Jw[r, j]
+        elif kind == _AXIS:
+            nw = R @ tool_axis
+            loc = chart.T @ nw
+            den = 1.0 + loc[2]
+            e[3] = x[3] - 2.0 * loc[0] / den
+            e[4] = x[4] - 2.0 * loc[1] / den
+            for j in range(n):
+                # d n / d q_j = w_j x n, in the chart frame; u = 2 n'_xy / (1 + n'_z)
+                d0 = Jw[1, j] * nw[2] - Jw[2, j] * nw[1]
+                d1 = Jw[2, j] * nw[0] - Jw[0, j] * nw[2]
+                d2 = Jw[0, j] * nw[1] - Jw[1, j] * nw[0]
+                dl0 = chart[0, 0] * d0 + chart[1, 0] * d1 + chart[2, 0] * d2
+                dl1 = chart[0, 1] * d0 + chart[1, 1] * d1 + chart[2, 1] * d2
+                dl2 = chart[0, 2] * d0 + chart[1, 2] * d1 + chart[2, 2] * d2
+                J[3, j] = 2.0 * (dl0 * den - loc[0] * dl2) / (den * den)
+                J[4, j] = 2.0 * (dl1 * den - loc[1] * dl2) / (den * den)
+
+
+@njit
+def _solve_free(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray,
+    use_h: bool,
+    free: NDArray[np.bool_],
+    fixed: FloatArray,
+    qd: FloatArray,
+    corr: FloatArray,
+) -> bool:  # pragma: no cover - compiled
+    """Velocity (into qd) and Newton step (into corr) with the non-free joints at ``fixed``.
+
+    The free joints take the least ``||q'||_Q`` velocity that carries the task
+    ``rhs[:, 0]`` minus what the held joints do, plus the null-space term ``h`` projected
+    onto their null space; ``corr`` solves ``rhs[:, 1]`` alone. False when the free joints
+    cannot carry the task (fewer than m, or their Jacobian is singular).
+    """
+    m, n = J.shape
+    idx = np.flatnonzero(free)
+    nf = idx.size
+    if nf < m:
+        return False
+    JF = np.empty((m, nf))
+    JW = np.empty((m, nf))
+    for a in range(nf):
+        for r in range(m):
+            JF[r, a] = J[r, idx[a]]
+            JW[r, a] = J[r, idx[a]] * w_inv[idx[a]]
+    r2 = rhs.copy()
+    for j in range(n):
+        if not free[j]:
+            for r in range(m):
+                r2[r, 0] -= J[r, j] * fixed[j]
+    ok, Y = _chol_solve(JW @ JF.T, r2)
+    if not ok:
+        return False
+    for j in range(n):
+        qd[j] = fixed[j]
+        corr[j] = 0.0
+    for a in range(nf):
+        acc0 = 0.0
+        acc1 = 0.0
+        for r in range(m):
+            acc0 += JW[r, a] * Y[r, 0]
+            acc1 += JW[r, a] * Y[r, 1]
+        qd[idx[a]] = acc0
+        corr[idx[a]] = acc1
+    if use_h:
+        hF = np.empty((nf, 1))
+        for a in range(nf):
+            hF[a, 0] = h[idx[a]]
+        ok, v = _chol_solve(JF @ JF.T, JF @ hF)
+        if not ok:
+            return False
+        back = JF.T @ v
+        for a in range(nf):
+            qd[idx[a]] += hF[a, 0] - back[a, 0]
+    return True
+
+
+@njit
+def _saturate(
+    J: FloatArray,
+    w_inv: FloatArray,
+    rhs: FloatArray,
+    h: FloatArray,
+    use_h: bool,
+    lb: FloatArray,
+    ub: FloatArray,
+    qd: FloatArray,
+    corr: FloatArray,
+) -> bool:  # pragma: no cover - compiled
+    """Saturation in the null space: hold joints at their bounds, the others carry the task.
+
+    The joint that passes its bound by the most is held at it and the task is solved again
+    on the remaining joints, until every joint is within its bounds (Flacco, De Luca and
+    Khatib's SNS, without task scaling: the path's time law is kept). False when the free
+    joints can no longer carry the task.
+    """
+    n = J.shape[1]
+    free = np.ones(n, dtype=np.bool_)
+    fixed = np.zeros(n)
+    for _ in range(n):
+        if not _solve_free(J, w_inv, rhs, h, use_h, free, fixed, qd, corr):
+            return False
+        worst = 0.0
+        jw = -1
+        for j in range(n):
+            if free[j]:
+                over = max(qd[j] - ub[j], lb[j] - qd[j])
+                if over > worst:
+                    worst, jw = over, j
+        if jw < 0:
+            return True
+        fixed[jw] = ub[jw] if qd[jw] > ub[jw] else lb[jw]
+        free[jw] = False
+    return False
+
+
+@njit
+def _filter(
+    kind: int,
+    q0: FloatArray,
+    x_ref: FloatArray,
+    R_ref: FloatArray,
+    xd_ref: FloatArray,
+    T: float,
+    w_inv: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    vmax: FloatArray,
+    pen_idx: NDArray[np.int64],
+    pen_c: FloatArray,
+    pen_half: FloatArray,
+    pen_gain: FloatArray,
+    ramp_steps: float,
+    chart: FloatArray,
+    tool_axis: FloatArray,
+    chain: tuple[Any, ...],
+    qs: FloatArray,
+    qds: FloatArray,
+    Js: FloatArray,
+    Es: FloatArray,
+) -> tuple[int, int, int]:  # pragma: no cover - compiled; tested through plan_nominal
+    """Algorithm 4.1 with the fade-in, the limits and the Newton step (module docstring).
+
+    Returns:
+        ``(status, k, saturated)``: status 0 when every sample was made; 1 when J lost
+        rank at sample k; 2 when the limits stopped the path at sample k (``qs[k]`` then
+        holds the filter's state there, ``Js[k]`` and ``Es[k]`` its Jacobian and error).
+    """
+    N, m, n = Js.shape
+    inv_T = 1.0 / T
+    q = q0.copy()
+    qd = np.zeros(n)
+    corr = np.zeros(n)
+    h = np.zeros(n)
+    qjet = np.zeros((1, 1, n))
+    R = np.zeros((1, 1, 3, 3))
+    p = np.zeros((1, 1, 3))
+    Jv = np.zeros((1, 1, 3, n))
+    Jw = np.zeros((1, 1, 3, n))
+    rhs = np.zeros((m, 2))
+    JW = np.zeros((m, n))
+    A = np.zeros((m, m))
+    L = np.zeros((m, m))
+    Y = np.zeros((m, 2))
+    Jh = np.zeros((m, 1))
+    v = np.zeros((m, 1))
+    ub = np.zeros(n)
+    lb = np.zeros(n)
+    saturated = 0
+    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
+    work = chain_work(1, n)
+    for k in range(N):
+        if k:
+            for j in range(n):
+                q[j] += T * qd[j]
+        for j in range(n):
+            qjet[0, 0, j] = q[j]
+        chain_state(
+            qjet, 0, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, work, R, p, Jv, Jw,
+        )  # fmt: skip
+        J = Js[k]
+        e = Es[k]
+        _task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], R_ref[k], chart, tool_axis, e, J
+        )
+        for r in range(m):
+            rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
+            rhs[r, 1] = e[r]
+            for j in range(n):
+                JW[r, j] = J[r, j] * w_inv[j]
+        for r in range(m):
+            for c in range(r + 1):
+                acc = 0.0
+                for j in range(n):
+                    acc += JW[r, j] * J[c, j]
+                A[r, c] = acc
+                A[c, r] = acc
+        if not _chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
+            qs[k] = q
+            return 1, k, saturated
+        _chol_apply(L, rhs, Y)
+        for j in range(n):
+            a0 = 0.0
+            a1 = 0.0
+            for r in range(m):
+                a0 += JW[r, j] * Y[r, 0]
+                a1 += JW[r, j] * Y[r, 1]
+            qd[j] = a0
+            corr[j] = a1  # one Newton step from the state onto the task
+        active = False
+        if pen_idx.size:
+            u = k / ramp_steps if ramp_steps > 0 else 1.0
+            scale = 1.0 if u >= 1.0 else u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+            for a in range(pen_idx.size):
+                i = pen_idx[a]
+                d = q[i] - pen_c[a]
+                over = abs(d) - pen_half[a]
+                if over > 0.0 and scale > 0.0:
+                    h[i] = scale * pen_gain[a] * over * (1.0 if d > 0 else -1.0)
+                    active = True
+                else:
+                    h[i] = 0.0
+            if active:  # inside the dead zone h = 0
+                # unweighted null-space projector (I - J^+ J), as Algorithm 4.1 writes it
+                for r in range(m):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += J[r, j] * h[j]
+                    Jh[r, 0] = acc
+                    for c in range(r + 1):
+                        acc = 0.0
+                        for j in range(n):
+                            acc += J[r, j] * J[c, j]
+                        A[r, c] = acc
+                        A[c, r] = acc
+                if not _chol(A, L):
+                    qs[k] = q
+                    return 1, k, saturated
+                _chol_apply(L, Jh, v)
+                for j in range(n):
+                    acc = 0.0
+                    for r in range(m):
+                        acc += J[r, j] * v[r, 0]
+                    qd[j] += h[j] - acc
+        inside = True
+        for j in range(n):
+            ub[j] = min(vmax[j], (hi[j] - q[j]) * inv_T)
+            lb[j] = max(-vmax[j], (lo[j] - q[j]) * inv_T)
+            if qd[j] > ub[j] or qd[j] < lb[j]:
+                inside = False
+        if not inside:
+            saturated += 1
+            if not _saturate(J, w_inv, rhs, h, active, lb, ub, qd, corr):
+                qs[k] = q
+                return 2, k, saturated
+        for j in range(n):
+            qs[k, j] = q[j] + corr[j]
+            qds[k, j] = qd[j]
+    return 0, N, saturated

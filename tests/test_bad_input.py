@@ -257,6 +257,18 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         lambda c: ["run", c.config(optimizer__line_order=7, optimizer__max_order=6), *_out(c)],
         ("'optimizer.line_order' in ", ": 7 is above optimizer.max_order = 6"),
     ),
+    "track_tol nan": (
+        lambda c: ["run", c.config(planner__track_tol=float("nan")), *_out(c)],
+        ("'planner.track_tol' in ", ": nan is out of range", "> 0"),
+    ),
+    "limits velocity negative": (
+        lambda c: ["run", c.config(limits__velocity={"joint1": -1.0}), *_out(c)],
+        ("'limits.velocity.joint1' in ", ": -1.0 is out of range", "> 0"),
+    ),
+    "limits position empty": (
+        lambda c: ["run", c.config(limits__position={"joint4": [0.1, -0.1]}), *_out(c)],
+        ("'limits.position.joint4' in ", "range [0.1, -0.1] is empty"),
+    ),
     "workers 0": (
         lambda c: ["run", c.config(optimizer__workers=0), *_out(c)],
         ("'optimizer.workers' in ", ": 0 is out of range", "in [1, 256]"),

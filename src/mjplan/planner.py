@@ -7,10 +7,14 @@ returns a :class:`PlanResult`. The segment optimizer plugs in after the windows.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing as mp
 import os
+import signal
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
@@ -18,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from mjplan.config import RunConfig, read_path_file
+from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ShapeError
 from mjplan.ik import UnreachableError, reach
@@ -189,12 +193,8 @@ def build(cfg: RunConfig) -> Problem:
     Raises:
         MjplanError: Any of its subclasses for a bad robot, task, trajectory or setting.
     """
-    rc = cfg.robot
-    if (rc.urdf is None) == (rc.example is None):
-        raise ShapeError("robot: give exactly one of `urdf` (a file) or `example` (a name)")
-    if rc.urdf is not None:
-        if rc.tool_frame is None:
-            raise ShapeError("robot.tool_frame is required with robot.urdf")
+    rc = cfg.robot  # exactly one of urdf and example, and the tool frame: checked by RunConfig
+    if rc.urdf is not None and rc.tool_frame is not None:
         robot = Robot.from_urdf(
             cfg.base_dir / rc.urdf,
             rc.tool_frame,
@@ -211,6 +211,7 @@ def build(cfg: RunConfig) -> Problem:
     trajectory, task = _trajectory(cfg)
     task.require_redundancy(robot.nq)
     pc = cfg.planner
+    sample_count(trajectory.duration, pc.period)  # before anything of that size exists
     Q = pc.Q if pc.Q is not None else tuple([1.0] * robot.nq)
     if len(Q) != robot.nq or any(not w > 0 for w in Q):
         raise ShapeError(
@@ -245,21 +246,7 @@ def build(cfg: RunConfig) -> Problem:
         ramp=pc.ramp,
     )
     seed = robot.check_q(pc.seed, "planner.seed") if pc.seed is not None else None
-    oc = cfg.optimizer
-    if not 3 <= oc.line_order <= oc.max_order:
-        raise ShapeError(
-            f"optimizer.line_order = {oc.line_order} must be between 3 and max_order "
-            f"({oc.max_order})"
-        )
-    if oc.order_step < 1 or oc.max_order < 3 or oc.eps <= 0 or oc.rho <= 0:
-        raise ShapeError(
-            f"optimizer settings order_step={oc.order_step} (>= 1), max_order={oc.max_order} "
-            f"(>= 3), eps={oc.eps} (> 0), rho={oc.rho} (> 0) are out of range"
-        )
-    if oc.max_mesh_iterations is not None and oc.max_mesh_iterations < 1:
-        raise ShapeError(f"optimizer.max_mesh_iterations = {oc.max_mesh_iterations} must be >= 1")
-    if oc.workers is not None and oc.workers < 1:
-        raise ShapeError(f"optimizer.workers = {oc.workers} must be >= 1")
+    oc = cfg.optimizer  # ranges checked by OptimizerConfig
     opt = OptimizerSettings(
         objective=oc.objective,
         eps=oc.eps,
@@ -293,8 +280,6 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
                 f"compensator.{key} = {list(vals)} must have {count} entries >= 0 (one per "
                 f"{'chain joint ' + str(robot.joint_names) if count == n else 'task component'})"
             )
-    if cc.sensor_delay < 0:
-        raise ShapeError(f"compensator.sensor_delay = {cc.sensor_delay} must be >= 0 periods")
     settings = CompensationSettings(
         offset_std=tuple(offsets),
         length_std=tuple(lengths),
@@ -307,13 +292,36 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
         zeta=cc.zeta,
         align=cc.align,
     )
-    settings.gains(cfg.planner.period)  # refuse unstable poles now, not after planning
-    if cc.rate_time_constant is not None and cc.rate_time_constant < cfg.planner.period:
-        raise ShapeError(
-            f"compensator.rate_time_constant = {cc.rate_time_constant} s must be at least one "
-            f"period ({cfg.planner.period} s), or null for the thesis's algorithm"
-        )
+    # what depends on the period is checked where it is used (CompensationSettings.check),
+    # so a run that never compensates does not fail on it
     return settings
+
+
+def sample_count(duration: float, period: float) -> int:
+    """Return the number of samples of a trajectory at period T, refusing too many.
+
+    Args:
+        duration: Trajectory duration [s].
+        period: T [s].
+
+    Raises:
+        ConfigError: Fewer than 5 samples (the five-point jerk needs them) or more than
+            :data:`~mjplan.config.MAX_SAMPLES`, naming ``planner.period``.
+    """
+    ratio = duration / period  # a float first: an absurd ratio must not overflow an int
+    if not (np.isfinite(ratio) and ratio + 1 <= MAX_SAMPLES):
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives "
+            f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed: raise planner.period "
+            "or shorten the trajectory (trajectory.speeds)"
+        )
+    n = int(np.floor(ratio + 1e-9)) + 1
+    if n < 5:
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives {n} "
+            "samples; the jerk measure needs at least 5: lower planner.period"
+        )
+    return n
 
 
 def check_reachable(problem: Problem) -> FloatArray:
@@ -545,12 +553,93 @@ def _optimize_windows(
     done: dict[int, WindowResult] = {}
     try:
         ctx = mp.get_context("fork") if fork else None
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-            futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(jobs)),
+            mp_context=ctx,
+            initializer=_worker_init,
+            # a forkserver's workers are its children, not ours: nothing to tie them to
+            initargs=(os.getpid() if mp.get_start_method() != "forkserver" else None,),
+        )
+        try:
+            with _signals_held():  # the workers are forked here
+                futures = {pool.submit(_window_job, i if fork else jobs[i]): i for i in order}
             for fut in as_completed(futures):
                 done[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(len(done), len(jobs))
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
     finally:
         _FORKED_JOBS.clear()
     return [done[i] for i in range(len(jobs))]
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM back while the pool forks its workers.
+
+    ``os.fork`` runs Python callbacks in the parent right after the fork, and Python
+    drops (prints and forgets) an exception that a signal handler raises inside one: a
+    signal arriving during a fork would be lost and the run would go on. Held, it is
+    delivered when the workers have started, where its exception stops the pool.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool after an error, Ctrl-C or the CLI's SIGTERM, without waiting on it.
+
+    ``shutdown`` alone waits for the windows being solved; the workers are killed
+    instead. The exception may have struck the pool halfway through starting (then
+    ``shutdown(wait=True)`` fails, or waits on a thread that never ran), and what is
+    being raised matters more than any cleanup error, so nothing here raises. The
+    pool's manager thread, which ends once its workers are gone, is given a moment to:
+    Python wakes it again at exit through a pipe it may be closing (3.11 prints an
+    ignored ``OSError`` then).
+    """
+    procs = getattr(pool, "_processes", None) or {}
+    manager = getattr(pool, "_executor_manager_thread", None)
+    for proc in list(procs.values()):
+        with contextlib.suppress(Exception):
+            proc.kill()
+    with contextlib.suppress(Exception):
+        pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None and manager.is_alive():
+        manager.join(timeout=2.0)
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent: int | None) -> None:
+    """Tie a pool worker's life to the process that started it.
+
+    On Linux the kernel kills the worker when its parent dies, however it dies (SIGKILL
+    included), so no worker outlives a killed run; elsewhere the pool's own shutdown is
+    what stops it. Ctrl-C goes to the whole terminal's process group: the parent handles
+    it (and stops the workers), so a worker ignores it instead of printing a traceback.
+
+    Args:
+        parent: The planning process's id, or None when the worker is not its child.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a handler inherited by fork
+    if hasattr(signal, "pthread_sigmask"):  # forked while the parent held them back
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    if parent is None:
+        return
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        os._exit(1)

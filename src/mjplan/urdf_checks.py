@@ -101,8 +101,10 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
         UrdfStructureError: A link or joint is named twice, the tree has no single root, a
             joint names a missing link or has an unknown type, a revolute or prismatic
             joint has no ``<limit>``, a ``<limit>`` lacks its effort or velocity or holds a
-            value that is not a finite number (or a negative effort or velocity), or an axis
-            is not three finite numbers.
+            value that is not a finite number (or a negative effort or velocity), an axis
+            is not three finite numbers, or an origin (of a joint, or of a link's
+            inertial, visual or collision element) is not three finite numbers within
+            :data:`MAX_ORIGIN`.
     """
     if not path.is_file():
         raise UrdfNotFoundError(f"URDF file {str(path)!r} does not exist (or is not a file)")
@@ -130,6 +132,10 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
     if not links:
         raise UrdfStructureError(f"no <link> {where}; a robot needs at least one link")
 
+    for el in root.findall("link"):
+        for part in ("inertial", "visual", "collision"):
+            for sub in el.findall(part):
+                _check_origins(sub, f"link {el.get('name')!r} ({part})", where)
     link_set = set(links)
     info: dict[str, UrdfJointInfo] = {}
     children: list[str] = []
@@ -157,6 +163,7 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
                 '<limit lower="..." upper="..." effort="..." velocity="..."/> (make it '
                 "continuous if it has no position limits)"
             )
+        _check_origins(el, f"joint {name!r}", where)
         mimic_el = el.find("mimic")
         mimic = mimic_el.get("joint") if mimic_el is not None else None
         info[name] = UrdfJointInfo(
@@ -204,6 +211,37 @@ def _read_limit(el: ET.Element, name: str, where: str) -> UrdfLimit | None:
         _rate(values["effort"], "effort", limit, name, where),
         _rate(values["velocity"], "velocity", limit, name, where),
     )
+
+
+#: Largest origin coordinate accepted [m] and angle [rad]: a joint a kilometre from its
+#: parent is a unit error (millimetres written as metres), not a robot.
+MAX_ORIGIN = 1000.0
+
+
+def _check_origins(el: ET.Element, what: str, where: str) -> None:
+    """Refuse an ``<origin>`` whose xyz or rpy is not three finite, plausible numbers."""
+    origin = el.find("origin")
+    if origin is None:
+        return
+    for attr, unit in (("xyz", "m"), ("rpy", "rad")):
+        raw = origin.get(attr)
+        if raw is None:
+            continue
+        try:
+            values = [float(v) for v in raw.split()]
+        except ValueError:
+            values = []
+        shown = raw if len(raw) <= 60 else raw[:57] + "..."
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise UrdfStructureError(
+                f"{what} has origin {attr}={shown!r} {where}; an origin's {attr} is three "
+                "finite numbers"
+            )
+        if max(abs(v) for v in values) > MAX_ORIGIN:
+            raise UrdfStructureError(
+                f"{what} has origin {attr}={shown!r} {where}; each value must be within "
+                f"+-{MAX_ORIGIN:g} {unit} (is it in the wrong unit?)"
+            )
 
 
 def _rate(value: float | None, key: str, limit: ET.Element, name: str, where: str) -> float:

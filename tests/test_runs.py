@@ -63,7 +63,14 @@ def test_tool_tracks_task_csv_by_forward_kinematics(run_dir):
     worst = 0.0
     for x_row, q_row in zip(task_rows, nom_rows, strict=True):
         x = task.value(robot.placement(q_row[1:]))
-        worst = max(worst, float(np.linalg.norm(task.error(x, x_row[1:]))))
+        if task.name == "axis":  # position, and the angle between the tool axes [rad]
+            n, n_d = x[3:], x_row[4:]
+            angle = np.arctan2(np.linalg.norm(np.cross(n, n_d)), n @ n_d)
+            d = float(np.hypot(np.linalg.norm(x[:3] - x_row[1:4]), angle))
+        else:
+            d = float(np.linalg.norm(task.error(x, x_row[1:])))
+        assert np.isfinite(d)
+        worst = max(worst, d)
     assert worst <= 1e-5
 
 
@@ -254,6 +261,8 @@ def test_every_config_plans_without_its_seed(config, tmp_path):
     p = tmp_path / config.name
     if "urdf" in data["robot"]:
         data["robot"]["urdf"] = str(config.parent / data["robot"]["urdf"])
+    if "file" in data["trajectory"]:
+        data["trajectory"]["file"] = str(config.parent / data["trajectory"]["file"])
     p.write_text(yaml.safe_dump(data))
     result = _plan(p)
     problem = result.problem

@@ -150,6 +150,47 @@ class _Section:
 
 
 @dataclass(frozen=True)
+class StageConfig(_Section):
+    """Section ``robot.mount.stage``: a built-in stage or gantry."""
+
+    _key: ClassVar[str] = "robot.mount.stage."
+
+    axes: tuple[Literal["x", "y", "z"], ...] = _doc(
+        "prismatic axes along the world's x, y, z, in the order they are stacked"
+    )
+    lower: tuple[float, ...] = _doc("lower end of each stroke [m]")
+    upper: tuple[float, ...] = _doc("upper end of each stroke [m]")
+    velocity: tuple[float, ...] = _doc("largest speed of each axis [m/s]", valid=POSITIVE)
+
+
+@dataclass(frozen=True)
+class MountConfig(_Section):
+    """Section ``robot.mount``: what carries the robot (an arm on a stage or a rail)."""
+
+    _key: ClassVar[str] = "robot.mount."
+
+    urdf: str | None = _doc("the carrier's URDF, relative to the config file's folder", None)
+    stage: StageConfig | None = _doc("a built-in stage instead of `urdf`", None)
+    frame: str | None = _doc(
+        "the carrier's frame the robot is fixed to (default: the stage's mount frame)", None
+    )
+    xyz: tuple[float, float, float] = _doc(
+        "position of the robot's root in that frame [m]", (0.0, 0.0, 0.0)
+    )
+    rpy: tuple[float, float, float] = _doc(
+        "orientation of the robot's root in that frame: roll, pitch, yaw [rad]", (0.0, 0.0, 0.0)
+    )
+
+    def _check(self) -> None:
+        if (self.urdf is None) == (self.stage is None):
+            raise _InvalidValue(
+                "robot.mount", "give exactly one of `urdf` (a carrier's file) or `stage`"
+            )
+        if self.urdf is not None and self.frame is None:
+            raise _InvalidValue("robot.mount.frame", "name the carrier's frame the robot sits on")
+
+
+@dataclass(frozen=True)
 class RobotConfig(_Section):
     """Section ``robot``."""
 
@@ -162,6 +203,7 @@ class RobotConfig(_Section):
         "joints to plan for (default: all that move the tool)", None
     )
     locked: dict[str, float] = _doc("values of joints locked off the chain", default_factory=dict)
+    mount: MountConfig | None = _doc("what carries the robot (default: nothing)", None)
 
     def _check(self) -> None:
         if self.joints is not None:

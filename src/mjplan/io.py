@@ -83,12 +83,17 @@ def config_digest(config_path: str | Path | None) -> str | None:
 
 
 def model_digest(robot: Robot) -> str | None:
-    """Return the SHA-256 of the URDF file the robot was loaded from.
+    """Return the SHA-256 of what the robot's kinematics were built from.
 
-    For an example-robot-data robot this is the wheel's URDF that was loaded. The plan
-    depends on the kinematics only, which the URDF holds whole (meshes do not move it).
+    The URDF's bytes (for an example-robot-data robot, the wheel's URDF that was loaded);
+    for a mounted robot, both URDFs' and a built-in stage's parameters
+    (:meth:`Robot.digest`). The plan depends on the kinematics only, which these hold
+    whole (meshes do not move them).
     """
-    return file_digest(robot.urdf_path)
+    try:
+        return robot.digest()
+    except OSError:
+        return None
 
 
 def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
@@ -100,11 +105,15 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
         "config_resolved": str(Path(config_path).resolve()) if config_path else None,
         "config_sha256": config_digest(config_path),
         "model_file": str(Path(p.robot.urdf_path).resolve()),
+        "model_files": [str(Path(src.path).resolve()) for src in p.robot.sources if src.path],
         "model_sha256": model_digest(p.robot),
         "robot": p.robot.name,
         "joints": p.robot.joint_names,
         "tool_frame": p.robot.tool_frame,
         "task_space": p.task.name,
+        "task": {"tool_axis": list(p.task.tool_axis), "pole": list(p.task.pole)}
+        if p.task.name == "axis"
+        else None,
         "T": p.settings.period,
         "Q": list(p.settings.Q),
         "samples": int(result.nominal.t.size),

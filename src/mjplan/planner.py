@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -36,6 +37,7 @@ from mjplan.limits import (
     limit_usage,
 )
 from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
+from mjplan.mounting import Stage, mounted
 from mjplan.nominal import (
     JointLimitPenalty,
     NominalSettings,
@@ -48,7 +50,7 @@ from mjplan.nominal import (
 )
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
-from mjplan.robot import Robot
+from mjplan.robot import Robot, example_urdf
 from mjplan.study import CompensationSettings
 from mjplan.tasks import TaskSpace, axis_pole
 from mjplan.trajectory import TaskTrajectory
@@ -187,27 +189,53 @@ def _trajectory(cfg: RunConfig) -> tuple[TaskTrajectory, TaskSpace]:
     return traj, task
 
 
+def _robot(cfg: RunConfig) -> Robot:
+    """The robot: a URDF or an example-robot-data robot, on its carrier when it has one."""
+    rc = cfg.robot  # exactly one of urdf and example, and the tool frame: checked by RunConfig
+    joints = list(rc.joints) if rc.joints else None
+    if rc.mount is None:
+        if rc.urdf is not None and rc.tool_frame is not None:
+            return Robot.from_urdf(
+                cfg.base_dir / rc.urdf, rc.tool_frame, joints=joints, q_locked=dict(rc.locked)
+            )
+        return Robot.from_example(
+            str(rc.example), rc.tool_frame, joints=joints, q_locked=dict(rc.locked)
+        )
+    dirs: tuple[Path, ...] = ()
+    if rc.urdf is not None:
+        arm, tool = cfg.base_dir / rc.urdf, rc.tool_frame
+    else:
+        arm, default_tool, share = example_urdf(str(rc.example))
+        tool, dirs = rc.tool_frame or default_tool, (share,)
+    if tool is None:
+        raise ShapeError(f"robot.tool_frame: name the tool frame of {str(arm)!r}")
+    mc = rc.mount
+    carrier: Path | Stage
+    if mc.stage is not None:
+        sc = mc.stage
+        carrier = Stage(tuple(sc.axes), tuple(sc.lower), tuple(sc.upper), tuple(sc.velocity))
+    else:
+        carrier = cfg.base_dir / str(mc.urdf)
+    return mounted(
+        arm,
+        carrier,
+        tool_frame=tool,
+        frame=mc.frame,
+        xyz=mc.xyz,
+        rpy=mc.rpy,
+        joints=joints,
+        q_locked=dict(rc.locked),
+        arm_package_dirs=dirs,
+    )
+
+
 def build(cfg: RunConfig) -> Problem:
     """Build the robot, task, trajectory and planner settings of a configuration.
 
     Raises:
         MjplanError: Any of its subclasses for a bad robot, task, trajectory or setting.
     """
-    rc = cfg.robot  # exactly one of urdf and example, and the tool frame: checked by RunConfig
-    if rc.urdf is not None and rc.tool_frame is not None:
-        robot = Robot.from_urdf(
-            cfg.base_dir / rc.urdf,
-            rc.tool_frame,
-            joints=list(rc.joints) if rc.joints else None,
-            q_locked=dict(rc.locked),
-        )
-    else:
-        robot = Robot.from_example(
-            str(rc.example),
-            rc.tool_frame,
-            joints=list(rc.joints) if rc.joints else None,
-            q_locked=dict(rc.locked),
-        )
+    robot = _robot(cfg)
     trajectory, task = _trajectory(cfg)
     task.require_redundancy(robot.nq)
     pc = cfg.planner

@@ -25,6 +25,7 @@ renamed ``name[kind]`` (so100's locked jaw joint ``gripper`` becomes the frame
 
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,6 +86,36 @@ class ChainJoint:
     continuous: bool = False
 
 
+@dataclass(frozen=True)
+class ModelSource:
+    """One part a robot's model was built from: a URDF file, or a built-in part.
+
+    Attributes:
+        path: The URDF file, or None for a part built in code (a :class:`~mjplan.mounting.Stage`).
+        info: What the URDF says about each of its joints (empty for a built-in part).
+        package_dirs: Folders where the URDF's ``package://`` URIs resolve (meshes).
+        description: For a built-in part, the parameters that define it (they enter the
+            robot's digest as a file's bytes do).
+        geometry: For a built-in part, a builder of its geometry model
+            (``geometry(model, kind)``), or None for none.
+    """
+
+    path: Path | None
+    info: dict[str, UrdfJointInfo]
+    package_dirs: tuple[Path, ...] = ()
+    description: str = ""
+    geometry: Callable[[pin.Model, pin.GeometryType], pin.GeometryModel] | None = None
+
+    def geometry_model(self, model: pin.Model, kind: pin.GeometryType) -> pin.GeometryModel:
+        """This part's geometry of ``kind`` (visual or collision) on ``model``."""
+        if self.path is not None:
+            dirs = [str(d) for d in self.package_dirs]
+            return pin.buildGeomFromUrdf(model, str(self.path), kind, package_dirs=dirs)
+        if self.geometry is not None:
+            return self.geometry(model, kind)
+        return pin.GeometryModel()
+
+
 def example_robot_data_dir() -> Path:
     """Return the ``share`` folder of the installed example-robot-data wheel.
 
@@ -120,6 +151,22 @@ def example_robot_names() -> dict[str, tuple[str, str | None]]:
     return names
 
 
+def example_urdf(name: str) -> tuple[Path, str | None, Path]:
+    """The URDF of an example-robot-data robot, its default tool frame and its package dir.
+
+    Raises:
+        UnknownRobotError: ``name`` is not an example-robot-data robot.
+    """
+    names = example_robot_names()
+    if name not in names:
+        raise UnknownRobotError(
+            f"{name!r} is not an example-robot-data robot; available: {sorted(names)}"
+        )
+    rel, default_tool = names[name]
+    share = example_robot_data_dir()
+    return share / "example-robot-data" / "robots" / rel, default_tool, share
+
+
 class Robot:
     """A kinematic chain from a URDF, with a tool frame.
 
@@ -153,6 +200,8 @@ class Robot:
         full_model: pin.Model | None = None,
         q_locked: FloatArray | None = None,
         tool_frame_id: int | None = None,
+        sources: tuple[ModelSource, ...] | None = None,
+        geometry: Callable[[pin.GeometryType], pin.GeometryModel] | None = None,
     ) -> None:
         """Wrap a serial Pinocchio model whose joints are the chain.
 
@@ -167,6 +216,8 @@ class Robot:
             q_locked: The full model's configuration holding the locked joints.
             tool_frame_id: Index of the tool frame in ``model.frames``, when its name
                 alone does not say which frame it is; default: :func:`frame_index`.
+            sources: The parts the model was built from (default: the URDF alone).
+            geometry: Builder of the full model's geometry of a kind (default: the URDF's).
 
         Raises:
             FrameNotFoundError: No frame of that name (or ``tool_frame_id`` names another).
@@ -194,6 +245,10 @@ class Robot:
         self.package_dirs = package_dirs
         self.full_model = full_model if full_model is not None else model
         self.q_locked = q_locked
+        self.sources = (
+            sources if sources is not None else (ModelSource(urdf_path, {}, package_dirs),)
+        )
+        self._geometry = geometry
         self.chain = _chain_of(model)
         self._tool_placement = model.frames[self.tool_frame_id].placement.homogeneous.copy()
         self._tool_parent = int(model.frames[self.tool_frame_id].parentJoint) - 1
@@ -236,33 +291,72 @@ class Robot:
             RobotModelError: Any of its subclasses, with a message naming the problem.
         """
         path = Path(path)
-        info = check_urdf(path)
         dirs = tuple(Path(p) for p in (package_dirs or []))
-        try:
-            # Package dirs matter for geometry only (meshes); kinematics ignores them.
-            full = pin.buildModelFromUrdf(str(path))
-        except Exception as e:  # Pinocchio raises a bare RuntimeError or ValueError
-            raise UrdfStructureError(
-                f"Pinocchio cannot build a model from {str(path)!r}: {e}"
-            ) from e
-        tool_id = frame_index(full, tool_frame, owner=repr(str(path)), what="tool frame")
+        full, info = load_urdf(path)
+        source = ModelSource(path, info, dirs)
+        return cls.from_model(
+            full, tool_frame, (source,), joints=joints, q_locked=q_locked, name=name
+        )
+
+    @classmethod
+    def from_model(
+        cls,
+        full: pin.Model,
+        tool_frame: str,
+        sources: tuple[ModelSource, ...],
+        *,
+        joints: list[str] | None = None,
+        q_locked: dict[str, float] | None = None,
+        name: str | None = None,
+        geometry: Callable[[pin.GeometryType], pin.GeometryModel] | None = None,
+    ) -> Robot:
+        """Make the robot of a full Pinocchio model built from ``sources``.
+
+        Each URDF source's checks run on the chain joints it holds (see :meth:`from_urdf`).
+
+        Args:
+            full: The model, every joint free.
+            tool_frame: See :meth:`from_urdf`.
+            sources: The parts the model was built from; the first URDF is the robot's
+                :attr:`urdf_path`.
+            joints: See :meth:`from_urdf`.
+            q_locked: See :meth:`from_urdf`.
+            name: Name to report; default: the model's name.
+            geometry: Builder of the full model's geometry (default: the first URDF's).
+
+        Raises:
+            RobotModelError: Any of its subclasses, with a message naming the problem.
+        """
+        owner = repr(str(sources[0].path)) if sources and sources[0].path else repr(full.name)
+        tool_id = frame_index(full, tool_frame, owner=owner, what="tool frame")
         chain, moving = _chain_joints(full, tool_id, joints)
-        check_chain(path, info, chain, moving)
-        problems = yourdfpy_errors(path, joints=chain)
-        if problems:
-            raise UrdfStructureError(f"URDF file {str(path)!r} is invalid: {'; '.join(problems)}")
+        info: dict[str, UrdfJointInfo] = {}
+        for src in sources:
+            info.update(src.info)
+            if src.path is None:
+                continue
+            mine = [j for j in chain if j in src.info]
+            check_chain(src.path, src.info, mine, [j for j in moving if j in src.info])
+            problems = yourdfpy_errors(src.path, joints=mine)
+            if problems:
+                raise UrdfStructureError(
+                    f"URDF file {str(src.path)!r} is invalid: {'; '.join(problems)}"
+                )
         _check_joint_kinds(full, chain, info)
         q_ref = _locked_configuration(full, chain, q_locked or {})
         model, reduced_tool_id = _reduce(full, tool_id, chain, q_ref, tool_frame)
+        first = next((src for src in sources if src.path is not None), None)
         return cls(
             model,
             tool_frame,
             name=name or full.name,
-            urdf_path=path,
-            package_dirs=dirs,
+            urdf_path=first.path if first is not None and first.path else Path(full.name),
+            package_dirs=first.package_dirs if first is not None else (),
             full_model=full,
             q_locked=q_ref,
             tool_frame_id=reduced_tool_id,
+            sources=sources,
+            geometry=geometry,
         )
 
     @classmethod
@@ -289,20 +383,14 @@ class Robot:
             UnknownRobotError: ``name`` is not an example-robot-data robot.
             RobotModelError: See :meth:`from_urdf`.
         """
-        names = example_robot_names()
-        if name not in names:
-            raise UnknownRobotError(
-                f"{name!r} is not an example-robot-data robot; available: {sorted(names)}"
-            )
-        rel, default_tool = names[name]
+        path, default_tool, share = example_urdf(name)
         tool = tool_frame or default_tool
         if tool is None:
             raise FrameNotFoundError(
                 f"example-robot-data robot {name!r} has no default tool frame; name one"
             )
-        share = example_robot_data_dir()
         return cls.from_urdf(
-            share / "example-robot-data" / "robots" / rel,
+            path,
             tool,
             joints=joints,
             q_locked=q_locked,
@@ -406,6 +494,32 @@ class Robot:
         # eigenpy returns a 6 x 1 matrix as a vector of 6: keep the column for n = 1
         return np.array(J, dtype=float).reshape(6, self.nq)
 
+    def geometry(self, kind: pin.GeometryType = pin.GeometryType.VISUAL) -> pin.GeometryModel:
+        """The geometry (visual or collision) of :attr:`full_model`, for drawing the robot.
+
+        Raises:
+            Exception: Whatever Pinocchio raises for a missing or unreadable mesh.
+        """
+        if self._geometry is not None:
+            return self._geometry(kind)
+        return self.sources[0].geometry_model(self.full_model, kind)
+
+    def digest(self) -> str:
+        """SHA-256 of what the kinematics were built from.
+
+        Each URDF's bytes and each built-in part's parameters, in order: a changed file
+        makes another digest.
+        """
+        if len(self.sources) == 1 and self.sources[0].path and not self.sources[0].description:
+            # one URDF: the SHA-256 of its bytes, which any tool can check
+            return hashlib.sha256(Path(self.sources[0].path).read_bytes()).hexdigest()
+        h = hashlib.sha256()
+        for src in self.sources:
+            if src.path is not None:
+                h.update(hashlib.sha256(Path(src.path).read_bytes()).digest())
+            h.update(src.description.encode())
+        return h.hexdigest()
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, tool_frame={self.tool_frame!r}, joints={self.joint_names})"
 
@@ -420,6 +534,21 @@ FRAME_PREFERENCE: tuple[pin.FrameType, ...] = (
     pin.FrameType.OP_FRAME,
     pin.FrameType.SENSOR,
 )
+
+
+def load_urdf(path: Path) -> tuple[pin.Model, dict[str, UrdfJointInfo]]:
+    """Check a URDF file and build its Pinocchio model (every joint free).
+
+    Raises:
+        RobotModelError: The file is missing, malformed, or Pinocchio cannot build it.
+    """
+    info = check_urdf(path)
+    try:
+        # Package dirs matter for geometry only (meshes); kinematics ignores them.
+        full = pin.buildModelFromUrdf(str(path))
+    except Exception as e:  # Pinocchio raises a bare RuntimeError or ValueError
+        raise UrdfStructureError(f"Pinocchio cannot build a model from {str(path)!r}: {e}") from e
+    return full, info
 
 
 def _rank(frame_type: pin.FrameType) -> int:

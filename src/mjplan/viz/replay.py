@@ -177,12 +177,8 @@ def _visualizer(robot: Robot, viewer: meshcat.Visualizer, root: str) -> MeshcatV
     dirs = [str(p) for p in robot.package_dirs]
     model = robot.full_model
     try:
-        visual = pin.buildGeomFromUrdf(
-            model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
-        )
-        collision = pin.buildGeomFromUrdf(
-            model, str(robot.urdf_path), pin.GeometryType.COLLISION, package_dirs=dirs
-        )
+        visual = robot.geometry(pin.GeometryType.VISUAL)
+        collision = robot.geometry(pin.GeometryType.COLLISION)
         viz = MeshcatVisualizer(model, collision, visual)
         with contextlib.redirect_stdout(io.StringIO()):
             viz.initViewer(viewer=viewer)

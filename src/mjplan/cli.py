@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import logging
 import math
 import multiprocessing
 import os
@@ -19,7 +20,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -254,19 +256,21 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
             _say(notice)
         run = read_run(out)
     progress = _progress("compensating runs", args.quiet)
-    study = compensation_study(
-        problem.robot,
-        problem.task,
-        problem.settings.period,
-        problem.settings.Q,
-        run["nominal"][:, 1:],
-        run["plan"][:, 1:],
-        problem.compensation,
-        runs=args.runs,
-        seed=args.seed,
-        x_task=run["task"][:, 1:],
-        progress=progress,
-    )
+    with _executor(args.scheduler) as (executor, _):
+        study = compensation_study(
+            problem.robot,
+            problem.task,
+            problem.settings.period,
+            problem.settings.Q,
+            run["nominal"][:, 1:],
+            run["plan"][:, 1:],
+            problem.compensation,
+            runs=args.runs,
+            seed=args.seed,
+            x_task=run["task"][:, 1:],
+            progress=progress,
+            executor=executor,
+        )
     folder = write_compensation(
         out,
         study,
@@ -387,8 +391,90 @@ def _parser() -> argparse.ArgumentParser:
         default="127.0.0.1",
         help="address the live viewer listens on (default 127.0.0.1; 0.0.0.0: every interface)",
     )
+    bat = sub.add_parser("batch", help="plan many configs, one job each, on Dask or here")
+    bat.add_argument("configs", nargs="+", help="config files, or folders of *.yaml")
+    bat.add_argument("--out", required=True, type=out, help="folder of the runs and batch.json")
+    bat.add_argument("--force", action="store_true", help=force_help)
+    bat.add_argument(
+        "--no-resume", action="store_true", help="plan again jobs whose run is up to date"
+    )
+    bat.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
+    bat.add_argument("--quiet", action="store_true", help="print nothing on success")
+    for p in (bat, comp):
+        p.add_argument(
+            "--scheduler",
+            type=_scheduler,
+            default="local",
+            help="where jobs run: `local` (a Dask LocalCluster sized to this machine; the "
+            "default, or the cluster DASK_SCHEDULER_ADDRESS names), `none` (one after another "
+            "in this process), or a scheduler's address tcp://HOST:PORT",
+        )
     sub.add_parser("keys", help="print the reference of every configuration key")
     return parser
+
+
+def _scheduler(text: str) -> str:
+    if text in ("local", "none") or text.startswith(("tcp://", "tls://", "inproc://")):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not `local`, `none` or a scheduler address like tcp://HOST:PORT"
+    )
+
+
+@contextlib.contextmanager
+def _executor(spec: str) -> Iterator[tuple[Executor | None, str]]:
+    """A Dask executor for ``--scheduler`` (Dask imported only here), or None for `none`."""
+    if spec == "none":
+        yield None, "this process"
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as e:  # pragma: no cover - distributed is a dependency
+        raise MjplanError("--scheduler needs Dask: pip install distributed") from e
+    address = spec if spec != "local" else os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if address:
+        try:
+            client = Client(address, timeout="10s")
+        except OSError as e:
+            raise MjplanError(f"cannot reach the Dask scheduler at {address!r}: {e}") from e
+        with client:
+            n = len(client.scheduler_info().get("workers", {}))
+            yield client.get_executor(), f"the Dask cluster at {address} ({n} workers)"
+        return
+    n = os.cpu_count() or 1
+    with (
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client.get_executor(), f"a Dask LocalCluster of {n} workers"
+
+
+def _batch(args: argparse.Namespace, written: list[str]) -> int:
+    from mjplan.batch import collect_configs, run_batch, summary_table
+
+    configs = collect_configs(args.configs)
+    with _executor(args.scheduler) as (executor, where):
+        result = run_batch(
+            configs,
+            args.out,
+            executor=executor,
+            where=where,
+            optimize=not args.nominal_only,
+            force=args.force,
+            resume=not args.no_resume,
+            progress=_progress("planning configs", args.quiet),
+        )
+    written.append(str(result.folder / "batch.json"))
+    if not args.quiet:
+        print(summary_table(result))
+        print(f"\nwrote {result.folder}/batch.json and a run folder per planned job")
+    return 0 if all(j.status != "failed" for j in result.jobs) else 1
 
 
 #: Seconds a first Ctrl-C or SIGTERM leaves for cleaning up before the process ends anyway.
@@ -488,6 +574,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "compensate": _compensate,
         "plot": _plot,
         "replay": _replay,
+        "batch": _batch,
     }
     with _Interrupts(written) as interrupts:
         try:

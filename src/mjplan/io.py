@@ -96,7 +96,9 @@ def model_digest(robot: Robot) -> str | None:
         return None
 
 
-def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
+def report_dict(
+    result: PlanResult, config_path: str | None, *, timings: bool = True
+) -> dict[str, Any]:
     """Return the JSON report of a run as plain data."""
     p = result.problem
     return {
@@ -135,8 +137,9 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
             "limit_fractions": usage_dict(result.usage_plan, p.robot.joint_names),
         },
         "objective": p.optimizer.objective,
-        "windows": [_window_dict(result, i) for i in range(len(result.windows))],
-        "timings": dict(result.timings),
+        "windows": [_window_dict(result, i, timings) for i in range(len(result.windows))],
+        # a batch leaves the wall times out: its run files do not depend on the machine
+        "timings": dict(result.timings) if timings else None,
     }
 
 
@@ -164,7 +167,7 @@ def usage_dict(usage: LimitUsage, joints: list[str]) -> dict[str, dict[str, floa
     }
 
 
-def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
+def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, Any]:
     w = result.windows[i]
     out: dict[str, Any] = {
         "t0": w.t0,
@@ -209,7 +212,7 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                     "optimized_peak": after.peak,
                     "optimized_exact_peak": res.exact_peak,
                 },
-                "solve_s": res.solve_s,
+                "solve_s": res.solve_s if timings else None,
             }
         )
     return out
@@ -397,6 +400,7 @@ def write_run(
     config_path: str | None = None,
     *,
     force: bool = False,
+    timings: bool = True,
 ) -> Path:
     """Write ``task.csv``, ``nominal.csv``, ``plan.csv`` and ``report.json`` atomically.
 
@@ -409,6 +413,8 @@ def write_run(
         result: The plan.
         config_path: The config it was made from (recorded in ``report.json``).
         force: Replace a run of another config, or a damaged one.
+        timings: Record the wall times in ``report.json`` (a batch leaves them out, so
+            that its run files are the same wherever the jobs ran).
 
     Returns:
         The output folder.
@@ -426,7 +432,7 @@ def write_run(
         joints = ["t", *result.problem.robot.joint_names]
         _write_csv(tmp / "nominal.csv", joints, np.hstack([t, nom.q]))
         _write_csv(tmp / "plan.csv", joints, np.hstack([t, result.q]))
-        report = report_dict(result, config_path)
+        report = report_dict(result, config_path, timings=timings)
         (tmp / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     return out
 

@@ -178,11 +178,7 @@ def mounted(
     full = pin.appendModel(base, arm_model, mount_id, aMb)
     full.name = name or f"{arm_model.name} on {base.name}"
 
-    def geometry(kind: pin.GeometryType) -> pin.GeometryModel:
-        g_base = base_src.geometry_model(base, kind)
-        g_arm = arm_src.geometry_model(arm_model, kind)
-        return pin.appendModel(base, arm_model, g_base, g_arm, mount_id, aMb)[1]
-
+    geometry = _MountedGeometry(base, base_src, arm_model, arm_src, mount_id, aMb)
     return Robot.from_model(
         full,
         tool_frame,
@@ -192,6 +188,27 @@ def mounted(
         name=full.name,
         geometry=geometry,
     )
+
+
+@dataclass(frozen=True)
+class _MountedGeometry:
+    """The geometry of a mounted robot: both parts' geometry composed like their models.
+
+    An object rather than a closure, so a mounted robot pickles (for process pools and
+    Dask workers).
+    """
+
+    base: pin.Model
+    base_src: ModelSource
+    arm: pin.Model
+    arm_src: ModelSource
+    mount_id: int
+    aMb: pin.SE3
+
+    def __call__(self, kind: pin.GeometryType) -> pin.GeometryModel:
+        g_base = self.base_src.geometry_model(self.base, kind)
+        g_arm = self.arm_src.geometry_model(self.arm, kind)
+        return pin.appendModel(self.base, self.arm, g_base, g_arm, self.mount_id, self.aMb)[1]
 
 
 def _rename_shared_frames(model: pin.Model, taken: set[str], prefix: str) -> None:

@@ -10,6 +10,7 @@ improvement over the nominal.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -274,6 +275,50 @@ class StudyResult:
         return 1.0 - opt.cost / nom.cost
 
 
+def study_run(
+    robot: Robot,
+    task: TaskSpace,
+    refs: dict[str, PlanReference],
+    gains: CompensatorGains,
+    Q: FloatArray,
+    settings: CompensationSettings,
+    seed: int,
+    index: int,
+    x_task: FloatArray | None = None,
+) -> StudyRun:
+    """Run i of a study: draw the disturbed robot and run both plans on it.
+
+    Run i draws its kinematic errors from ``numpy.random.default_rng([seed, i])`` and its
+    sensor noise from ``default_rng([seed, i, 1])``, so it is the same wherever and in
+    whatever order it runs (one process, a pool, a Dask cluster).
+    """
+    rng = np.random.default_rng([seed, index])
+    errors = sample_errors(robot, settings.offset_std, settings.length_std, rng)
+    true_robot = disturbed_robot(robot, errors)
+    sims = {}
+    for name, ref in refs.items():
+        sensor = Sensor(
+            true_robot,
+            task,
+            noise_std=settings.noise_std,
+            delay=settings.delay,
+            rng=np.random.default_rng([seed, index, 1]),  # the same noise for both plans
+        )
+        sims[name] = simulate(
+            true_robot,
+            task,
+            ref,
+            gains,
+            Q,
+            sensor=sensor,
+            predict=settings.predict,
+            rate_time_constant=settings.rate_time_constant,
+            align=settings.align,
+            x_task=x_task,
+        )
+    return StudyRun(index, errors, sims["nominal"], sims["optimized"])
+
+
 def compensation_study(
     robot: Robot,
     task: TaskSpace,
@@ -287,11 +332,29 @@ def compensation_study(
     seed: int = 0,
     x_task: FloatArray | None = None,
     progress: Callable[[int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> StudyResult:
     """Run the nominal and the optimized plan on ``runs`` seeded disturbed robots.
 
     Run i draws its kinematic errors from ``numpy.random.default_rng([seed, i])``, so a
-    run is reproducible on its own and independent of how many runs are asked for.
+    run is reproducible on its own and independent of how many runs are asked for
+    (:func:`study_run`).
+
+    Args:
+        robot: The robot the plans were made for.
+        task: The task space.
+        period: T [s].
+        Q: Joint weight of the cost.
+        q_nominal: The nominal's samples, shape (N, n).
+        q_optimized: The plan's samples, shape (N, n).
+        settings: Disturbances, sensor and compensator settings.
+        runs: How many disturbed robots.
+        seed: The study's seed.
+        x_task: The desired task values, to report the true task error.
+        progress: Called as ``progress(done, runs)`` after each run.
+        executor: Where the runs go (any ``concurrent.futures.Executor``, such as a Dask
+            client's ``get_executor()``); default: one after another in this process.
+            The result is the same either way.
     """
     settings.check(period, int(np.shape(q_nominal)[0]))
     gains = settings.gains(period)
@@ -305,32 +368,44 @@ def compensation_study(
         jerk_cost(instantaneous_cost(q_optimized, period, Qa), period),
     )
     result = StudyResult(settings=settings, gains=gains, seed=seed, undisturbed=undisturbed)
-    for i in range(1, runs + 1):
-        rng = np.random.default_rng([seed, i])
-        errors = sample_errors(robot, settings.offset_std, settings.length_std, rng)
-        true_robot = disturbed_robot(robot, errors)
-        sims = {}
-        for name, ref in refs.items():
-            sensor = Sensor(
-                true_robot,
-                task,
-                noise_std=settings.noise_std,
-                delay=settings.delay,
-                rng=np.random.default_rng([seed, i, 1]),  # the same noise for both plans
-            )
-            sims[name] = simulate(
-                true_robot,
-                task,
-                ref,
-                gains,
-                Qa,
-                sensor=sensor,
-                predict=settings.predict,
-                rate_time_constant=settings.rate_time_constant,
-                align=settings.align,
-                x_task=x_task,
-            )
-        result.runs.append(StudyRun(i, errors, sims["nominal"], sims["optimized"]))
+    args = (robot, task, refs, gains, Qa, settings, seed)
+    if executor is None:
+        for i in range(1, runs + 1):
+            result.runs.append(study_run(*args, i, x_task))
+            if progress is not None:
+                progress(i, runs)
+        return result
+    # Each job computes the plans' references itself (a few percent of a run's time) and
+    # does two runs: the samples travel to the workers, not megabytes of Jacobians per run.
+    chunks = [list(range(i, min(i + 2, runs + 1))) for i in range(1, runs + 1, 2)]
+    plans = (robot, task, period, q_nominal, q_optimized, gains, Qa, settings, seed)
+    futures = [executor.submit(_study_chunk, *plans, chunk, x_task) for chunk in chunks]
+    done: dict[int, StudyRun] = {}
+    for fut in as_completed(futures):
+        for run in fut.result():
+            done[run.index] = run
         if progress is not None:
-            progress(i, runs)
+            progress(len(done), runs)
+    result.runs.extend(done[i] for i in range(1, runs + 1))
     return result
+
+
+def _study_chunk(
+    robot: Robot,
+    task: TaskSpace,
+    period: float,
+    q_nominal: FloatArray,
+    q_optimized: FloatArray,
+    gains: CompensatorGains,
+    Q: FloatArray,
+    settings: CompensationSettings,
+    seed: int,
+    indices: list[int],
+    x_task: FloatArray | None,
+) -> list[StudyRun]:
+    """Some runs of a study, on a worker: the references once, then each run."""
+    refs = {
+        "nominal": plan_reference(robot, task, q_nominal, period, None),
+        "optimized": plan_reference(robot, task, q_optimized, period, None),
+    }
+    return [study_run(robot, task, refs, gains, Q, settings, seed, i, x_task) for i in indices]

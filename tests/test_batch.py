@@ -1,0 +1,134 @@
+"""Batches on Dask: a real scheduler and two worker processes against one process, file for
+file; failures recorded, resume, and the compensate study distributed the same way."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import ROOT
+
+from mjplan.batch import BatchError, collect_configs, run_batch
+from mjplan.cli import main
+from mjplan.random_paths import path_config, random_path
+
+RUN_FILES = ("task.csv", "nominal.csv", "plan.csv", "report.json")
+
+
+def _configs(folder: Path, count: int) -> list[Path]:
+    """Seeded random paths on rrrtt (the constrained template), short so the batch is quick."""
+    from mjplan.config import from_dict
+    from mjplan.planner import build
+
+    tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data["robot"]["urdf"] = str(ROOT / "urdf" / "rrrtt.urdf")
+    base = build(from_dict(data, str(tpath)))
+    out = []
+    for i in range(count):
+        rng = np.random.default_rng([11, i])
+        path = random_path(base.robot, base.task, rng, corners=(3, 3), length=(0.3, 0.6))
+        p = folder / f"job{i}.yaml"
+        p.write_text(yaml.safe_dump(path_config(data, path, f"job{i}")))
+        out.append(p)
+    return out
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A Dask scheduler and two single-threaded worker processes on localhost."""
+    folder = tmp_path_factory.mktemp("dask")
+    sched_file = folder / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+         "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True,
+    )  # fmt: skip
+    workers = None
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.is_file() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        workers = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "2",
+             "--nthreads", "1", "--no-dashboard", "--local-directory", str(folder)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            start_new_session=True,
+        )  # fmt: skip
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for proc in (workers, scheduler):
+            if proc is not None and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in (workers, scheduler):
+            if proc is not None:
+                try:
+                    proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_a_batch_on_two_workers_matches_one_process_byte_for_byte(tmp_path, cluster):
+    configs = _configs(tmp_path, 6)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(configs[0].read_text().replace("job0", "bad").replace("speeds:", "speedz:"))
+    serial, dist = tmp_path / "serial", tmp_path / "dist"
+    assert main(["batch", *map(str, configs), str(bad), "--out", str(serial),
+                 "--scheduler", "none", "--quiet"]) == 1  # fmt: skip
+    assert main(["batch", *map(str, configs), str(bad), "--out", str(dist),
+                 "--scheduler", cluster, "--quiet"]) == 1  # fmt: skip
+    for i in range(6):
+        for name in RUN_FILES:
+            a = (serial / f"job{i}" / name).read_bytes()
+            b = (dist / f"job{i}" / name).read_bytes()
+            assert a == b, (i, name)
+    report = json.loads((dist / "batch.json").read_text())
+    assert report["summary"] == {"jobs": 7, "planned": 6, "up_to_date": 0, "failed": 1}
+    failed = [j for j in report["jobs"] if j["status"] == "failed"]
+    assert "speedz" in failed[0]["error"] and "\n" not in failed[0]["error"]
+    assert "Dask cluster" in report["where"]
+    # a second batch skips what is up to date, and plans a changed config again
+    configs[2].write_text(configs[2].read_text().replace("blend_radius: ", "blend_radius: 0"))
+    result = run_batch(configs, dist)
+    assert [j.status for j in result.jobs] == ["up to date"] * 2 + ["planned"] + ["up to date"] * 3
+
+
+def test_the_compensate_study_on_two_workers_matches_one_process(tmp_path, cluster):
+    cfg = ROOT / "configs" / "rrrtt_constrained.yaml"
+    outs = {}
+    for name, sched in (("serial", "none"), ("dist", cluster)):
+        out = tmp_path / name
+        assert main(["compensate", str(cfg), "--out", str(out), "--runs", "6",
+                     "--scheduler", sched, "--quiet"]) == 0  # fmt: skip
+        outs[name] = out / "compensate"
+    files = sorted(p.name for p in outs["serial"].iterdir())
+    assert len(files) == 13  # compensate.json and two CSVs per run
+    for name in files:
+        assert (outs["serial"] / name).read_bytes() == (outs["dist"] / name).read_bytes(), name
+
+
+def test_configs_and_names(tmp_path):
+    with pytest.raises(BatchError, match="neither a config file nor a folder"):
+        collect_configs([tmp_path / "nope"])
+    with pytest.raises(BatchError, match="no config files"):
+        collect_configs([tmp_path])
+    a = _configs(tmp_path, 1)[0]
+    b = tmp_path / "copy.yaml"
+    b.write_text(a.read_text())  # the same run name, job0
+    with pytest.raises(BatchError, match=r"run names \['job0'\] are used by more than one"):
+        run_batch([a, b], tmp_path / "out")
+    assert collect_configs([tmp_path]) == [b, a]

@@ -38,6 +38,7 @@ from mjplan.io import (
     write_compensation,
     write_run,
 )
+from mjplan.metrics import JerkCost
 from mjplan.planner import PlanResult, build, plan, sample_count
 from mjplan.study import StudyResult, compensation_study
 
@@ -56,30 +57,49 @@ def summary(result: PlanResult) -> str:
         f"limits     plan uses {_usage(result)}"
         + (f"; nominal held at a limit on {nom.saturated} samples" if nom.saturated else ""),
         "",
-        f"{'':10s} {'cost':>12s} {'peak':>12s}",
-        f"{'nominal':10s} {result.nominal_cost.cost:12.1f} {result.nominal_cost.peak:12.1f}",
+        "jerk of the joints on the written samples: |q'''|_Q is the Q-weighted norm of the",
+        "five-point jerk of each sample [rad/s^3; m/s^3 for a prismatic joint]",
+        f"{'':10s} {'integral |q' + J3 + '|_Q':>22s} {'integral |q' + J3 + '|_Q^2':>24s} "
+        f"{'peak |q' + J3 + '|_Q':>16s}",
+        f"{'':10s} {'[rad/s^2]':>22s} {'[rad^2/s^5]':>24s} {'[rad/s^3]':>16s}",
+        _cost_row("nominal", result.nominal_cost),
     ]
     if result.window_results:
         nc, pc = result.nominal_cost, result.plan_cost
-        lines.append(f"{'optimized':10s} {pc.cost:12.1f} {pc.peak:12.1f}")
+        lines.append(_cost_row("optimized", pc, nc))
+        minimized = {"squared": "the squared integral", "norm": "the integral (the thesis's)"}
         lines.append(
-            f"{'removed':10s} {100 * (1 - pc.cost / nc.cost):11.1f}% "
-            f"{100 * (1 - pc.peak / nc.peak):11.1f}%   (objective {p.optimizer.objective})"
+            f"the optimizer minimized {minimized[p.optimizer.objective]} (optimizer.objective: "
+            f"{p.optimizer.objective}); the other measure may rise where it spreads the jerk"
         )
     lines += [
         "",
-        f"high-jerk windows (threshold {p.threshold:g}, lead {p.lead:g} s): {len(result.windows)}",
+        f"high-jerk windows, where |q{J3}|_Q passes {p.threshold:g} (optimizer.threshold), "
+        f"widened by {p.lead:g} s (optimizer.lead): {len(result.windows)}",
     ]
+    if result.windows:
+        lines.append(
+            f"   #  from .. to [s]     integral |q{J3}|_Q [rad/s^2]   integral |q{J3}|_Q^2 "
+            "[rad^2/s^5]   z joints   mesh iterations   solve [s]   status"
+        )
+        lines.append(f"{'':24s}nominal  optimized         nominal   optimized")
     for i, w in enumerate(result.windows):
-        line = f"  {i:2d}  t = {w.t0:7.3f} .. {w.tf:7.3f} s   nominal {w.nominal.cost:9.1f}"
+        before = result.window_costs[i][0] if i < len(result.window_costs) else w.nominal
+        line = f"  {i:2d}  {w.t0:7.3f} .. {w.tf:7.3f}  {before.cost:9.1f}"
         if i < len(result.window_results):
             res = result.window_results[i]
             after = result.window_costs[i][1]
             line += (
-                f"  optimized {after.cost:9.1f}  z {','.join(res.z_joints)}  "
-                f"{len(res.iterations)} mesh it.  {res.solve_s:6.2f} s  {res.status}"
+                f" {after.cost:10.1f}  {before.squared:14.4g} {after.squared:11.4g}   "
+                f"{','.join(res.z_joints)}  {len(res.iterations)}  {res.solve_s:6.2f}  "
+                f"{res.status}"
             )
         lines.append(line)
+    if result.window_results:
+        lines.append(
+            "(z joints: the r joints the optimizer moves freely, the others close the task; "
+            "mesh iterations: passes of the hp mesh, Algorithm 3.1)"
+        )
     lines.append("")
     tm = result.timings
     lines.append(
@@ -87,6 +107,25 @@ def summary(result: PlanResult) -> str:
         f"total {tm['total_s']:.3f} s"
     )
     return "\n".join(lines)
+
+
+J3 = "'''"  # the jerk's three primes, for the summary's labels
+
+
+def _cost_row(label: str, c: JerkCost, ref: JerkCost | None = None) -> str:
+    """One row of the summary's cost table, with the change against ``ref``."""
+
+    def cell(value: float, base: float | None, width: int, fmt: str) -> str:
+        text = format(value, fmt)
+        if base is not None and base > 0:
+            text += f" ({100 * (value / base - 1):+.1f}%)"
+        return f"{text:>{width}s}"
+
+    return (
+        f"{label:10s} {cell(c.cost, ref.cost if ref else None, 22, '.1f')} "
+        f"{cell(c.squared, ref.squared if ref else None, 24, '.4g')} "
+        f"{cell(c.peak, ref.peak if ref else None, 16, '.1f')}"
+    )
 
 
 def _vector(q: object) -> str:
@@ -346,6 +385,9 @@ def _parser() -> argparse.ArgumentParser:
         prog="mjplan",
         description="Minimum-jerk joint motion for redundant robots on a task trajectory.",
     )
+    from mjplan import __version__
+
+    parser.add_argument("--version", action="version", version=f"mjplan {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     force_help = "replace a run of another config (or a damaged run) in --out"
     out = _nonempty("--out")
@@ -357,7 +399,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help=force_help)
     run.add_argument("--quiet", action="store_true", help="print nothing on success")
     run.add_argument("--nominal-only", action="store_true", help="skip the segment optimizer")
-    run.add_argument("--plots", action="store_true", help="also draw the figures (DIR/figures)")
+    run.add_argument(
+        "--plots", action="store_true", help="also draw the figures (DIR/figures; needs matplotlib)"
+    )
     comp = sub.add_parser(
         "compensate", help="run the plans through the compensator on disturbed robots"
     )
@@ -367,7 +411,9 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument(
         "--runs", type=_whole(1, 1000), default=5, help="disturbed robots, 1 to 1000 (default 5)"
     )
-    comp.add_argument("--seed", type=_whole(0), default=0, help="seed of the disturbances, >= 0")
+    comp.add_argument(
+        "--seed", type=_whole(0), default=0, help="seed of the disturbances, >= 0 (default 0)"
+    )
     comp.add_argument("--quiet", action="store_true", help="print nothing on success")
     plot_p = sub.add_parser("plot", help="draw the figures of a run into DIR/figures")
     plot_p.add_argument("dir", help="a run folder written by `mjplan run`")
@@ -382,7 +428,9 @@ def _parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="replace an --html file mjplan did not write"
     )
     rep.add_argument("--no-nominal", action="store_true", help="show the plan only")
-    rep.add_argument("--fps", type=_fps, default=30.0, help="animation frames per second, 1-240")
+    rep.add_argument(
+        "--fps", type=_fps, default=30.0, help="animation frames per second, 1-240 (default 30)"
+    )
     rep.add_argument("--config", help="the run's config (default: the one it names)")
     rep.add_argument("--no-browser", action="store_true", help="print the URL, open nothing")
     rep.add_argument(

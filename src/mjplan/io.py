@@ -65,9 +65,13 @@ class OutputError(MjplanError):
 
 
 def _write_csv(path: Path, header: list[str], columns: NDArray[np.float64]) -> None:
-    np.savetxt(
-        path, columns, delimiter=",", header=",".join(header), comments="", fmt="%.17g"
-    )  # round-trips float64 exactly
+    """Write one CSV file in one write.
+
+    Python's float repr is the shortest string that reads back as the same float64
+    (0.003, not 0.0030000000000000001).
+    """
+    rows = "\n".join(",".join(map(repr, row)) for row in np.asarray(columns).tolist())
+    path.write_text(",".join(header) + "\n" + rows + "\n")
 
 
 def file_digest(path: str | Path | None) -> str | None:
@@ -124,6 +128,7 @@ def report_dict(
         "q_start": result.nominal.q_start.tolist(),
         "nominal": {
             "cost": result.nominal_cost.cost,
+            "squared_cost": result.nominal_cost.squared,
             "peak": result.nominal_cost.peak,
             "tracking_error": result.nominal.tracking_error,
             "filter_error": result.nominal.filter_error,
@@ -132,6 +137,7 @@ def report_dict(
         },
         "optimized": {
             "cost": result.plan_cost.cost,
+            "squared_cost": result.plan_cost.squared,
             "peak": result.plan_cost.peak,
             "tracking_error": result.plan_tracking_error,
             "limit_fractions": usage_dict(result.usage_plan, p.robot.joint_names),
@@ -208,6 +214,8 @@ def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, 
                 "measured": {
                     "nominal_cost": before.cost,
                     "optimized_cost": after.cost,
+                    "nominal_squared_cost": before.squared,
+                    "optimized_squared_cost": after.squared,
                     "nominal_peak": before.peak,
                     "optimized_peak": after.peak,
                     "optimized_exact_peak": res.exact_peak,

@@ -42,21 +42,29 @@ def instantaneous_cost(q: ArrayLike, period: float, Q: ArrayLike) -> FloatArray:
 
 @dataclass(frozen=True)
 class JerkCost:
-    r"""Integral and peak of the instantaneous jerk cost.
+    r"""Integral, peak and squared integral of the instantaneous jerk cost.
 
     Attributes:
-        cost: :math:`T \sum_k \|q'''_k\|_Q`.
-        peak: :math:`\max_k \|q'''_k\|_Q`.
+        cost: :math:`T \sum_k \|q'''_k\|_Q`, the thesis's measure [rad/s^2, m/s^2 for
+            prismatic joints].
+        peak: :math:`\max_k \|q'''_k\|_Q` [rad/s^3].
+        squared: :math:`T \sum_k \|q'''_k\|_Q^2`, the classic minimum-jerk measure
+            [rad^2/s^5].
     """
 
     cost: float
     peak: float
+    squared: float = 0.0
 
 
 def jerk_cost(inst: ArrayLike, period: float, sl: slice = slice(None)) -> JerkCost:
-    """Return the integral and peak of an instantaneous cost over a slice of samples."""
+    """Return the integral, peak and squared integral of an instantaneous cost."""
     part = np.asarray(inst, dtype=float)[sl]
-    return JerkCost(cost=float(period * part.sum()), peak=float(part.max()) if part.size else 0.0)
+    return JerkCost(
+        cost=float(period * part.sum()),
+        peak=float(part.max()) if part.size else 0.0,
+        squared=float(period * np.dot(part, part)),
+    )
 
 
 @dataclass(frozen=True)

@@ -886,7 +886,9 @@ class RunData:
     warnings: tuple[str, ...] = ()
 
 
-def load_run(run_dir: str | Path, config: str | Path | None = None) -> RunData:
+def load_run(
+    run_dir: str | Path, config: str | Path | None = None, *, problem: Problem | None = None
+) -> RunData:
     """Read a run folder written by :func:`write_run` and rebuild its problem.
 
     The rebuilt problem must be the run's: the same robot, joints, task space, period
@@ -896,6 +898,7 @@ def load_run(run_dir: str | Path, config: str | Path | None = None) -> RunData:
     Args:
         run_dir: The folder.
         config: The config to rebuild the robot from; default the one the report names.
+        problem: The problem itself, for a run planned in code without a config file.
 
     Raises:
         RunFolderError: A file is missing or damaged, or the config cannot be found.
@@ -904,6 +907,10 @@ def load_run(run_dir: str | Path, config: str | Path | None = None) -> RunData:
     d = Path(run_dir)
     files = read_run(d)
     report = files["report"]
+    if problem is not None:
+        warnings = _compare(report, problem, Path("<code>"), d)
+        task, nom, pl = files["task"], files["nominal"], files["plan"]
+        return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:], warnings)
     cfg_path = Path(config) if config is not None else None
     if cfg_path is None:
         for cand in (report.get("config_resolved"), report.get("config")):

@@ -14,14 +14,14 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
@@ -82,6 +82,73 @@ class Problem:
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     workers: int | None = None
     compensation: CompensationSettings | None = None
+
+    @classmethod
+    def create(
+        cls,
+        robot: Robot,
+        task: TaskSpace,
+        trajectory: TaskTrajectory,
+        *,
+        period: float = 0.001,
+        Q: Sequence[float] | None = None,
+        gain: float = 0.0,
+        penalty: dict[str, tuple[float, float]] | None = None,
+        seed: ArrayLike | None = None,
+        limits: JointLimits | None = None,
+        threshold: float = 500.0,
+        lead: float = 0.15,
+        optimizer: OptimizerSettings | None = None,
+        workers: int | None = None,
+    ) -> Problem:
+        """A problem built in code, with the config's defaults (no YAML needed).
+
+        Args:
+            robot: The robot.
+            task: The task space.
+            trajectory: The task trajectory (see :meth:`TaskTrajectory.lspb`).
+            period: Interpolation period T [s].
+            Q: Joint weight diagonal (default: ones).
+            gain: Null-space gain K of the joint-limit penalty (0: none).
+            penalty: Joint name -> penalty stroke [lower, upper] [rad or m].
+            seed: Preferred start pose [rad or m] (default: the middle of the strokes).
+            limits: Joint limits (default: the URDF's).
+            threshold: Instantaneous jerk cost that starts a window.
+            lead: Lead-in and lead-out around a window [s].
+            optimizer: Segment optimizer settings (default: the config's defaults).
+            workers: Processes for independent windows (default: one per core).
+
+        Raises:
+            MjplanError: A bad setting, named.
+        """
+        weights = tuple(float(w) for w in Q) if Q is not None else (1.0,) * robot.nq
+        if len(weights) != robot.nq:
+            raise ShapeError(f"Q has {len(weights)} entries; {robot!r} has {robot.nq} joints")
+        pen = None
+        if penalty:
+            idx = [robot.joint_names.index(_chain_name(robot, j)) for j in penalty]
+            lo, hi = zip(*(penalty[j] for j in penalty), strict=True)
+            pen = JointLimitPenalty(tuple(idx), tuple(lo), tuple(hi))
+        settings = NominalSettings(
+            period, weights, gain=gain, penalty=pen, limits=limits or JointLimits.of_robot(robot)
+        )
+        return cls(
+            robot,
+            task,
+            trajectory,
+            settings,
+            robot.check_q(seed, "seed") if seed is not None else None,
+            threshold,
+            lead,
+            optimizer or OptimizerSettings(),
+            workers,
+        )
+
+
+def _chain_name(robot: Robot, name: str) -> str:
+    if name not in robot.joint_names:
+        raise ShapeError(f"{name!r} is not a chain joint; the joints are {robot.joint_names}")
+    return name
 
 
 @dataclass(frozen=True)

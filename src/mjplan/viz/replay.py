@@ -30,7 +30,6 @@ import meshcat.transformations as mtf
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
-from pinocchio.visualize import MeshcatVisualizer
 
 import mjplan
 from mjplan.exceptions import MjplanError
@@ -167,29 +166,108 @@ def _full_q(robot: Robot, q: FloatArray) -> FloatArray:
     return robot.full_configuration(q)
 
 
-def _visualizer(robot: Robot, viewer: meshcat.Visualizer, root: str) -> MeshcatVisualizer:
-    """The robot's URDF visuals in the viewer, under ``root``.
+#: Triangles kept of each mesh: a replay shows motion, not machining detail, and the
+#: viewer's file carries every vertex (the Panda's meshes have 135,000 triangles).
+MAX_FACES = 1000
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One visual of the robot as the viewer draws it.
+
+    Attributes:
+        name: Its node's name under the robot's root.
+        index: Its geometry object's index in the geometry model.
+        geometry: The meshcat geometry (simplified for a mesh).
+        material: Its colour.
+        fix: Placement of the meshcat shape in the geometry's frame (meshcat's cylinders
+            run along y, Pinocchio's along z).
+    """
+
+    name: str
+    index: int
+    geometry: mg.Geometry
+    material: mg.Material
+    fix: FloatArray
+
+
+def _mesh(path: str, scale: FloatArray) -> mg.TriangularMeshGeometry:
+    """A mesh file, scaled and simplified to at most :data:`MAX_FACES` triangles."""
+    import trimesh  # yourdfpy's mesh library: loads DAE, STL, OBJ
+
+    mesh: typing.Any = trimesh.load(path, force="mesh")  # a Trimesh (force="mesh")
+    if len(mesh.faces) > MAX_FACES:
+        # a DAE's triangles come unwelded (each with its own vertices): weld them first,
+        # or the decimation collapses each on its own into a soup of slivers
+        mesh.merge_vertices()
+        mesh = mesh.simplify_quadric_decimation(face_count=MAX_FACES)
+    vertices = np.asarray(mesh.vertices, dtype=np.float32) * np.asarray(scale, np.float32)
+    return mg.TriangularMeshGeometry(vertices, np.asarray(mesh.faces, dtype=np.uint32))
+
+
+def _shape(obj: pin.GeometryObject) -> tuple[mg.Geometry, FloatArray]:
+    """The meshcat geometry of a geometry object, and the fix of its frame."""
+    import coal
+
+    g = obj.geometry
+    eye = np.eye(4)
+    if obj.meshPath and not isinstance(g, coal.Box | coal.Cylinder | coal.Sphere):
+        return _mesh(obj.meshPath, obj.meshScale), eye
+    if isinstance(g, coal.Box):
+        return mg.Box(list(2.0 * np.asarray(g.halfSide))), eye
+    if isinstance(g, coal.Sphere):
+        return mg.Sphere(float(g.radius)), eye
+    if isinstance(g, coal.Cylinder | coal.Capsule):
+        fix = mtf.rotation_matrix(np.pi / 2, [1.0, 0.0, 0.0])  # meshcat's y axis to z
+        return mg.Cylinder(2.0 * float(g.halfLength), float(g.radius)), fix
+    raise ReplayError(
+        f"geometry {obj.name!r} is a {type(g).__name__}, which the replay cannot draw"
+    )
+
+
+def _parts(robot: Robot) -> tuple[pin.GeometryModel, list[_Part]]:
+    """The robot's visuals as viewer parts.
 
     Raises:
         ReplayError: A mesh the URDF names is missing or unreadable (Pinocchio and
-            meshcat raise several kinds of error for it; all mean the same here).
+            trimesh raise several kinds of error for it; all mean the same here).
     """
-    dirs = [str(p) for p in robot.package_dirs]
-    model = robot.full_model
     try:
-        visual = robot.geometry(pin.GeometryType.VISUAL)
-        collision = robot.geometry(pin.GeometryType.COLLISION)
-        viz = MeshcatVisualizer(model, collision, visual)
-        with contextlib.redirect_stdout(io.StringIO()):
-            viz.initViewer(viewer=viewer)
-            viz.loadViewerModel(rootNodeName=root)
+        model = robot.geometry(pin.GeometryType.VISUAL)
+        parts = []
+        for i, obj in enumerate(model.geometryObjects):
+            geometry, fix = _shape(obj)
+            rgba = np.asarray(obj.meshColor, dtype=float)
+            color = int(np.clip(rgba[0], 0, 1) * 255) << 16 | int(np.clip(rgba[1], 0, 1) * 255) << 8
+            color |= int(np.clip(rgba[2], 0, 1) * 255)
+            material = mg.MeshPhongMaterial(
+                color=color, opacity=float(rgba[3]), transparent=bool(rgba[3] < 1.0)
+            )
+            parts.append(_Part(f"{i:03d}_{obj.name}", i, geometry, material, fix))
+    except ReplayError:
+        raise
     except Exception as e:  # any failure here is a geometry the URDF names
         reason = " ".join(str(e).split())[:200]
         raise ReplayError(
             f"cannot load the visual geometry of {str(robot.urdf_path)!r} (package dirs "
-            f"{dirs}): {type(e).__name__}: {reason}"
+            f"{[str(p) for p in robot.package_dirs]}): {type(e).__name__}: {reason}"
         ) from e
-    return viz
+    return model, parts
+
+
+class _Poser:
+    """Each part's placement in the robot's root at a joint configuration (4x4 each)."""
+
+    def __init__(self, robot: Robot, geometry: pin.GeometryModel, parts: list[_Part]) -> None:
+        self.robot, self.geometry, self.parts = robot, geometry, parts
+        self.data = robot.full_model.createData()
+        self.gdata = pin.GeometryData(geometry)
+
+    def __call__(self, q: FloatArray) -> list[FloatArray]:
+        model = self.robot.full_model
+        pin.forwardKinematics(model, self.data, _full_q(self.robot, q))
+        pin.updateGeometryPlacements(model, self.data, self.geometry, self.gdata)
+        return [self.gdata.oMg[p.index].homogeneous @ p.fix for p in self.parts]
 
 
 def _tool_points(robot: Robot, q: FloatArray) -> FloatArray:
@@ -242,30 +320,28 @@ def build_scene(
     if show_nominal:
         offset = np.array([width, 0.0, 0.0])
         shift = {"plan": -center - offset / 2, "nominal": -center + offset / 2}
-    vizs = {}
+    geometry, parts = _parts(robot)
+    pose = _Poser(robot, geometry, parts)
+    motions = {"plan": run.q_plan, "nominal": run.q_nominal}
     for name, pts, color in (("plan", trace, 0x1F5FBF), ("nominal", ntrace, 0x7F7F7F)):
         if name not in shift:
             continue
-        vizs[name] = _visualizer(robot, vis, name)
+        for part, placement in zip(parts, pose(motions[name][0]), strict=True):
+            # each mesh is sent once per robot; the animation moves it by placements
+            vis[name][part.name].set_object(part.geometry, part.material)
+            vis[name][part.name].set_transform(placement)
         vis[name].set_transform(mtf.translation_matrix(shift[name]))
         vis[f"{name}_trace"].set_transform(mtf.translation_matrix(shift[name]))
         vis[f"{name}_trace"].set_object(
             mg.Line(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=color, linewidth=2))
         )
-    plan_viz, nom_viz = vizs["plan"], vizs.get("nominal")
     _aim_camera(vis, float(np.max(hi - lo)) + (width if show_nominal else 0.0))
     anim = meshcat.animation.Animation(default_framerate=fps)
     for f, k in enumerate(idx):
         with anim.at_frame(vis, f) as frame:
-            for viz, q in ((plan_viz, run.q_plan), (nom_viz, run.q_nominal)):
-                if viz is None:
-                    continue
-                viz.viewer = frame  # record the placements into the animation frame
-                viz.display(_full_q(robot, q[k]))
-                viz.viewer = vis
-    plan_viz.display(_full_q(robot, run.q_plan[0]))
-    if nom_viz is not None:
-        nom_viz.display(_full_q(robot, run.q_nominal[0]))
+            for name in shift:
+                for part, placement in zip(parts, pose(motions[name][k]), strict=True):
+                    frame[name][part.name].set_transform(placement)
     vis.set_animation(anim, play=True, repetitions=1)
     return ReplayScene(vis, n_frames, fps, duration, offset)
 

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # The macro-micro cell of Freeman (2012) Fig. 1.2 in SE(3): a UR5 (example-robot-data)
 # hanging from a three-axis stage (built in: prismatic x, y, z, composed with the arm by
 # Pinocchio), following a blended rectangle on a tilted plane with the tool pointing down:

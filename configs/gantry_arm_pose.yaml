@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # A UR5-type arm hanging from a three-axis gantry (urdf/gantry_arm.urdf; not a thesis robot)
 # following a blended rectangle on a tilted plane with the tool pointing down: a pose task
 # (m = 6) on nine joints, so r = 3, the macro-micro cell of Fig. 1.2 in SE(3). No seed: the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # Franka Panda (example-robot-data) following a blended rectangle with a fixed tool
 # orientation: a full pose task (m = 6) on 7 joints, so r = 1. Beyond the thesis: a real
 # cell starts and ends at rest, so the speed ramps up on the first segment and down on the

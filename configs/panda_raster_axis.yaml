@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # The Panda (example-robot-data) spray-painting a flat panel: the raster of
 # configs/panel_raster.csv (783 points a CAM tool would export, 5 mm apart; made by
 # tools/make_raster.py) with the tool axis task. The process fixes the spray direction

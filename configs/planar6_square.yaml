@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # A planar six-joint arm with a telescoping link (urdf/planar6.urdf; not a thesis robot) on
 # a blended square whose tool heading turns at every corner: a planar task (m = 3) on six
 # joints, so r = 3. No seed: the start is the pose on the first via point nearest the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # A UR5 (example-robot-data) on a linear rail spray-painting the same panel as
 # panda_raster_axis.yaml (configs/panel_raster.csv) with the tool axis task. The rail is a
 # built-in stage: one prismatic axis along the world's y, carrying the arm's base; the robot

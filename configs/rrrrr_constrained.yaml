@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # RRRRR planar macro-micro robot, constrained nominal (joint-limit penalty): Freeman (2012) ch. 5,
 # Table 5.2.
 name: rrrrr_constrained

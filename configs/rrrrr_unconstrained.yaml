@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # RRRRR planar macro-micro robot, unconstrained nominal (q0' = 0): Freeman (2012) ch. 5,
 # Table 5.1.
 name: rrrrr_unconstrained

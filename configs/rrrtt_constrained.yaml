@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # RRRTT planar macro-micro robot, constrained nominal (joint-limit penalty): Freeman (2012) 4.4,
 # Table 4.2.
 name: rrrtt_constrained

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/config.schema.json
 # RRRTT planar macro-micro robot, unconstrained nominal (q0' = 0): Freeman (2012) 4.2-4.3,
 # Table 4.1.
 name: rrrtt_unconstrained

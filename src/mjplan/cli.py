@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import json
 import logging
 import math
 import multiprocessing
@@ -26,7 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from mjplan.config import load_config, reference_table
+from mjplan.config import json_schema, load_config, reference_table
 from mjplan.exceptions import MjplanError
 from mjplan.io import (
     RunFolderError,
@@ -458,6 +459,7 @@ def _parser() -> argparse.ArgumentParser:
             "in this process), or a scheduler's address tcp://HOST:PORT",
         )
     sub.add_parser("keys", help="print the reference of every configuration key")
+    sub.add_parser("schema", help="print the JSON Schema of a config (for editors)")
     return parser
 
 
@@ -628,6 +630,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.command == "keys":
                 print(reference_table())
+                return 0
+            if args.command == "schema":
+                print(json.dumps(json_schema(), indent=2))
                 return 0
             code = commands[args.command](args, written)
         except MjplanError as e:

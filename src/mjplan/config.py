@@ -746,6 +746,8 @@ def _type_name(tp: Any) -> str:
     origin, args = get_origin(tp), get_args(tp)
     if origin is tuple:
         if len(args) == 2 and args[1] is Ellipsis:
+            if get_origin(args[0]) is Literal:
+                return "a list of " + " / ".join(f"`{a}`" for a in get_args(args[0]))
             return f"a list of {_type_name(args[0])}"
         return f"a list of {len(args)} values"
     if origin is dict:
@@ -769,8 +771,12 @@ def reference_table() -> str:
             if f.metadata.get("internal"):
                 continue
             tp = hints[f.name]
-            if dataclasses.is_dataclass(tp):
-                walk(tp, prefix + f.name + ".")  # type: ignore[arg-type]
+            section = _section_type(tp)
+            if section is not None:
+                if section is not tp:  # an optional section: its own row, then its keys
+                    rows.append(f"| `{prefix}{f.name}` | a section or null | none | "
+                                f"{f.metadata['doc']} |")  # fmt: skip
+                walk(section, prefix + f.name + ".")
                 continue
             if f.default is not dataclasses.MISSING:
                 default = "none" if f.default is None else f"`{f.default}`"
@@ -789,3 +795,101 @@ def reference_table() -> str:
 
     walk(RunConfig, "")
     return "\n".join(rows)
+
+
+def _section_type(tp: Any) -> type | None:
+    """The dataclass of a section field (plain or optional), else None."""
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return tp
+    if get_origin(tp) in (Union, types.UnionType):
+        inner = [a for a in get_args(tp) if a is not type(None)]
+        if len(inner) == 1 and isinstance(inner[0], type) and dataclasses.is_dataclass(inner[0]):
+            return inner[0]
+    return None
+
+
+# ---------------------------------------------------------------------------- JSON Schema
+SCHEMA_ID = "https://mjplan.invalid/config.schema.json"
+
+
+def _number_schema(valid: Valid | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if valid is not None:
+        if valid.lo is not None:
+            out["exclusiveMinimum" if valid.lo_open else "minimum"] = valid.lo
+        if valid.hi is not None:
+            out["exclusiveMaximum" if valid.hi_open else "maximum"] = valid.hi
+    return out
+
+
+def _type_schema(tp: Any, valid: Valid | None) -> dict[str, Any]:
+    origin, args = get_origin(tp), get_args(tp)
+    section = _section_type(tp)
+    if section is not None and section is tp:
+        return _section_schema(section)
+    if origin in (Union, types.UnionType):
+        return {"anyOf": [_type_schema(a, valid) for a in args]}
+    if tp is type(None):
+        return {"type": "null"}
+    if origin is Literal:
+        return {"enum": list(args)}
+    if tp is bool:
+        return {"type": "boolean"}
+    if tp is int:
+        return {"type": "integer", **_number_schema(valid)}
+    if tp is float:
+        return {"type": "number", **_number_schema(valid)}
+    if tp is str:
+        return {"type": "string"}
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return {"type": "array", "items": _type_schema(args[0], valid)}
+        return {
+            "type": "array",
+            "prefixItems": [_type_schema(a, valid) for a in args],
+            "minItems": len(args),
+            "maxItems": len(args),
+        }
+    if origin is dict:
+        return {"type": "object", "additionalProperties": _type_schema(args[1], valid)}
+    raise TypeError(f"no schema for {tp!r}")  # pragma: no cover - every field type is above
+
+
+def _section_schema(cls: type) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    props: dict[str, Any] = {}
+    required = []
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
+        schema = _type_schema(hints[f.name], f.metadata.get("valid"))
+        schema["description"] = f.metadata.get("doc", "")
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+            if isinstance(default, tuple):
+                default = list(default)
+            if default is None or isinstance(default, bool | int | float | str | list):
+                schema["default"] = default
+        elif f.default_factory is dataclasses.MISSING:
+            required.append(f.name)
+        props[f.name] = schema
+    out: dict[str, Any] = {"type": "object", "properties": props, "additionalProperties": False}
+    if required:
+        out["required"] = required
+    return out
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of a run config, from the same fields that validate it.
+
+    Editors that read YAML with a schema (``# yaml-language-server: $schema=...``) complete
+    and check the keys with it; the checks that span several keys (a joint named twice,
+    exactly one of `urdf` and `example`) are the loader's alone.
+    """
+    schema = _section_schema(RunConfig)
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": SCHEMA_ID,
+        "title": "mjplan run configuration",
+        **schema,
+    }

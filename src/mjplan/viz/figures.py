@@ -64,49 +64,82 @@ def _save(fig: Figure, path: Path) -> None:
     plt.close(fig)
 
 
+def _spatial(run: RunData) -> bool:
+    """Whether the robot moves out of its base's x-y plane (then the views are 3D)."""
+    p = run.problem
+    idx = np.linspace(0, run.t.size - 1, 15).round().astype(int)
+    z = np.array([chain_points(p.robot, run.q_plan[k])[:, 2] for k in idx])
+    return bool(np.ptp(z) > 1e-9 or p.task.name != "planar")
+
+
+def _axes(fig: Figure, spatial: bool) -> Any:
+    """Equal-aspect axes: 3D for a spatial robot, x-y for a planar one."""
+    if spatial:
+        ax = fig.add_subplot(projection="3d")
+        ax.set_zlabel("z [m]")
+        return ax
+    ax = fig.add_subplot()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def _equal_3d(ax: Any, pts: FloatArray) -> None:
+    """Equal scales on the three axes, around the points (matplotlib's 3D default is not)."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-3)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
 def _path_figure(run: RunData, out: Path) -> None:
     p = run.problem
     r = p.task.redundancy(p.robot.nq)
     w = wrist_index(p.robot, r)
     step = max(1, run.t.size // 2000)
     pts = np.array([chain_points(p.robot, q) for q in run.q_plan[::step]])
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    ax.plot(run.x[:, 0], run.x[:, 1], color=PLAN, lw=1.6, label="tool path")
-    ax.plot(
-        pts[:, w, 0],
-        pts[:, w, 1],
-        color="#d9822b",
-        lw=1.0,
-        label=f"wrist ({p.robot.chain[w].name})",
-    )
+    spatial = _spatial(run)
+    dims = 3 if spatial else 2
+    fig = plt.figure(figsize=(8.5, 5.5))
+    ax = _axes(fig, spatial)
     via = p.trajectory.via
-    ax.plot(via[:, 0], via[:, 1], "ks", ms=5, label="via points")
+    ax.plot(*run.x[:, :dims].T, color=PLAN, lw=1.6, label="tool path")
+    ax.plot(*pts[:, w, :dims].T, color="#d9822b", lw=1.0, label=f"wrist ({p.robot.chain[w].name})")
+    ax.plot(*via[:, :dims].T, "ks", ms=5, label="via points")
+    if spatial:
+        _equal_3d(ax, np.vstack([run.x[:, :3], pts[:, w, :3]]))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(f"{p.robot.name}: tool path and wrist trace (optimized plan)")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
+    # beside the plot, never over the path
+    ax.legend(loc="upper left", bbox_to_anchor=(1.04, 1.0), borderaxespad=0.0, fontsize=8)
+    fig.tight_layout()
     _save(fig, out / "path.png")
 
 
 def _robot_figure(run: RunData, out: Path) -> None:
     p = run.problem
     idx = np.linspace(0, run.t.size - 1, 15).round().astype(int)
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    ax.plot(run.x[:, 0], run.x[:, 1], color="#bbbbbb", lw=0.8, zorder=0)
+    spatial = _spatial(run)
+    dims = 3 if spatial else 2
+    fig = plt.figure(figsize=(7.5, 5.5))
+    ax = _axes(fig, spatial)
+    ax.plot(*run.x[:, :dims].T, color="#bbbbbb", lw=0.8, zorder=0)
     cmap = plt.get_cmap("viridis")
+    every = []
     for c, k in enumerate(idx):
         pts = chain_points(p.robot, run.q_plan[k])
-        ax.plot(pts[:, 0], pts[:, 1], "-o", color=cmap(c / 14), lw=1.4, ms=2.5)
+        every.append(pts)
+        ax.plot(*pts[:, :dims].T, "-o", color=cmap(c / 14), lw=1.4, ms=2.5)
+    if spatial:
+        _equal_3d(ax, np.vstack([*every, run.x[:, :3]]))
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(run.t[0], run.t[-1]))
-    fig.colorbar(sm, ax=ax, label="t [s]")
-    planar = np.ptp(np.array([chain_points(p.robot, run.q_plan[k])[:, 2] for k in idx])) < 1e-9
+    fig.colorbar(sm, ax=ax, label="t [s]", shrink=0.8)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"{p.robot.name} at 15 instants" + ("" if planar else " (x-y projection)"))
-    ax.grid(alpha=0.3)
+    ax.set_title(f"{p.robot.name} at 15 instants (joint origins and the tool)")
     _save(fig, out / "robot.png")
 
 
@@ -140,6 +173,16 @@ def _joints_figure(run: RunData, out: Path) -> None:
     _save(fig, out / "joints.png")
 
 
+J3 = "\u2034"  # the jerk's three primes, one glyph
+
+
+def _jerk_units(robot: Robot) -> str:
+    """Units of the Q-weighted jerk norm (Q is dimensionless)."""
+    if any(j.kind == "prismatic" for j in robot.chain):
+        return "rad/s³; m/s³ for prismatic joints"
+    return "rad/s³"
+
+
 def _windows(report: dict[str, Any]) -> list[dict[str, Any]]:
     return list(report.get("windows", []))
 
@@ -156,7 +199,8 @@ def _cost_figure(run: RunData, out: Path) -> None:
             a.axvspan(w["t0"], w["tf"], color="#f3d36b", alpha=0.35, lw=0)
         a.plot(run.t, nom, "--", color=NOMINAL, lw=0.9, label="nominal")
         a.plot(run.t, opt, "-", color=PLAN, lw=1.0, label="optimized")
-        a.set_ylabel("||q'''||_Q [weighted rad/s³]")
+        a.set_ylabel(f"||q{J3}||_Q [{_jerk_units(p.robot)}]")
+        a.set_xlabel("t [s]")
         a.grid(alpha=0.3)
     ax.set_yscale("symlog", linthresh=max(1.0, float(np.median(nom))))
     ax.set_title("instantaneous jerk cost (windows shaded)")
@@ -168,7 +212,6 @@ def _cost_figure(run: RunData, out: Path) -> None:
         sel = (run.t >= worst["t0"] - pad) & (run.t <= worst["tf"] + pad)
         zoom.set_ylim(0, 1.05 * max(nom[sel].max(), opt[sel].max()))
         zoom.set_title(f"worst window, t = {worst['t0']:.3f} .. {worst['tf']:.3f} s")
-    zoom.set_xlabel("t [s]")
     fig.tight_layout()
     _save(fig, out / "cost.png")
 

@@ -18,6 +18,7 @@ diagonal): this is what makes the analytic gradient cheap.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import combinations
 from typing import cast
@@ -74,17 +75,158 @@ def choose_z(J: FloatArray, r: int) -> Parametrization:
     return best
 
 
+def chart_quality(J: FloatArray, z: tuple[int, ...]) -> FloatArray:
+    """Algorithm 3.2's measure of a choice of z, at each state of a batch.
+
+    Args:
+        J: Task Jacobians, shape (B, m, n).
+        z: Indices of the z joints.
+
+    Returns:
+        The smallest singular value of the z rows of an orthonormal null-space basis of J,
+        shape (B,): 1 at best, 0 where the z joints do not parametrize the self-motion (J_m
+        singular; the closure's derivatives blow up as it approaches 0).
+    """
+    n, r = J.shape[2], len(z)
+    _, _, Vt = np.linalg.svd(J)
+    N = np.swapaxes(Vt[:, n - r :, :], 1, 2)  # (B, n, r)
+    return cast(FloatArray, np.linalg.svd(N[:, list(z), :], compute_uv=False)[:, -1])
+
+
+def choose_z_along(J: FloatArray, r: int) -> Parametrization:
+    """Choose the r joints whose worst chart quality over a batch of states is the largest.
+
+    Algorithm 3.2 applied to a whole motion instead of its first pose: the re-parametrization
+    the thesis proposes (chapter 7) when the first choice degrades inside a window.
+
+    Args:
+        J: Task Jacobians along the motion, shape (B, m, n).
+        r: Degree of redundancy.
+    """
+    n = J.shape[2]
+    best: Parametrization | None = None
+    for combo in combinations(range(n), r):
+        s = float(chart_quality(J, combo).min())
+        if best is None or s > best.sigma + 1e-12:
+            rest = tuple(i for i in range(n) if i not in combo)
+            best = Parametrization(z=combo, m=rest, sigma=s)
+    if best is None:  # r >= 1 guaranteed by the caller
+        raise MjplanError("no parametrization: the robot has no redundancy")
+    return best
+
+
 @dataclass(frozen=True)
 class Closure:
     """Joint motion at a batch of nodes, closed on the task, with its sensitivity.
 
     Attributes:
         q: Joint jets (q, q', q'', q'''), shape (4, B, n).
-        S: Sensitivity of q''' to (z, z', z'', z'''), shape (B, n, 4, r); None if not asked.
+        J: Task Jacobians at the positions, shape (B, m, n).
+        dq: Sensitivity of every derivative to z's: ``dq[k, b, :, d, :]`` is
+            d q^(k) / d z^(d) at node b, shape (4, B, n, 4, r) (zero for d > k); None if not
+            asked. Limits on q, q', q'' linearize through ``dq[0..2]``.
     """
 
     q: FloatArray
-    S: FloatArray | None
+    J: FloatArray
+    dq: FloatArray | None
+
+    @property
+    def S(self) -> FloatArray | None:
+        """Sensitivity of q''' to (z, z', z'', z'''), shape (B, n, 4, r); None if not asked."""
+        return None if self.dq is None else self.dq[3]
+
+
+# Newton steps longer than this (in joint units, rad or m) are shortened: a first step that
+# long leaves the region where the linearization means anything and can land the closure on
+# another branch of the inverse kinematics.
+MAX_NEWTON_STEP = 0.5
+# Round-off floor: an error the line search cannot lower any further is accepted when it is
+# below this (it moves the five-point jerk by ~1e-10 / T^3 ~ 0.1 at T = 1 ms).
+_STALL_TOL = 1e-10
+_HALVINGS = 12
+
+
+def damped_newton(
+    q: FloatArray,
+    residual: Callable[[FloatArray, NDArray[np.intp]], tuple[FloatArray, FloatArray]],
+    direction: Callable[[FloatArray, FloatArray], FloatArray],
+    *,
+    tol: float,
+    max_iter: int,
+    what: str,
+) -> tuple[FloatArray, FloatArray]:
+    """Drive a batch of task errors to zero by Newton steps with backtracking, state by state.
+
+    Each state takes the Newton step (shortened to ``MAX_NEWTON_STEP``), halved until its
+    task error norm decreases (an Armijo test on the norm, for which the Newton direction is
+    a descent direction); states that have converged stop moving. Compared with the plain
+    iteration this cannot diverge: a state either converges or stalls where no step lowers
+    its error (a singular point of the chart), which is reported.
+
+    Args:
+        q: Starting positions, shape (B, n); not modified.
+        residual: ``residual(q_rows, rows)`` returns the task errors (b, m) and Jacobians
+            (b, m, n) of the states ``rows`` at positions ``q_rows``.
+        direction: ``direction(J, e)`` returns the full Newton steps (b, n).
+        tol: Convergence threshold on each state's largest task error component.
+        max_iter: Iteration cap.
+        what: What is being closed, for the error message.
+
+    Returns:
+        The converged positions (B, n) and their Jacobians (B, m, n).
+
+    Raises:
+        ClosureError: Some state did not converge; the message gives the largest error, the
+            number of such states and whether the iteration stalled or ran out of steps.
+    """
+    q = np.array(q, dtype=float)
+    everyone = np.arange(q.shape[0])
+    e, J = residual(q, everyone)
+    norm = np.linalg.norm(e, axis=1)
+    stalled = np.zeros(q.shape[0], dtype=bool)
+    for _ in range(max_iter):
+        active = np.flatnonzero((np.max(np.abs(e), axis=1) > tol) & ~stalled)
+        if active.size == 0:
+            break
+        d = direction(J[active], e[active])
+        longest = np.max(np.abs(d), axis=1)
+        d *= np.minimum(1.0, MAX_NEWTON_STEP / np.maximum(longest, 1e-300))[:, None]
+        alpha = np.ones(active.size)
+        pending = np.arange(active.size)
+        for _ in range(_HALVINGS):
+            rows = active[pending]
+            trial = q[rows] + alpha[pending, None] * d[pending]
+            e_t, J_t = residual(trial, rows)
+            n_t = np.linalg.norm(e_t, axis=1)
+            ok = (n_t <= (1.0 - 1e-4 * alpha[pending]) * norm[rows]) | (
+                np.max(np.abs(e_t), axis=1) <= tol
+            )
+            good = rows[ok]
+            q[good], e[good], J[good], norm[good] = trial[ok], e_t[ok], J_t[ok], n_t[ok]
+            pending = pending[~ok]
+            if pending.size == 0:
+                break
+            alpha[pending] *= 0.5
+        stalled[active[pending]] = True
+    worst = np.max(np.abs(e), axis=1)
+    bad = (worst > tol) & ~(stalled & (worst <= _STALL_TOL))
+    if bad.any():
+        how = "stalled (no step lowers the error)" if stalled[bad].all() else "ran out of steps"
+        raise ClosureError(
+            f"{what} did not converge at {int(bad.sum())} of {q.shape[0]} states: largest task "
+            f"error {float(np.max(np.linalg.norm(e[bad], axis=1))):.2e} (tolerance {tol:g}); "
+            f"Newton {how}"
+        )
+    return q, J
+
+
+def _solve_or_lstsq(A: FloatArray, b: FloatArray) -> FloatArray:
+    """Batched ``A x = b``; the least-squares solution where some A is singular."""
+    try:
+        return cast(FloatArray, np.linalg.solve(A, b[..., None])[..., 0])
+    except np.linalg.LinAlgError:
+        return cast(FloatArray, np.einsum("bij,bj->bi", np.linalg.pinv(A), b))
 
 
 def _newton(
@@ -97,19 +239,22 @@ def _newton(
     tol: float,
     max_iter: int,
 ) -> tuple[FloatArray, FloatArray]:
-    """Newton on q_m with z fixed; return the positions (B, n) and their Jacobians."""
+    """Damped Newton on q_m with z fixed; return the positions (B, n) and their Jacobians."""
     mi = list(par.m)
     q = np.zeros((z.shape[0], robot.nq))
     q[:, list(par.z)] = z
     q[:, mi] = qm_guess
-    for _ in range(max_iter):
-        value, J = task_value_jacobian(robot, task, q)
-        e = task.error_batch(value, x_value)
-        if np.max(np.abs(e)) <= tol:
-            return q, J
-        q[:, mi] += np.linalg.solve(J[:, :, mi], e[..., None])[..., 0]
-    worst = float(np.max(np.linalg.norm(e, axis=1)))
-    raise ClosureError(f"closure of q_m did not converge: task error {worst:.2e}")
+
+    def residual(qq: FloatArray, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+        value, J = task_value_jacobian(robot, task, qq)
+        return task.error_batch(value, x_value[rows]), J
+
+    def direction(J: FloatArray, e: FloatArray) -> FloatArray:
+        d = np.zeros((e.shape[0], robot.nq))
+        d[:, mi] = _solve_or_lstsq(J[:, :, mi], e)
+        return d
+
+    return damped_newton(q, residual, direction, tol=tol, max_iter=max_iter, what="closure of q_m")
 
 
 def close_positions(
@@ -121,7 +266,7 @@ def close_positions(
     qm_guess: FloatArray,
     *,
     tol: float = 1e-12,
-    max_iter: int = 30,
+    max_iter: int = 50,
 ) -> FloatArray:
     """Close q_m on the task for given z at a batch of states: positions only.
 
@@ -155,9 +300,9 @@ def close(
     *,
     sensitivity: bool = True,
     tol: float = 1e-12,
-    max_iter: int = 30,
+    max_iter: int = 50,
 ) -> Closure:
-    """Close q_m on the task at a batch of nodes and derive q', q'', q''' and dq'''/dz.
+    """Close q_m on the task at a batch of nodes and derive q', q'', q''' and dq^(k)/dz.
 
     Args:
         robot: The robot.
@@ -167,7 +312,7 @@ def close(
         x_value: Desired task values at the nodes, shape (B, len(value_names)).
         x_dot: Desired x', x'', x''' at the nodes, shape (3, B, m).
         qm_guess: Warm start for q_m, shape (B, m).
-        sensitivity: Also compute dq'''/d(z, z', z'', z''').
+        sensitivity: Also compute d q^(k) / d(z, z', z'', z''') for k = 0..3.
         tol: Newton tolerance on the task error norm.
         max_iter: Newton iteration cap.
 
@@ -185,26 +330,36 @@ def close(
     Jm: FloatArray = J[:, :, mi]
 
     def solve(rhs: FloatArray) -> FloatArray:
-        return cast(FloatArray, np.linalg.solve(Jm, rhs[..., None])[..., 0])
+        try:
+            return cast(FloatArray, np.linalg.solve(Jm, rhs))
+        except np.linalg.LinAlgError as e:
+            # Newton converged where J_m is singular: the chart z breaks down there
+            raise ClosureError(
+                "closure of q_m: J_m is singular at a node (the chosen z joints do not "
+                "parametrize the self-motion there)"
+            ) from e
+
+    def solve_v(rhs: FloatArray) -> FloatArray:
+        return solve(rhs[..., None])[..., 0]
 
     def mv(A: FloatArray, v: FloatArray) -> FloatArray:
         return np.einsum("bij,bj->bi", A, v)
 
-    q[1][:, mi] = solve(x_dot[0] - mv(Jz, zjet[1]))
+    q[1][:, mi] = solve_v(x_dot[0] - mv(Jz, zjet[1]))
     if task.integrable.all():
         # x = f(q): dJ/dq(a) b = dJ/dq(b) a, so J'' q' = d2J(q', q') q' + J' q'' and one
         # pass along (q, q', 0) gives both J' and d2J(q', q')
         Jj = jacobian_jets(robot, task, np.stack([q[0], q[1], zeros]))
         J1, D2 = Jj[1], Jj[2]
-        q[2][:, mi] = solve(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
-        q[3][:, mi] = solve(x_dot[2] - 3 * mv(J1, q[2]) - mv(D2, q[1]) - mv(Jz, zjet[3]))
+        q[2][:, mi] = solve_v(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
+        q[3][:, mi] = solve_v(x_dot[2] - 3 * mv(J1, q[2]) - mv(D2, q[1]) - mv(Jz, zjet[3]))
     else:
         J1 = jacobian_jets(robot, task, np.stack([q[0], q[1]]))[1]
-        q[2][:, mi] = solve(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
+        q[2][:, mi] = solve_v(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
         J2 = jacobian_jets(robot, task, q[:3])[2]
-        q[3][:, mi] = solve(x_dot[2] - 2 * mv(J1, q[2]) - mv(J2, q[1]) - mv(Jz, zjet[3]))
+        q[3][:, mi] = solve_v(x_dot[2] - 2 * mv(J1, q[2]) - mv(J2, q[1]) - mv(Jz, zjet[3]))
     if not sensitivity:
-        return Closure(q=q, S=None)
+        return Closure(q=q, J=J, dq=None)
     k3 = task_kinematics(robot, task, q[0], q[1], q[2], q[3], partials=True)
     P = k3.partials  # P[k-1, j] = dx^(k)/dq^(j), (B, m, n)
     if P is None:  # pragma: no cover - asked for above
@@ -216,9 +371,8 @@ def close(
         rhs = np.einsum("bmz,bzc->bmc", Jz, dq[k][:, zi])
         for j in range(k):
             rhs += np.einsum("bmn,bnc->bmc", P[k - 1, j], dq[j])
-        dq[k][:, mi] = -np.linalg.solve(Jm, rhs)
-    S = dq[3].reshape(B, n, 4, r)
-    return Closure(q=q, S=S)
+        dq[k][:, mi] = -solve(rhs)
+    return Closure(q=q, J=J, dq=dq.reshape(4, B, n, 4, r))
 
 
 def minimum_jerk(
@@ -227,12 +381,15 @@ def minimum_jerk(
     """Sample the quintic with the given position, velocity and acceleration at both ends.
 
     The minimum of the integral of the squared jerk between two states (eqs 3.3.8-3.3.15).
+    When the states also give the jerk, the septic that matches it too: the quintic plus
+    ``s^3 (1 - s)^3 (a + b s)``, which leaves position, velocity and acceleration at both
+    ends as they are.
 
     Args:
         t0: Start time [s].
         tf: End time [s].
-        start: (q, q', q'') at t0.
-        end: (q, q', q'') at tf.
+        start: (q, q', q'') or (q, q', q'', q''') at t0.
+        end: The same at tf.
         t: Sample times [s].
 
     Returns:
@@ -240,13 +397,20 @@ def minimum_jerk(
     """
     h = tf - t0
     s = (np.asarray(t) - t0)[:, None] / h
-    (p0, v0, a0), (p1, v1, a1) = start, end
+    (p0, v0, a0), (p1, v1, a1) = start[:3], end[:3]
     v0, a0, v1, a1 = v0 * h, a0 * h * h, v1 * h, a1 * h * h
     c0, c1, c2 = p0, v0, 0.5 * a0
     c3 = 10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
     c4 = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
     c5 = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
-    return c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+    out = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+    if len(start) < 4 or len(end) < 4:
+        return out
+    # jerks in units of s: the quintic's, and the correction's 6a at s = 0, -6(a + b) at 1
+    j0, j1 = start[3] * h**3, end[3] * h**3
+    a = (j0 - 6 * c3) / 6
+    b = -(j1 - (6 * c3 + 24 * c4 + 60 * c5)) / 6 - a
+    return out + s**3 * (1 - s) ** 3 * (a + b * s)
 
 
 def project_batch(
@@ -257,23 +421,25 @@ def project_batch(
     Q: FloatArray,
     *,
     tol: float = 1e-12,
-    max_iter: int = 30,
+    max_iter: int = 50,
 ) -> FloatArray:
     """Move each configuration of a batch onto its task value (Algorithm 3.3, batched).
+
+    Least-``||dq||_Q`` Newton steps, damped as in :func:`damped_newton`.
 
     Raises:
         ClosureError: The iteration did not converge.
     """
     L = weight_factor(Q, robot.nq)
     Linv_t = np.linalg.inv(L).T
-    qq = q.copy()
-    for _ in range(max_iter):
+
+    def residual(qq: FloatArray, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
         value, J = task_value_jacobian(robot, task, qq)
-        e = task.error_batch(value, x_value)
-        if np.max(np.abs(e)) <= tol:
-            return qq
-        JL = J @ Linv_t
-        step = np.einsum("ij,bjk,bk->bi", Linv_t, np.linalg.pinv(JL), e)
-        qq += step
-    worst = float(np.max(np.linalg.norm(e, axis=1)))
-    raise ClosureError(f"projection onto the task did not converge: task error {worst:.2e}")
+        return task.error_batch(value, x_value[rows]), J
+
+    def direction(J: FloatArray, e: FloatArray) -> FloatArray:
+        return cast(FloatArray, np.einsum("ij,bjk,bk->bi", Linv_t, np.linalg.pinv(J @ Linv_t), e))
+
+    return damped_newton(
+        q, residual, direction, tol=tol, max_iter=max_iter, what="projection onto the task"
+    )[0]

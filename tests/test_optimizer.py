@@ -85,7 +85,10 @@ def _window_problem(robot, task, via, speeds, seed, objective, Q=None, delta=0.0
     Q = np.ones(robot.nq) if Q is None else np.asarray(Q)
     nom = plan_nominal(robot, task, traj, seed, NominalSettings(0.001, tuple(Q)))
     inst = instantaneous_cost(nom.q, 0.001, Q)
-    w = max(find_windows(nom.t, nom.q, inst, 0.3 * inst.max(), 0.1), key=lambda w: w.nominal.cost)
+    # merge_gap=0: the windows as first written (the panda's two corners stay apart), so the
+    # gradient checks keep the problems and points they were written for
+    wins = find_windows(nom.t, nom.q, inst, 0.3 * inst.max(), 0.1, merge_gap=0.0)
+    w = max(wins, key=lambda w: w.nominal.cost)
     zero = np.zeros(robot.nq)
     J = task_kinematics(robot, task, w.start.q, zero, zero, zero, partials=False).J[0, 0]
     par = choose_z(J, robot.nq - task.m)

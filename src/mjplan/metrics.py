@@ -66,7 +66,7 @@ class BoundaryState:
     Attributes:
         index: Sample index.
         t: Time [s].
-        q: Position. qd: velocity. qdd: acceleration.
+        q: Position. qd: velocity. qdd: acceleration. qddd: jerk.
     """
 
     index: int
@@ -74,6 +74,7 @@ class BoundaryState:
     q: FloatArray
     qd: FloatArray
     qdd: FloatArray
+    qddd: FloatArray
 
 
 @dataclass(frozen=True)
@@ -97,27 +98,47 @@ class Window:
 
 
 def boundary_state(q: FloatArray, t: FloatArray, index: int) -> BoundaryState:
-    """Return q, q', q'' at a sample from five-point central differences (2 <= index <= N-3).
+    """Return q, q', q'', q''' at a sample from central differences (2 <= index <= N-3).
 
     Fourth-order differences: a window that starts from these states joins the samples
     around it with an acceleration mismatch of order T^4, which the five-point jerk measure
-    (it divides by T^3) does not see.
+    (it divides by T^3) does not see. The jerk takes the seven-point fourth-order
+    difference where three samples exist on each side, else the measure's own five-point
+    difference (at the second and the last-but-one sample).
     """
     T = float(t[1] - t[0])
     m2, m1, p1, p2 = q[index - 2], q[index - 1], q[index + 1], q[index + 2]
     qd = (m2 - 8 * m1 + 8 * p1 - p2) / (12 * T)
     qdd = (-m2 + 16 * m1 - 30 * q[index] + 16 * p1 - p2) / (12 * T**2)
-    return BoundaryState(index=index, t=float(t[index]), q=q[index].copy(), qd=qd, qdd=qdd)
+    if 3 <= index <= len(q) - 4:
+        m3, p3 = q[index - 3], q[index + 3]
+        qddd = (m3 - 8 * m2 + 13 * m1 - 13 * p1 + 8 * p2 - p3) / (8 * T**3)
+    else:
+        qddd = (p2 - 2 * p1 + 2 * m1 - m2) / (2 * T**3)
+    return BoundaryState(
+        index=index, t=float(t[index]), q=q[index].copy(), qd=qd, qdd=qdd, qddd=qddd
+    )
 
 
 def find_windows(
-    t: FloatArray, q: FloatArray, inst: FloatArray, threshold: float, lead: float
+    t: FloatArray,
+    q: FloatArray,
+    inst: FloatArray,
+    threshold: float,
+    lead: float,
+    merge_gap: float | None = None,
 ) -> list[Window]:
     """Find the windows where the instantaneous cost exceeds a threshold.
 
-    Each run of samples above ``threshold`` is widened by ``lead`` seconds on both sides,
-    overlapping windows are merged, and the result is clipped to the samples where the
-    boundary states and the five-point measure are defined (index 2 .. N-3).
+    Each run of samples above ``threshold`` is widened by ``lead`` seconds on both sides;
+    windows that overlap, or leave fewer than ``merge_gap`` seconds of nominal between
+    them, are merged; the result is clipped to the samples where the boundary states and
+    the five-point measure are defined (index 2 .. N-3).
+
+    Two windows a few samples apart each join the nominal in between: the five-point
+    stencils of both splices overlap there, and each window was optimized against a
+    nominal neighbour that the other one replaces (junction spikes of 30x the window's
+    peak were seen on random paths). Merged, they are optimized as one.
 
     Args:
         t: Sample times [s].
@@ -125,6 +146,8 @@ def find_windows(
         inst: Instantaneous cost per sample (see :func:`instantaneous_cost`).
         threshold: Cost threshold (500 in the thesis).
         lead: Lead-in and lead-out time [s] (0.150; 0.250 for RRRRR).
+        merge_gap: Windows with fewer than this many seconds of nominal between them merge
+            (default: ``lead``).
     """
     T = float(t[1] - t[0])
     above = inst > threshold
@@ -133,11 +156,13 @@ def find_windows(
     edges = np.flatnonzero(np.diff(np.concatenate([[0], above.astype(int), [0]])))
     runs = edges.reshape(-1, 2)  # [start, stop) of each run
     pad = round(lead / T)
+    gap = pad if merge_gap is None else round(merge_gap / T)
     lo_lim, hi_lim = 2, len(t) - 3
     merged: list[list[int]] = []
     for a, b in runs:
         lo, hi = max(a - pad, lo_lim), min(b - 1 + pad, hi_lim)
-        if merged and lo <= merged[-1][1]:
+        # lo - hi_prev - 1 nominal samples lie strictly between the two (negative: overlap)
+        if merged and lo - merged[-1][1] - 1 < max(gap, 1):
             merged[-1][1] = max(merged[-1][1], hi)
         else:
             merged.append([lo, hi])
@@ -153,3 +178,75 @@ def find_windows(
         )
         for lo, hi in merged
     ]
+
+
+def junction_samples(i0: int, i_f: int, n_samples: int) -> tuple[list[int], list[int]]:
+    """Samples whose five-point stencil holds samples from both sides of a splice.
+
+    A window replaces samples i0 .. i_f (its end samples keep their nominal values): the
+    stencil of sample k spans k - 2 .. k + 2, so the samples i0 - 1 .. i0 + 1 and
+    i_f - 1 .. i_f + 1 see both the nominal and the window.
+
+    Returns:
+        The junction samples at the start and at the end, clipped to 2 .. N-3.
+    """
+
+    def clip(ks: range) -> list[int]:
+        return [k for k in ks if 2 <= k <= n_samples - 3]
+
+    return clip(range(i0 - 1, i0 + 2)), clip(range(i_f - 1, i_f + 2))
+
+
+@dataclass(frozen=True)
+class JunctionStep:
+    r"""How one end of a splice changes the jerk (five-point measure).
+
+    Attributes:
+        t: Time of the window end [s].
+        jerk_step: Largest :math:`\|q'''_{plan} - q'''_{nominal}\|_Q` over the junction
+            samples (:func:`junction_samples`).
+        plan_peak: Largest instantaneous cost of the plan there.
+        nominal_level: Largest instantaneous cost of the nominal there.
+    """
+
+    t: float
+    jerk_step: float
+    plan_peak: float
+    nominal_level: float
+
+
+def junction_steps(
+    q_plan: FloatArray, q_nominal: FloatArray, t: FloatArray, Q: ArrayLike, i0: int, i_f: int
+) -> tuple[JunctionStep, JunctionStep]:
+    """Return the jerk step at the start and at the end of the window i0 .. i_f.
+
+    Args:
+        q_plan: The plan's samples, shape (N, n).
+        q_nominal: The nominal's samples, shape (N, n).
+        t: Sample times [s].
+        Q: Joint weight diagonal.
+        i0: First sample of the window.
+        i_f: Last sample of the window.
+    """
+    T = float(t[1] - t[0])
+    w = np.asarray(Q, dtype=float)
+
+    def norm(j: FloatArray) -> FloatArray:
+        return np.sqrt(np.einsum("kn,n,kn->k", j, w, j))
+
+    out = []
+    for end, ks in zip((i0, i_f), junction_samples(i0, i_f, len(t)), strict=True):
+        if not ks:
+            out.append(JunctionStep(float(t[end]), 0.0, 0.0, 0.0))
+            continue
+        lo, hi = ks[0] - 2, ks[-1] + 3
+        jp, jn = jerk_samples(q_plan[lo:hi], T), jerk_samples(q_nominal[lo:hi], T)
+        out.append(
+            JunctionStep(
+                float(t[end]),
+                float(norm(jp - jn).max()),
+                float(norm(jp).max()),
+                float(norm(jn).max()),
+            )
+        )
+    return out[0], out[1]

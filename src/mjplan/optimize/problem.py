@@ -8,8 +8,11 @@ Gauss quadrature of
 * ``squared``: :math:`\|q'''\|_Q^2` (the classic minimum-jerk criterion), or
 * ``norm``: :math:`\|q'''\|_Q` (the thesis's eq. 2.1.4).
 
-The C2 conditions at both window ends (matching the nominal's q, q', q'' there) and between
-elements are linear: :math:`A z = F` (eqs 3.3.19-3.3.26), built sparse. The Jacobian of
+The conditions at both window ends (matching the nominal's q, q', q'' there, and q''' for a
+C3 splice) and the C2 conditions between elements are linear: :math:`A z = F` (eqs
+3.3.19-3.3.26), built sparse. Matching z''' suffices for all of q''': at an end, q_m'''
+follows from the closure :math:`J_m q_m''' = x''' - 2 J' q'' - J'' q' - J_z z'''` with the
+same lower-order state and the same task jerk x''' as the nominal's. The Jacobian of
 :math:`q'''` at the Gauss nodes with respect to z is exact and assembled element by element;
 the cost gradient is its contraction.
 """
@@ -23,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
+from mjplan.exceptions import ShapeError
 from mjplan.metrics import BoundaryState
 from mjplan.optimize.manifold import Parametrization, close, minimum_jerk, project_batch
 from mjplan.optimize.mesh import Element
@@ -45,6 +49,10 @@ class Evaluation:
         qddd: Joint jerk at the Gauss nodes, shape (B, n).
         G: d q''' / d z at the Gauss nodes, shape (B, n, Nz); None without gradient.
         gradient: d cost / d z, shape (Nz,); None without gradient.
+        q: Joint jets (q, q', q'', q''') at the Gauss nodes, shape (4, B, n).
+        dq: The closure's sensitivities d q^(k) / d z^(d) at the nodes, shape
+            (4, B, n, 4, r); None without gradient. :meth:`WindowProblem.jacobian` turns
+            them into d q^(k) / d z, what a limit on q^(k) linearizes with.
     """
 
     cost: float
@@ -52,6 +60,8 @@ class Evaluation:
     qddd: FloatArray
     G: FloatArray | None
     gradient: FloatArray | None
+    q: FloatArray | None = None
+    dq: FloatArray | None = None
 
 
 class WindowProblem:
@@ -68,6 +78,8 @@ class WindowProblem:
         Q: Joint weight diagonal.
         objective: ``squared`` or ``norm``.
         reference: Reference samples ``(t, q)`` used to warm-start the closure [s, rad/m].
+        continuity: Derivatives of z matched to the boundary states at both ends: 3 (q, q',
+            q'': a C2 splice) or 4 (and the jerk: C3).
     """
 
     def __init__(
@@ -82,7 +94,11 @@ class WindowProblem:
         Q: FloatArray,
         objective: Objective,
         reference: tuple[FloatArray, FloatArray],
+        continuity: int = 3,
     ) -> None:
+        if continuity not in (3, 4):
+            raise ShapeError(f"continuity = {continuity} must be 3 (a C2 splice) or 4 (C3)")
+        self.continuity = continuity
         self.robot, self.task, self.trajectory = robot, task, trajectory
         self.mesh = list(mesh)
         self.par = par
@@ -111,9 +127,14 @@ class WindowProblem:
         self.quad_weights = np.concatenate(weights)
         self.gauss_times = np.concatenate(times)
         self._owner = np.concatenate(owner)
+        # rows of the Gauss nodes among all nodes (each element: left end, then Gauss points)
+        self._gauss_rows = np.concatenate(
+            [self._offsets[i] + np.arange(1, el.order + 1) for i, el in enumerate(self.mesh)]
+        )
         target = trajectory.sample(self.gauss_times)
         self._x_value, self._x_dot = target.value, target.xd
-        self._qm = self._reference_q(self.gauss_times)[:, list(par.m)]
+        # the closure starts from the latest closed positions at the Gauss nodes
+        self._q_nodes = self._reference_q(self.gauss_times)
         self.A, self.F = self._constraints()
 
     # ------------------------------------------------------------------ layout
@@ -130,20 +151,60 @@ class WindowProblem:
         ts, qs = self.reference
         return np.stack([np.interp(t, ts, qs[:, j]) for j in range(qs.shape[1])], axis=1)
 
+    def warm_start(self, t: FloatArray) -> FloatArray:
+        """Positions to start the closure from at times ``t``, shape (len(t), n).
+
+        The latest closure at the Gauss nodes, interpolated: it belongs to the current z,
+        which can lie far from the reference's, and a Newton started from the nominal's
+        q_m there can fail to find the closure at all.
+        """
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        g, qn = self.gauss_times, self._q_nodes
+        return np.stack([np.interp(tt, g, qn[:, j]) for j in range(qn.shape[1])], axis=1)
+
+    def reference_guess(self) -> FloatArray:
+        """Return the reference samples' z at the nodes, moved onto ``A z = F``.
+
+        The reference (the nominal) lies on the manifold everywhere and meets the boundary
+        states, so this z closes where the minimum-jerk guess may not: that guess can leave
+        the region of z for which any q_m reaches the task.
+        """
+        t = self.node_times
+        q = self._reference_q(t)
+        self._q_nodes = q[self._gauss_rows]
+        return self.project_onto_constraints(q[:, list(self.par.z)].reshape(-1))
+
+    @property
+    def latest_closure(self) -> tuple[FloatArray, FloatArray]:
+        """The Gauss node times [s] and the positions the latest closure found there (B, n)."""
+        return self.gauss_times, self._q_nodes
+
+    def set_warm_start(self, t: FloatArray, q: FloatArray) -> None:
+        """Start the next closure from positions ``q`` (N, n) known at times ``t`` [s]."""
+        qq = np.asarray(q, dtype=float)
+        self._q_nodes = np.stack(
+            [np.interp(self.gauss_times, t, qq[:, j]) for j in range(qq.shape[1])], axis=1
+        )
+
     # ------------------------------------------------------------------ constraints
     def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
-        """A z = F: q, q', q'' of z at both ends, and C2 between elements (per z joint)."""
-        r, E = self.r, len(self.mesh)
+        """A z = F: z and its derivatives at both ends, C2 between elements (per z joint)."""
+        r, E, k = self.r, len(self.mesh), self.continuity
         rows, cols, vals = [], [], []
-        F = np.zeros(3 * (E + 1) * r)
-        zs = [
-            np.asarray(s)[list(self.par.z)] for s in (self.start.q, self.start.qd, self.start.qdd)
-        ]
-        ze = [np.asarray(s)[list(self.par.z)] for s in (self.end.q, self.end.qd, self.end.qdd)]
+        F = np.zeros((2 * k + 3 * (E - 1)) * r)
+        zi = list(self.par.z)
+        zs = [np.asarray(v)[zi] for v in _jets(self.start)[:k]]
+        ze = [np.asarray(v)[zi] for v in _jets(self.end)[:k]]
 
-        def put(row: int, el: int, tau: float, d: int, sign: float, coord: int) -> None:
+        # a derivative row of order d is scaled by (h/2)^d, a time unit of the element: the
+        # rows are then O(1) whatever the element's length (a 10 ms element's jerk row is
+        # otherwise 1e6 times its position row, and the projection onto A z = F and the QP
+        # lose the constraints to round-off)
+        def put(
+            row: int, el: int, tau: float, d: int, sign: float, coord: int, unit: float
+        ) -> None:
             e = self.mesh[el]
-            w = operators(e.order).end_row(tau, d) * (2.0 / e.h) ** d
+            w = operators(e.order).end_row(tau, d) * (unit * 2.0 / e.h) ** d
             base = int(self._offsets[el])
             for j, v in enumerate(w):
                 if v != 0.0:
@@ -151,26 +212,28 @@ class WindowProblem:
                     cols.append((base + j) * r + coord)
                     vals.append(sign * v)
 
+        first, last = self.mesh[0].h / 2, self.mesh[-1].h / 2
         row = 0
         for c in range(r):
-            for d in range(3):
-                put(row, 0, -1.0, d, 1.0, c)
-                F[row] = zs[d][c]
+            for d in range(k):
+                put(row, 0, -1.0, d, 1.0, c, first)
+                F[row] = zs[d][c] * first**d
                 row += 1
             for b in range(E - 1):
+                unit = 0.25 * (self.mesh[b].h + self.mesh[b + 1].h)
                 for d in range(3):
-                    put(row, b, 1.0, d, 1.0, c)
-                    put(row, b + 1, -1.0, d, -1.0, c)
+                    put(row, b, 1.0, d, 1.0, c, unit)
+                    put(row, b + 1, -1.0, d, -1.0, c, unit)
                     row += 1
-            for d in range(3):
-                put(row, E - 1, 1.0, d, 1.0, c)
-                F[row] = ze[d][c]
+            for d in range(k):
+                put(row, E - 1, 1.0, d, 1.0, c, last)
+                F[row] = ze[d][c] * last**d
                 row += 1
         A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, self.nz))
         return A, F
 
     def constraint_residual(self, z: FloatArray) -> FloatArray:
-        """Return ``A z - F``."""
+        """Return ``A z - F`` (each derivative row in a time unit of its element)."""
         return np.asarray(self.A @ z - self.F)
 
     @property
@@ -200,12 +263,12 @@ class WindowProblem:
     ) -> FloatArray:
         """Return the joint jets (q, q', q'', q''') at times ``t`` on the manifold, (4, N, n).
 
-        ``q_guess`` (N, n) warm-starts the closure; default: the reference samples.
+        ``q_guess`` (N, n) warm-starts the closure; default: :meth:`warm_start`.
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         zj = self.z_at(z, tt)
         target = self.trajectory.sample(tt)
-        ref = self._reference_q(tt) if q_guess is None else q_guess
+        ref = self.warm_start(tt) if q_guess is None else q_guess
         guess = ref[:, list(self.par.m)]
         cl = close(
             self.robot, self.task, self.par, zj, target.value, target.xd, guess, sensitivity=False
@@ -246,10 +309,10 @@ class WindowProblem:
             zjet,
             self._x_value,
             self._x_dot,
-            self._qm,
+            self._q_nodes[:, list(self.par.m)],
             sensitivity=gradient,
         )
-        self._qm = cl.q[0][:, list(self.par.m)]
+        self._q_nodes = cl.q[0].copy()
         self.n_evaluations += 1
         qddd = cl.q[3]
         phi, dphi = self._phi(qddd)
@@ -257,21 +320,40 @@ class WindowProblem:
         per_element = np.bincount(self._owner, weights=wphi, minlength=len(self.mesh))
         element_costs = per_element.astype(float)
         cost = float(wphi.sum())
-        if not gradient or cl.S is None:
-            return Evaluation(cost, element_costs, qddd, None, None)
+        if not gradient or cl.dq is None:
+            return Evaluation(cost, element_costs, qddd, None, None, q=cl.q)
         self.n_gradients += 1
-        n = self.robot.nq
+        Gz = self._assemble(cl.dq[3])
+        grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
+        return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq)
+
+    def _assemble(self, S: FloatArray) -> FloatArray:
+        """Node sensitivities d q / d z^(d), (B, n, 4, r), as d q / d z, shape (B, n, Nz)."""
+        B, n = S.shape[:2]
         G = np.zeros((B, n, self.n_nodes, self.r))
         start = 0
         for i, el in enumerate(self.mesh):
             sl = slice(start, start + el.order)
             E = np.stack(self._E[i])  # (4, order, order+1)
-            # dq'''_b / dZ[j, c] = sum_d S[b, :, d, c] E_d[b, j]
-            G[sl, :, self.element_slice(i), :] = np.einsum("bndc,dbj->bnjc", cl.S[sl], E)
+            # dq_b / dZ[j, c] = sum_d S[b, :, d, c] E_d[b, j]
+            G[sl, :, self.element_slice(i), :] = np.einsum("bndc,dbj->bnjc", S[sl], E)
             start += el.order
-        Gz = G.reshape(B, n, self.nz)
-        grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
-        return Evaluation(cost, element_costs, qddd, Gz, grad)
+        return G.reshape(B, n, self.nz)
+
+    def jacobian(self, ev: Evaluation, k: int) -> FloatArray:
+        """Return d q^(k) / d z at the Gauss nodes, shape (B, n, Nz), from an evaluation.
+
+        Args:
+            ev: An evaluation made with ``gradient=True``.
+            k: The derivative: 0 (positions) .. 3 (jerk).
+        """
+        if ev.dq is None:
+            raise ShapeError("the evaluation holds no sensitivities: evaluate with gradient=True")
+        if not 0 <= k <= 3:
+            raise ShapeError(f"derivative order k = {k} must be 0, 1, 2 or 3")
+        if k == 3 and ev.G is not None:
+            return ev.G
+        return self._assemble(ev.dq[k])
 
     def cost(self, z: FloatArray) -> float:
         """Return the transcribed cost at ``z``."""
@@ -304,15 +386,20 @@ class WindowProblem:
     def initial_guess(self) -> FloatArray:
         """The minimum-jerk interpolant, projected onto the task and onto A z = F.
 
-        The quintic between the boundary states (eqs 3.3.8-3.3.15) is sampled at the nodes,
-        each sample is moved onto the task (Algorithm 3.3), and z is then moved, with the
-        least change, onto the linear constraints.
+        The quintic between the boundary states (eqs 3.3.8-3.3.15; for a C3 splice the
+        septic that also matches their jerks) is sampled at the nodes, each sample is
+        moved onto the task (Algorithm 3.3), and z is then moved, with the least change,
+        onto the linear constraints.
         """
         t = self.node_times
         s, e = self.start, self.end
-        q = minimum_jerk(s.t, e.t, (s.q, s.qd, s.qdd), (e.q, e.qd, e.qdd), t)
+        k = self.continuity
+        q = minimum_jerk(s.t, e.t, _jets(s)[:k], _jets(e)[:k], t)
         target = self.trajectory.sample(t)
         q = project_batch(self.robot, self.task, q, target.value, self.Q)
+        # the projected poses close (nearly) this z: the closure starts there, not at the
+        # nominal's q_m, from which Newton can miss the closure of a z far from the nominal
+        self._q_nodes = q[self._gauss_rows]
         z = q[:, list(self.par.z)].reshape(-1)
         return self.project_onto_constraints(z)
 
@@ -321,3 +408,8 @@ class WindowProblem:
         A = self.A.toarray()
         res = A @ z - self.F
         return z - A.T @ np.linalg.lstsq(A @ A.T, res, rcond=None)[0]
+
+
+def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:
+    """Position, velocity, acceleration and jerk of a boundary state."""
+    return (state.q, state.qd, state.qdd, state.qddd)

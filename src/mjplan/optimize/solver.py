@@ -18,6 +18,7 @@ promises less than ``tol`` relative decrease, or after ``max_iter`` steps.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import clarabel
@@ -33,15 +34,19 @@ FloatArray = NDArray[np.float64]
 
 
 class SolverError(MjplanError):
-    """Clarabel failed on a subproblem; carries its status for inspection.
+    """Clarabel failed on a subproblem; carries its status and the subproblem for replay.
 
     Attributes:
         status: Clarabel's status string.
+        subproblem: The conic subproblem that failed (None when none was built).
     """
 
-    def __init__(self, message: str, status: str) -> None:
+    def __init__(
+        self, message: str, status: str, subproblem: ConicSubproblem | None = None
+    ) -> None:
         super().__init__(message)
         self.status = status
+        self.subproblem = subproblem
 
 
 @dataclass
@@ -63,6 +68,65 @@ class SolveResult:
     history: list[float] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class StepRows:
+    """Linear inequality rows on the SQP step d: ``G d <= h``.
+
+    What a constraint linearized at the iterate contributes (for instance a joint limit at
+    the nodes, through :meth:`WindowProblem.jacobian`); :func:`build_subproblem` stacks
+    them.
+
+    Attributes:
+        G: Row matrix, shape (k, Nz).
+        h: Right-hand side, shape (k,).
+    """
+
+    G: sparse.csc_matrix
+    h: FloatArray
+
+
+@dataclass(frozen=True)
+class ConicSubproblem:
+    """One SQP step as Clarabel takes it: min x'Px/2 + q'x s.t. b - A x in ``cones``.
+
+    The first ``nz`` variables are the step, each in its own unit (d = x[:nz] *
+    step_scale). The rows are the equalities ``A d = F - A z``, the nonnegative rows (the
+    trust region of ``squared``, then the stacked inequality rows), then the second-order
+    cones of the ``norm`` model.
+
+    Attributes:
+        P, q, A, b, cones: The data Clarabel takes.
+        nz: Length of the step.
+        step_scale: Unit of each step variable, shape (nz,).
+    """
+
+    P: sparse.csc_matrix
+    q: FloatArray
+    A: sparse.csc_matrix
+    b: FloatArray
+    cones: list[object]
+    nz: int
+    step_scale: FloatArray
+
+    def step(self, x: FloatArray) -> FloatArray:
+        """Return the step d of a solution x."""
+        return x[: self.nz] * self.step_scale
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The objective's part of a subproblem: P, q, and the rows that belong to the model."""
+
+    P: sparse.csc_matrix
+    q: FloatArray
+    step_scale: FloatArray
+    box: sparse.csc_matrix | None  # nonnegative rows on x (the trust region)
+    box_rhs: FloatArray
+    cone_rows: sparse.csc_matrix | None
+    cone_rhs: FloatArray
+    cones: list[object]
+
+
 def _settings() -> clarabel.DefaultSettings:
     s = clarabel.DefaultSettings()
     s.verbose = False
@@ -70,57 +134,113 @@ def _settings() -> clarabel.DefaultSettings:
     return s
 
 
-def _solve_conic(
-    P: sparse.csc_matrix,
-    q: FloatArray,
-    A: sparse.csc_matrix,
-    b: FloatArray,
-    cones: list[object],
-) -> FloatArray:
-    """Solve min x'Px/2 + q'x s.t. b - A x in cones (Clarabel wants CSC and P's upper part)."""
-    Pu = sparse.triu(P, format="csc")
-    sol = clarabel.DefaultSolver(Pu, q, sparse.csc_matrix(A), b, cones, _settings()).solve()
+def _solve_conic(sub: ConicSubproblem) -> FloatArray:
+    """Solve a subproblem (Clarabel wants CSC and the upper triangle of P)."""
+    Pu = sparse.triu(sub.P, format="csc")
+    solver = clarabel.DefaultSolver(
+        Pu, sub.q, sparse.csc_matrix(sub.A), sub.b, sub.cones, _settings()
+    )
+    sol = solver.solve()
     status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
-        raise SolverError(f"Clarabel subproblem ended with status {status}", status)
+        raise SolverError(f"Clarabel subproblem ended with status {status}", status, sub)
     return np.asarray(sol.x)
 
 
-def _gn_step(
-    problem: WindowProblem, ev: Evaluation, z: FloatArray, radius: float
-) -> tuple[FloatArray, float]:
-    """Gauss-Newton trust-region step; returns (d, predicted decrease)."""
+def build_subproblem(
+    problem: WindowProblem,
+    ev: Evaluation,
+    z: FloatArray,
+    *,
+    radius: float | None = None,
+    t_prox: float | None = None,
+    inequalities: Sequence[StepRows] = (),
+) -> ConicSubproblem:
+    """Build the conic subproblem of one SQP step at ``z``, for either objective.
+
+    ``squared``: the Gauss-Newton QP inside the infinity-norm trust region ``radius``;
+    ``norm``: the prox-linear SOCP with prox parameter ``t_prox``. Both keep ``A z = F``
+    exactly and take any inequality rows on the step.
+
+    Args:
+        problem: The transcribed window.
+        ev: Its evaluation at ``z``, with the Jacobian of the jerk.
+        z: The iterate.
+        radius: Trust-region radius (``squared``).
+        t_prox: Prox parameter (``norm``).
+        inequalities: Rows ``G d <= h`` to stack.
+
+    Raises:
+        SolverError: The evaluation has no Jacobian, or the step's parameter is missing.
+    """
     if ev.G is None:
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
+    if problem.objective == "squared":
+        if radius is None:
+            raise SolverError("the squared step needs a trust-region radius", "no radius")
+        model = _gauss_newton(problem, ev.qddd, ev.G, radius)
+    else:
+        if t_prox is None:
+            raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
+        model = _prox_linear(problem, ev.qddd, ev.G, t_prox)
+    width = model.P.shape[0]
+    S = sparse.diags(model.step_scale)
+
+    def widen(M: sparse.spmatrix) -> sparse.csc_matrix:
+        extra = width - M.shape[1]
+        return sparse.hstack([M, sparse.csc_matrix((M.shape[0], extra))], format="csc")
+
+    nonneg = ([model.box] if model.box is not None else []) + [
+        widen(sparse.csc_matrix(r.G) @ S) for r in inequalities
+    ]
+    nonneg_rhs = [model.box_rhs] + [np.asarray(r.h, dtype=float) for r in inequalities]
+    cone_rows = [model.cone_rows] if model.cone_rows is not None else []
+    A = sparse.vstack([widen(problem.A @ S), *nonneg, *cone_rows], format="csc")
+    b = np.concatenate([problem.F - problem.A @ z, *nonneg_rhs, model.cone_rhs])
+    cones: list[object] = [clarabel.ZeroConeT(problem.A.shape[0])]
+    n_nonneg = sum(M.shape[0] for M in nonneg)
+    if n_nonneg:
+        cones.append(clarabel.NonnegativeConeT(n_nonneg))
+    return ConicSubproblem(
+        model.P, model.q, A, b, cones + model.cones, problem.nz, model.step_scale
+    )
+
+
+def _residuals(
+    problem: WindowProblem, qddd: FloatArray, G: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The residuals sqrt(c_b) Q^(1/2) q'''_b, stacked, and their Jacobian in z."""
     sq = np.sqrt(problem.quad_weights)[:, None] * np.sqrt(problem.Q)[None, :]
-    res = (sq * ev.qddd).reshape(-1)
-    Jr = (sq[:, :, None] * ev.G).reshape(-1, problem.nz)
+    return (sq * qddd).reshape(-1), (sq[:, :, None] * G).reshape(-1, problem.nz)
+
+
+def _gauss_newton(problem: WindowProblem, qddd: FloatArray, G: FloatArray, radius: float) -> _Model:
+    """The Gauss-Newton model of ``squared``, in its trust region.
+
+    Each step variable is in units of its column of the residual Jacobian (Jacobi scaling):
+    a node of a short element moves the jerk by ~ 1/h^3, so the columns of a 50 ms
+    element and of a 0.5 s one differ a thousandfold, and unscaled, Clarabel resolves the
+    weak directions so poorly that the steps crawl.
+    """
+    res, Jr = _residuals(problem, qddd, G)
     nz = problem.nz
-    scale = max(1.0, float(np.max(np.abs(Jr))))
-    # scaled so Clarabel sees O(1) data; the minimizer is unchanged
-    P = sparse.csc_matrix(2.0 * (Jr.T @ Jr) / scale**2 + 1e-12 * np.eye(nz))
-    qv = 2.0 * (Jr.T @ res) / scale**2
-    eye = sparse.identity(nz, format="csc")
-    Aeq = problem.A
-    A = sparse.vstack([Aeq, eye, -eye], format="csc")
-    b = np.concatenate([problem.F - Aeq @ z, np.full(nz, radius), np.full(nz, radius)])
-    cones = [clarabel.ZeroConeT(Aeq.shape[0]), clarabel.NonnegativeConeT(2 * nz)]
-    d = _solve_conic(P, qv, A, b, cones)
-    model = float(np.sum((res + Jr @ d) ** 2))
-    return d, float(np.sum(res**2)) - model
+    norms = np.linalg.norm(Jr, axis=0)
+    unit = 1.0 / np.maximum(norms, 1e-12 * max(float(norms.max()), 1.0))
+    Js = Jr * unit[None, :]
+    P = sparse.csc_matrix(2.0 * (Js.T @ Js) + 1e-12 * np.eye(nz))
+    qv = 2.0 * (Js.T @ res)
+    D = sparse.diags(unit, format="csc")
+    box = sparse.vstack([D, -D], format="csc")
+    return _Model(P, qv, unit, box, np.full(2 * nz, radius), None, np.zeros(0), [])
 
 
-def _socp_step(
-    problem: WindowProblem, ev: Evaluation, z: FloatArray, t_prox: float
-) -> tuple[FloatArray, float]:
-    """Prox-linear SOCP step for the norm objective; returns (d, predicted decrease)."""
-    if ev.G is None:
-        raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
-    B, n = ev.qddd.shape
+def _prox_linear(problem: WindowProblem, qddd: FloatArray, G: FloatArray, t_prox: float) -> _Model:
+    """The prox-linear model of ``norm``: variables [d / sd (nz), epigraph s (B)]."""
+    B, n = qddd.shape
     nz = problem.nz
     sQ = np.sqrt(problem.Q)
-    a = sQ[None, :] * ev.qddd  # (B, n)
-    M = sQ[None, :, None] * ev.G  # (B, n, nz)
+    a = sQ[None, :] * qddd  # (B, n)
+    M = sQ[None, :, None] * G  # (B, n, nz)
     c = problem.quad_weights
     current = float(c @ np.linalg.norm(a, axis=1))
     # Clarabel sees O(1) data: jerk in units of its largest value, cost in units of the
@@ -130,26 +250,41 @@ def _socp_step(
     cs = c * sa / max(current, 1e-300)
     a_s, M_s = a / sa, M * (sd / sa)
     prox = sd**2 / (t_prox * max(current, 1e-300))
-    # variables x = [d / sd (nz), s (B)]
     P = sparse.block_diag(
         [prox * sparse.identity(nz, format="csc"), sparse.csc_matrix((B, B))], format="csc"
     )
     qv = np.concatenate([np.zeros(nz), cs])
-    Aeq = sparse.hstack([problem.A * sd, sparse.csc_matrix((problem.A.shape[0], B))], format="csc")
-    beq = problem.F - problem.A @ z
     # each cone: slack (s_b, a_b + M_b d) = b - A x, so its rows are (-e_b, 0) and (0, -M_b)
     blocks = []
     for k in range(B):
         top = sparse.csc_matrix(([-1.0], ([0], [nz + k])), shape=(1, nz + B))
         body = sparse.hstack([sparse.csc_matrix(-M_s[k]), sparse.csc_matrix((n, B))])
         blocks += [top, body]
-    A = sparse.vstack([Aeq, *blocks], format="csc")
-    b = np.concatenate([beq, *[np.concatenate([[0.0], a_s[k]]) for k in range(B)]])
-    cones = [clarabel.ZeroConeT(problem.A.shape[0])] + [clarabel.SecondOrderConeT(n + 1)] * B
-    x = _solve_conic(P, qv, A, b, cones)
-    d = x[:nz] * sd
-    model = float(c @ np.linalg.norm(a + M @ d, axis=1))
-    return d, current - model
+    rows = sparse.vstack(blocks, format="csc")
+    rhs = np.concatenate([np.concatenate([[0.0], a_s[k]]) for k in range(B)])
+    cones: list[object] = [clarabel.SecondOrderConeT(n + 1)] * B
+    return _Model(P, qv, np.full(nz, sd), None, np.zeros(0), rows, rhs, cones)
+
+
+def _step(
+    problem: WindowProblem,
+    ev: Evaluation,
+    z: FloatArray,
+    radius: float,
+    t_prox: float,
+    inequalities: Sequence[StepRows] = (),
+) -> tuple[FloatArray, float]:
+    """Solve one step's subproblem; return the step d and the model's predicted decrease."""
+    sub = build_subproblem(problem, ev, z, radius=radius, t_prox=t_prox, inequalities=inequalities)
+    d = sub.step(_solve_conic(sub))
+    if ev.G is None:  # pragma: no cover - build_subproblem refuses it
+        raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
+    if problem.objective == "squared":
+        res, Jr = _residuals(problem, ev.qddd, ev.G)
+        return d, float(np.sum(res**2)) - float(np.sum((res + Jr @ d) ** 2))
+    sQ, c = np.sqrt(problem.Q), problem.quad_weights
+    a, M = sQ[None, :] * ev.qddd, sQ[None, :, None] * ev.G
+    return d, float(c @ np.linalg.norm(a, axis=1)) - float(c @ np.linalg.norm(a + M @ d, axis=1))
 
 
 def solve(
@@ -179,10 +314,7 @@ def solve(
     for _ in range(max_iter):
         result.iterations += 1
         try:
-            if squared:
-                d, predicted = _gn_step(problem, ev, z, radius)
-            else:
-                d, predicted = _socp_step(problem, ev, z, t_prox)
+            d, predicted = _step(problem, ev, z, radius, t_prox)
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
             result.qp_solves += 1

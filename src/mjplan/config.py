@@ -96,6 +96,16 @@ class OptimizerConfig:
     )
     max_mesh_iterations: int | None = _doc("cap on mesh iterations (none: to convergence)", None)
     workers: int | None = _doc("processes for independent windows (default: cores)", None)
+    splice: Literal["c3", "c2"] = _doc(
+        "`c3`: windows also match the nominal's jerk at both ends (no jerk step at a splice); "
+        "`c2`: position, velocity and acceleration only",
+        "c3",
+    )
+    extra_starts: tuple[int, ...] = _doc(
+        "line orders of further starts, each solved on its own first mesh and carried onto "
+        "the first mesh; the start measuring lowest continues (`[]`: one start)",
+        (3,),
+    )
 
 
 @dataclass(frozen=True)

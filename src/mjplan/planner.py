@@ -21,7 +21,15 @@ from numpy.typing import NDArray
 from mjplan.config import RunConfig
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ConvergenceError, MjplanError, ShapeError
-from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
+from mjplan.metrics import (
+    JerkCost,
+    JunctionStep,
+    Window,
+    find_windows,
+    instantaneous_cost,
+    jerk_cost,
+    junction_steps,
+)
 from mjplan.nominal import JointLimitPenalty, NominalSettings, NominalTrajectory, plan_nominal
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
@@ -86,6 +94,8 @@ class PlanResult:
         plan_cost: Integral cost and peak of the plan.
         window_results: One result per window (same order as ``windows``).
         window_costs: Per window, the measured (nominal, plan) cost over its samples.
+        junctions: Per window, the jerk step its splice makes at its start and its end
+            (zero steps where the nominal is kept).
     """
 
     problem: Problem
@@ -99,6 +109,7 @@ class PlanResult:
     plan_cost: JerkCost
     window_results: list[WindowResult]
     window_costs: list[tuple[JerkCost, JerkCost]]
+    junctions: list[tuple[JunctionStep, JunctionStep]] = field(default_factory=list)
 
 
 def _via_values(task: TaskSpace, cfg: RunConfig) -> FloatArray:
@@ -200,6 +211,8 @@ def build(cfg: RunConfig) -> Problem:
         max_order=oc.max_order,
         line_order=oc.line_order,
         max_mesh_iterations=oc.max_mesh_iterations,
+        splice=oc.splice,
+        extra_starts=tuple(oc.extra_starts),
     )
     comp = _compensation(cfg, robot, task)
     return Problem(
@@ -322,36 +335,14 @@ def plan(
     T = problem.settings.period
     Q = np.array(problem.settings.Q)
     inst = instantaneous_cost(nominal.q, T, Q)
+    # windows closer than the lead merge: two splices a few samples apart interact
     windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
-    q = nominal.q.copy()
-    costs: list[tuple[JerkCost, JerkCost]] = []
-    for w, res in zip(windows, results, strict=False):  # no results without optimize
-        # measured over the window and the samples the five-point stencil sees across it
-        lo, hi = max(w.i0 - 2, 2), min(w.i_f + 3, len(q) - 2)
-        before = jerk_cost(inst, T, slice(lo, hi))
-        if res.samples is None:
-            costs.append((before, before))
-            continue
-        trial = q.copy()
-        trial[w.i0 : w.i_f + 1] = res.samples
-        inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
-        after = jerk_cost(inst_after, T)
-        # "better" in the objective that was minimized, measured the same way on samples
-        squared = problem.optimizer.objective == "squared"
-        obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
-        obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
-        if obj_after < obj_before:
-            q = trial
-            costs.append((before, after))
-        else:
-            res.status = (
-                f"kept nominal: optimized {problem.optimizer.objective} measure "
-                f"{obj_after:.4g} >= {obj_before:.4g}"
-            )
-            res.samples = None
-            costs.append((before, before))
+    q, costs = _splice(problem, nominal.q, inst, windows, results)
+    junctions = [
+        junction_steps(q, nominal.q, nominal.t, Q, w.i0, w.i_f) for w in windows[: len(results)]
+    ]
     inst_plan = instantaneous_cost(q, T, Q)
     return PlanResult(
         problem=problem,
@@ -369,7 +360,53 @@ def plan(
         plan_cost=jerk_cost(inst_plan, T),
         window_results=results,
         window_costs=costs,
+        junctions=junctions,
     )
+
+
+def _splice(
+    problem: Problem,
+    q_nominal: FloatArray,
+    inst: FloatArray,
+    windows: list[Window],
+    results: list[WindowResult],
+) -> tuple[FloatArray, list[tuple[JerkCost, JerkCost]]]:
+    """Splice every window that lowers the objective; return the plan and the window costs.
+
+    Each window is measured over its samples and those the five-point stencil sees across
+    its ends, in the objective's integrand; one that is not better keeps the nominal and
+    its status says so.
+    """
+    T = problem.settings.period
+    Q = np.array(problem.settings.Q)
+    q = q_nominal.copy()
+    squared = problem.optimizer.objective == "squared"
+    costs: list[tuple[JerkCost, JerkCost]] = []
+    for w, res in zip(windows, results, strict=False):  # no results without optimize
+        lo, hi = max(w.i0 - 2, 2), min(w.i_f + 3, len(q) - 2)
+        before = jerk_cost(inst, T, slice(lo, hi))
+        if res.samples is None:
+            costs.append((before, before))
+            continue
+        trial = q.copy()
+        trial[w.i0 : w.i_f + 1] = res.samples
+        inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
+        after = jerk_cost(inst_after, T)
+        # "better" in the objective that was minimized, measured the same way on samples
+        obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
+        obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
+        if obj_after < obj_before:
+            q = trial
+            costs.append((before, after))
+        else:
+            res.finish(
+                "kept_nominal",
+                f"kept nominal because the optimized {problem.optimizer.objective} measure "
+                f"{obj_after:.4g} is not below the nominal's {obj_before:.4g} ({res.status})",
+            )
+            res.samples = None
+            costs.append((before, before))
+    return q, costs
 
 
 _Job = tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]]

@@ -37,12 +37,14 @@ class Element:
         t0: Start time [s]. t1: End time [s].
         order: Number of Gauss points n (the interpolant has degree n).
         blend: Whether the element lies on a blend of the task trajectory.
+        held: Kept as it is by re-meshing (see :func:`hold_ends`).
     """
 
     t0: float
     t1: float
     order: int
     blend: bool = False
+    held: bool = False
 
     @property
     def h(self) -> float:
@@ -87,6 +89,35 @@ def initial_mesh(
         blend = bool(is_blend(0.5 * (a + b)))
         elements.append(Element(a, b, 5 if blend else line_order, blend))
     return elements
+
+
+def hold_ends(mesh: list[Element], length: float, order: int) -> list[Element]:
+    """Cut an element of ``length`` [s] and ``order`` off each end, held by re-meshing.
+
+    A window that matches the nominal's jerk at its ends (a C3 splice) makes the jerk go
+    from the nominal's value to its own inside the end elements. The integral of the
+    squared jerk does not price how fast it goes (the value of a jerk at a point is not
+    controlled by that integral), so refining an end element lets the optimum sharpen the
+    transition without limit: each refinement lowers the cost a little, the mesh never
+    settles, and a transition thinner than the sample period reads as a jerk spike in the
+    five-point measure. Held elements of a fixed length and order bound it: the jerk turns
+    over ``length`` with a polynomial of degree ``order - 3``.
+
+    Args:
+        mesh: Contiguous elements.
+        length: Length of each end element [s]; at most a quarter of the mesh.
+        order: Their order.
+    """
+    t0, t1 = mesh[0].t0, mesh[-1].t1
+    length = min(length, 0.25 * (t1 - t0))
+    inner: list[Element] = []
+    for el in mesh:
+        a, b = max(el.t0, t0 + length), min(el.t1, t1 - length)
+        if b - a > 1e-9:
+            inner.append(Element(a, b, el.order, el.blend))
+    first = Element(t0, t0 + length, order, mesh[0].blend, held=True)
+    last = Element(t1 - length, t1, order, mesh[-1].blend, held=True)
+    return [first, *inner, last]
 
 
 def converged(I_n: float, I_n2: float, eps: float) -> bool:

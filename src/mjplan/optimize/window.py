@@ -1,8 +1,16 @@
 """Algorithm 3.1 for one window: parametrize, transcribe, solve, test, re-mesh, repeat.
 
 The result carries everything the report shows about the window (Tables 5.3-5.6): the z
-joints, the mesh at each iteration with its estimated (order n) and checked (order n + 2)
-cost, evaluation and solve counts, timings, and the joint samples to splice.
+joints, the starts tried, the mesh at each iteration with its estimated (order n) and
+checked (order n + 2) cost, evaluation and solve counts, timings, the joint samples to
+splice, and in words what stopped it.
+
+Every closure on the way (the start, the solve, the convergence test, the re-meshing, the
+samples) is guarded the way the SQP guards its trial steps: a mesh iteration whose closure
+fails is not taken. The window steps back to the best iteration so far and, when the
+chosen z is what broke (the closure has no solution near the motion, J_m singular),
+re-chooses z along that iteration's motion (the re-parametrization of chapter 7, for the
+whole window) and carries on; when no better z exists it stops and keeps the best.
 """
 
 from __future__ import annotations
@@ -10,23 +18,35 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mjplan.exceptions import MjplanError
+from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.kinematics import task_value_jacobian
-from mjplan.metrics import Window, instantaneous_cost
-from mjplan.optimize.manifold import choose_z, close_positions
-from mjplan.optimize.mesh import Element, converged, initial_mesh, refine
+from mjplan.metrics import Window
+from mjplan.optimize.manifold import (
+    ClosureError,
+    Parametrization,
+    chart_quality,
+    choose_z,
+    choose_z_along,
+)
+from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh, refine
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import Objective, WindowProblem
 from mjplan.optimize.solver import SolveResult, solve
+from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
-from mjplan.trajectory import TaskSample, TaskTrajectory
+from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
+
+Splice = Literal["c2", "c3"]
+# What stopped a window; ``WindowResult.status`` says it in words.
+STOPS = ("converged", "mesh_cap", "element_budget", "closure_failed", "kept_nominal", "error")
 
 
 @dataclass(frozen=True)
@@ -37,6 +57,18 @@ class OptimizerSettings:
     starts them at 3; a cubic there can hold the first solve in a worse local minimum that
     later refinement does not leave (one RRRRR window settled 6 % above the optimum that
     tight settings find), so the default is 5.
+
+    ``extra_starts``: line orders of further starts. Each is solved on its own first mesh,
+    carried onto the first mesh of ``line_order`` and solved there; of all the starts, the
+    one whose spliced samples measure lowest in the objective continues. A cubic start
+    (3) finds the better of two minima on one RRRRR window (see ``bench/bench_optimum.py``).
+
+    ``splice``: ``c3`` also matches the jerk at both window ends (no jerk step where the
+    window joins the nominal); ``c2`` matches position, velocity and acceleration only.
+
+    ``chart_min``: re-choose z for the rest of the window when the chosen joints' chart
+    quality (:func:`~mjplan.optimize.manifold.chart_quality`) falls below this at some node
+    of an iteration and another choice does at least twice as well there.
 
     ``confirm``: besides eq. 3.3.29 on every element, require the optimum to move by less
     than ``eps`` (relative) when the whole mesh is refined once more.
@@ -53,6 +85,28 @@ class OptimizerSettings:
     sqp_tol: float = 1e-5
     sqp_max_iter: int = 60
     confirm: bool = True
+    splice: Splice = "c3"
+    extra_starts: tuple[int, ...] = (3,)
+    chart_min: float = 0.02
+    end_length: float = 0.05
+    end_order: int = 6
+
+    def __post_init__(self) -> None:
+        if self.splice not in ("c2", "c3"):
+            raise ShapeError(f"optimizer.splice = {self.splice!r} must be 'c3' or 'c2'")
+        bad = [k for k in self.extra_starts if not MIN_ORDER <= k <= self.max_order]
+        if bad:
+            raise ShapeError(
+                f"optimizer.extra_starts = {list(self.extra_starts)}: each line order must be "
+                f"between {MIN_ORDER} and max_order ({self.max_order}); {bad} are not"
+            )
+        if not 0.0 <= self.chart_min < 1.0:
+            raise ShapeError(f"optimizer.chart_min = {self.chart_min} must be in [0, 1)")
+
+    @property
+    def continuity(self) -> int:
+        """Derivatives matched at the window ends: 3 for ``c2``, 4 for ``c3``."""
+        return 4 if self.splice == "c3" else 3
 
 
 @dataclass(frozen=True)
@@ -71,9 +125,11 @@ class MeshIteration:
             kept is the one lowest in it.
         converged_elements: How many elements passed the test.
         evaluations: Cost evaluations in this pass. qp_solves: Clarabel solves.
-        z_trace: This pass's z joints at every 10th sample of the window, shape (K, r)
-            (empty when its samples could not be made), for Fig. 5.16.
+        z_trace: This pass's z joints at every 10th sample of the window, shape (K, r),
+            for Fig. 5.16.
         z_times: The times of ``z_trace`` [s].
+        z_joints: The z joints of this pass (they change where z was re-chosen).
+        chart_quality: The smallest chart quality of these z joints over the Gauss nodes.
     """
 
     elements: list[tuple[float, float, int]]
@@ -87,6 +143,26 @@ class MeshIteration:
     qp_solves: int
     z_trace: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     z_times: FloatArray = field(default_factory=lambda: np.zeros(0))
+    z_joints: tuple[str, ...] = ()
+    chart_quality: float = float("nan")
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """One start tried on the first mesh.
+
+    Attributes:
+        line_order: The line order of the mesh the start was first solved on.
+        measured_objective: The objective of its spliced samples on the first mesh (inf
+            when it failed).
+        solve_s: Wall time of the start [s].
+        error: Why it failed, or None.
+    """
+
+    line_order: int
+    measured_objective: float
+    solve_s: float
+    error: str | None = None
 
 
 @dataclass
@@ -95,11 +171,17 @@ class WindowResult:
 
     Attributes:
         t0, tf: Window [s]. i0, i_f: Its sample indices.
-        z_joints: Names of the z joints. status: ``converged``, ``capped``, or why not.
+        z_joints: Names of the z joints the window started with.
+        status: What stopped the window, in words.
+        stop: The same as one of :data:`STOPS`.
         iterations: The mesh iterations. samples: Joint samples i0..i_f, or None.
+        kept: The mesh iteration whose samples are kept (0-based), or None.
+        starts: The starts tried on the first mesh.
+        z_changes: Where z was re-chosen: (mesh iteration, old joints, new joints, why).
         exact_peak: Largest :math:`\|q'''\|_Q` of the optimized motion at the samples,
             from the interpolant itself (not from differences).
-        evaluations, gradients, qp_solves: Totals. solve_s: Wall time [s].
+        evaluations, gradients, qp_solves: Totals over every start and pass.
+        solve_s: Wall time [s].
     """
 
     t0: float
@@ -108,8 +190,12 @@ class WindowResult:
     i_f: int
     z_joints: list[str]
     status: str
+    stop: str = "error"
     iterations: list[MeshIteration] = field(default_factory=list)
     samples: FloatArray | None = None
+    kept: int | None = None
+    starts: list[StartOutcome] = field(default_factory=list)
+    z_changes: list[tuple[int, list[str], list[str], str]] = field(default_factory=list)
     exact_peak: float = 0.0
     evaluations: int = 0
     gradients: int = 0
@@ -126,15 +212,64 @@ class WindowResult:
         """Free variables of the final mesh."""
         return self.iterations[-1].free_variables if self.iterations else 0
 
+    def finish(self, stop: str, words: str) -> None:
+        """Set what stopped the window, adding which iteration is kept and z's changes."""
+        if stop not in STOPS:  # pragma: no cover - a programming error
+            raise ShapeError(f"stop {stop!r} is not one of {STOPS}")
+        self.stop = stop
+        kept = ""
+        if self.kept is not None and stop not in ("converged", "kept_nominal"):
+            kept = f"; kept mesh iteration {self.kept + 1} of {len(self.iterations)}"
+        changes = "".join(
+            f"; z re-chosen at mesh iteration {it + 1} ({', '.join(a)} -> {', '.join(b)}: {why})"
+            for it, a, b, why in self.z_changes
+        )
+        self.status = words + kept + changes
 
-def _ensure_freedom(mesh: list[Element], max_order: int) -> list[Element]:
-    """Raise orders until the mesh leaves at least one free variable per z joint."""
-    mesh = list(mesh)
-    while sum(e.order + 1 for e in mesh) - 3 * (len(mesh) + 1) < 1:
-        i = int(np.argmax([e.h if e.order < max_order else -1 for e in mesh]))
-        e = mesh[i]
-        mesh[i] = Element(e.t0, e.t1, e.order + 1, e.blend)
-    return mesh
+
+@dataclass
+class _Pass:
+    """One mesh's transcription, solved, checked and sampled."""
+
+    problem: WindowProblem
+    z: FloatArray
+    solve: SolveResult
+    element_costs: FloatArray = field(default_factory=lambda: np.zeros(0))
+    checked: list[float] = field(default_factory=list)
+    ok: list[bool] = field(default_factory=list)
+    samples: FloatArray | None = None
+    actual: float = float("inf")
+    objective: float = float("inf")
+
+
+@dataclass
+class _Context:
+    """What every pass of one window shares."""
+
+    robot: Robot
+    task: TaskSpace
+    trajectory: TaskTrajectory
+    window: Window
+    reference: tuple[FloatArray, FloatArray]
+    Q: FloatArray
+    settings: OptimizerSettings
+    nlp: Callable[..., SolveResult]
+    result: WindowResult
+    fades: dict[tuple[int, ...], Fade] = field(default_factory=dict)
+    best: _Pass | None = None
+
+    def names(self, par: Parametrization) -> list[str]:
+        return [self.robot.joint_names[i] for i in par.z]
+
+    def first_mesh(self, line_order: int, continuity: int | None = None) -> list[Element]:
+        w, tr, s = self.window, self.trajectory, self.settings
+        k = s.continuity if continuity is None else continuity
+        mesh = initial_mesh(
+            w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend", line_order=line_order
+        )
+        if k == 4:
+            mesh = hold_ends(mesh, s.end_length, s.end_order)
+        return _ensure_freedom(mesh, k, s.max_order)
 
 
 def optimize_window(
@@ -161,135 +296,376 @@ def optimize_window(
             benchmarks pass the thesis's way (SLSQP with finite differences) here.
 
     Returns:
-        The result; on failure its status says why and ``samples`` is None.
+        The result; its status says in words what stopped it, and ``samples`` is None when
+        no mesh iteration could be sampled.
     """
     start = time.perf_counter()
-    r = robot.nq - task.m
     J0 = task_value_jacobian(robot, task, window.start.q[None])[1][0]
-    par = choose_z(J0, r)
+    par = choose_z(J0, robot.nq - task.m)
     result = WindowResult(
         t0=window.t0,
         tf=window.tf,
         i0=window.i0,
         i_f=window.i_f,
         z_joints=[robot.joint_names[i] for i in par.z],
-        status="failed",
+        status="",
     )
-    ts, qs = reference
-    mesh = initial_mesh(
-        window.t0,
-        window.tf,
-        trajectory.breakpoints,
-        lambda t: trajectory.kind_at(t) == "blend",
-        line_order=settings.line_order,
-    )
-    mesh = _ensure_freedom(mesh, settings.max_order)
-    # best so far by the measured cost of its samples (the five-point measure of the
-    # report): the transcribed cost of a coarse mesh underestimates the true integral
-    best: tuple[float, FloatArray, WindowProblem, FloatArray] | None = None
-    fade: _Fade | None = None  # the nominal's offset at the ends: the same every pass
-    z: FloatArray | None = None
-    cap = settings.max_mesh_iterations or 1000
-    previous: float | None = None
-    last: FloatArray | None = None  # the previous iteration's samples: closure warm start
+    ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
     try:
-        for it in range(cap):
-            problem = WindowProblem(
-                robot,
-                task,
-                trajectory,
-                mesh,
-                par,
-                window.start,
-                window.end,
-                Q,
-                settings.objective,
-                (ts, qs),
-            )
-            z0 = problem.initial_guess() if z is None else problem.project_onto_constraints(z)
-            sol = nlp(problem, z0, tol=settings.sqp_tol, max_iter=settings.sqp_max_iter)
-            z = sol.z
-            ev = problem.evaluate(z, gradient=False)
-            checked = problem.element_costs_at_higher_order(z, 2)
-            ok = [
-                converged(a, b, settings.eps)
-                for a, b in zip(ev.element_costs, checked, strict=True)
-            ]
-            try:
-                if fade is None:
-                    fade = _nominal_offset(problem, window, reference)
-                samples = _splice_samples(problem, z, window, reference, fade, last)
-                last = samples
-                actual, objective = _measured_cost(
-                    samples, window, reference, Q, settings.objective
-                )
-            except MjplanError:
-                samples, actual, objective = None, float("inf"), float("inf")
-            trace_idx = np.arange(0, window.i_f + 1 - window.i0, 10)
-            result.iterations.append(
-                MeshIteration(
-                    elements=[(e.t0, e.t1, e.order) for e in mesh],
-                    free_variables=problem.degrees_of_freedom,
-                    estimated_cost=ev.cost,
-                    checked_cost=float(sum(checked)),
-                    actual_cost=actual,
-                    measured_objective=objective,
-                    converged_elements=int(sum(ok)),
-                    evaluations=problem.n_evaluations,
-                    qp_solves=sol.qp_solves,
-                    z_trace=(
-                        samples[trace_idx][:, par.z] if samples is not None else np.zeros((0, r))
-                    ),
-                    z_times=ts[window.i0 + trace_idx] if samples is not None else np.zeros(0),
-                )
-            )
-            result.evaluations += problem.n_evaluations
-            result.gradients += problem.n_gradients
-            result.qp_solves += sol.qp_solves
-            # judged by what is minimized: a squared optimum may measure worse in the norm
-            if samples is not None and (best is None or objective < best[0]):
-                best = (objective, samples, problem, z)
-            total = float(sum(checked))
-            settled = previous is not None and abs(previous - total) <= settings.eps * abs(total)
-            if all(ok) and (not settings.confirm or settled):
-                result.status = "converged"
-                break
-            if it + 1 == cap:
-                result.status = f"capped at {cap} mesh iterations"
-                break
-            previous = total
-            if all(ok):
-                # eq. 3.3.29 checks the quadrature of this z, not whether the mesh can hold
-                # the optimum: refine everything once and require the optimum to stay put
-                new_mesh = _refine_all(mesh, settings)
-            else:
-                new_mesh = _remesh(problem, z, ok, settings)
-            if len(new_mesh) > settings.max_elements:
-                result.status = f"stopped at {len(mesh)} elements (limit {settings.max_elements})"
-                break
-            z = _interpolate(problem, z, new_mesh)
-            mesh = new_mesh
+        first = _first_pass(ctx, par)
+        if first is not None:
+            _refine_until_done(ctx, first)
     except MjplanError as e:
-        result.status = f"failed: {e}"
-    if best is not None:
-        _, result.samples, best_problem, best_z = best
-        try:
-            t = ts[window.i0 : window.i_f + 1]
-            qddd = best_problem.joint_motion(best_z, t, result.samples)[3]
-            result.exact_peak = float(
-                np.sqrt(np.einsum("bn,n,bn->b", qddd, best_problem.Q, qddd)).max()
-            )
-        except MjplanError:  # pragma: no cover - these samples closed a moment ago
-            result.exact_peak = float("nan")
+        result.finish("error", f"stopped by an error: {e}")
+    if ctx.best is not None:
+        result.samples = ctx.best.samples
+        result.exact_peak = _exact_peak(ctx, ctx.best)
     result.solve_s = time.perf_counter() - start
     return result
+
+
+def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
+    """Solve the first mesh from every start; return the best start's pass (or None).
+
+    An extra start is a continuation: it is solved on its own mesh with the C2 boundary
+    conditions (the jerk conditions of a C3 splice, imposed from the start, hold a cubic
+    start in the minimum the quintic start finds), then carried onto the first mesh of
+    ``line_order`` and solved there, so every start is measured on the same transcription.
+    When no start closes, z is re-chosen along the nominal's motion and the first start is
+    tried once more.
+    """
+    s = ctx.settings
+    mesh = ctx.first_mesh(s.line_order)
+    candidates: list[_Pass] = []
+    errors: list[str] = []
+    for order in dict.fromkeys((s.line_order, *s.extra_starts)):
+        t = time.perf_counter()
+        try:
+            if order == s.line_order:
+                p = _solve_pass(ctx, mesh, par)
+            else:
+                own = ctx.first_mesh(order, continuity=3)
+                if own == ctx.first_mesh(s.line_order, continuity=3):
+                    continue  # nothing on this window to start differently
+                pre = _solve_pass(ctx, own, par, measure=False, continuity=3)
+                carried = _interpolate(pre.problem, pre.z, mesh)
+                p = _solve_pass(ctx, mesh, par, carried, warm=pre.problem.latest_closure)
+        except ClosureError as e:
+            ctx.result.starts.append(StartOutcome(order, np.inf, time.perf_counter() - t, str(e)))
+            errors.append(str(e))
+            continue
+        ctx.result.starts.append(StartOutcome(order, p.objective, time.perf_counter() - t))
+        candidates.append(p)
+    if not candidates:
+        nominal = ctx.reference[1][ctx.window.i0 : ctx.window.i_f + 1]
+        other = _along(ctx, nominal, par)
+        if other is not None:
+            why = f"no start closed on the first mesh ({errors[0]})"
+            ctx.result.z_changes.append((0, ctx.names(par), ctx.names(other), why))
+            try:
+                candidates.append(_solve_pass(ctx, mesh, other))
+            except ClosureError as e:
+                errors.append(str(e))
+    if not candidates:
+        ctx.result.finish(
+            "closure_failed", f"closure failed on the first mesh ({errors[-1]}); nothing to splice"
+        )
+        return None
+    first = min(candidates, key=lambda p: p.objective)
+    _record(ctx, first)
+    return first
+
+
+def _refine_until_done(ctx: _Context, current: _Pass) -> None:
+    """Test, re-mesh and solve again until converged, capped, over budget or stuck."""
+    s = ctx.settings
+    cap = s.max_mesh_iterations or 1000
+    previous: float | None = None
+    while True:
+        done = len(ctx.result.iterations)
+        total = float(sum(current.checked))
+        settled = previous is not None and abs(previous - total) <= s.eps * abs(total)
+        if all(current.ok) and (not s.confirm or settled):
+            ctx.result.finish("converged", f"converged after {done} mesh iterations")
+            return
+        if done >= cap:
+            ctx.result.finish(
+                "mesh_cap", f"mesh cap reached: {cap} mesh iterations (max_mesh_iterations)"
+            )
+            return
+        previous = total
+        mesh = _next_mesh(ctx, current)
+        if len(mesh) > s.max_elements:
+            ctx.result.finish(
+                "element_budget",
+                f"element budget reached: the next mesh needs {len(mesh)} elements, the budget "
+                f"is {s.max_elements} (the last mesh had {len(current.problem.mesh)})",
+            )
+            return
+        par = _chart_check(ctx, current)
+        try:
+            if par == current.problem.par:
+                z = _interpolate(current.problem, current.z, mesh)
+                nxt = _solve_pass(ctx, mesh, par, z, warm=current.problem.latest_closure)
+            else:
+                nxt = _switch(ctx, mesh, par, current)
+        except ClosureError as e:
+            stepped = _step_back(ctx, mesh, par, e)
+            if stepped is None:
+                ctx.result.finish(
+                    "closure_failed", f"closure failed on mesh iteration {done + 1} ({e})"
+                )
+                return
+            nxt = stepped
+        _record(ctx, nxt)
+        current = nxt
+
+
+def _solve_pass(
+    ctx: _Context,
+    mesh: list[Element],
+    par: Parametrization,
+    z_start: FloatArray | None = None,
+    warm: tuple[FloatArray, FloatArray] | None = None,
+    measure: bool = True,
+    continuity: int | None = None,
+) -> _Pass:
+    """Transcribe one mesh, solve it, and (``measure``) test it and sample its splice.
+
+    Args:
+        ctx: The window.
+        mesh: The mesh.
+        par: The parametrization.
+        z_start: Where to start (None: the minimum-jerk guess).
+        warm: Times [s] and positions to start the closure from (None: the reference).
+        measure: Also run the convergence test and sample and measure the splice.
+        continuity: The boundary conditions (default: the splice's).
+
+    Raises:
+        ClosureError: The closure failed: no feasible start, or at the solution's test
+            points or samples.
+    """
+    s, w = ctx.settings, ctx.window
+    problem = WindowProblem(
+        ctx.robot,
+        ctx.task,
+        ctx.trajectory,
+        mesh,
+        par,
+        w.start,
+        w.end,
+        ctx.Q,
+        s.objective,
+        ctx.reference,
+        s.continuity if continuity is None else continuity,
+    )
+    if warm is not None:
+        problem.set_warm_start(*warm)
+    qp_solves = 0
+    try:
+        z0 = _feasible_start(problem, z_start)
+        sol = ctx.nlp(problem, z0, tol=s.sqp_tol, max_iter=s.sqp_max_iter)
+        qp_solves = sol.qp_solves
+        p = _Pass(problem, sol.z, sol)
+        if not measure:
+            return p
+        # evaluated once more at the solution: what follows starts its closures from here
+        p.element_costs = problem.evaluate(p.z, gradient=False).element_costs
+        p.checked = problem.element_costs_at_higher_order(p.z, 2)
+        p.ok = [converged(a, b, s.eps) for a, b in zip(p.element_costs, p.checked, strict=True)]
+        if par.z not in ctx.fades:
+            ctx.fades[par.z] = nominal_offset(problem, w, ctx.reference)
+        p.samples = splice_samples(problem, p.z, w, ctx.reference, ctx.fades[par.z])
+        p.actual, p.objective = measured_cost(p.samples, w, ctx.reference, ctx.Q, s.objective)
+        return p
+    finally:
+        ctx.result.evaluations += problem.n_evaluations
+        ctx.result.gradients += problem.n_gradients
+        ctx.result.qp_solves += qp_solves
+
+
+def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:
+    """Return a start whose closure exists at every Gauss node.
+
+    The minimum-jerk guess (or ``z_start``) first; where it does not close (on a start
+    transient the quintic can swing z to where no q_m reaches the task), the reference's z,
+    then the points between the two, nearest the guess first.
+
+    Raises:
+        ClosureError: Not even the reference's z closes.
+    """
+    z_try: FloatArray | None = None
+    try:
+        if z_start is None:
+            z_try = problem.initial_guess()
+        else:
+            z_try = problem.project_onto_constraints(z_start)
+        problem.evaluate(z_try, gradient=False)
+        return z_try
+    except ClosureError:
+        pass
+    z_ref = problem.reference_guess()
+    problem.evaluate(z_ref, gradient=False)
+    if z_try is not None:
+        for step in (0.5, 0.25, 0.125):
+            z = z_ref + step * (z_try - z_ref)
+            try:
+                problem.evaluate(z, gradient=False)
+                return z
+            except ClosureError:
+                continue
+    return z_ref
+
+
+def _record(ctx: _Context, p: _Pass) -> None:
+    """Append a pass as a mesh iteration; keep it if it measures best so far."""
+    w, par = ctx.window, p.problem.par
+    ts = ctx.reference[0]
+    trace_idx = np.arange(0, w.i_f + 1 - w.i0, 10)
+    samples = p.samples if p.samples is not None else np.zeros((0, ctx.robot.nq))
+    J = task_value_jacobian(ctx.robot, ctx.task, p.problem.latest_closure[1])[1]
+    ctx.result.iterations.append(
+        MeshIteration(
+            elements=[(e.t0, e.t1, e.order) for e in p.problem.mesh],
+            free_variables=p.problem.degrees_of_freedom,
+            estimated_cost=float(sum(p.element_costs)),
+            checked_cost=float(sum(p.checked)),
+            actual_cost=p.actual,
+            measured_objective=p.objective,
+            converged_elements=int(sum(p.ok)),
+            evaluations=p.problem.n_evaluations,
+            qp_solves=p.solve.qp_solves,
+            z_trace=samples[trace_idx][:, par.z] if samples.size else np.zeros((0, len(par.z))),
+            z_times=ts[w.i0 + trace_idx] if samples.size else np.zeros(0),
+            z_joints=tuple(ctx.names(par)),
+            chart_quality=float(chart_quality(J, par.z).min()),
+        )
+    )
+    # judged by what is minimized: a squared optimum may measure worse in the norm
+    if p.samples is not None and (ctx.best is None or p.objective < ctx.best.objective):
+        ctx.best = p
+        ctx.result.kept = len(ctx.result.iterations) - 1
+
+
+def _next_mesh(ctx: _Context, p: _Pass) -> list[Element]:
+    """The mesh after ``p``: Algorithm 3.4 on its failed elements, or all refined once.
+
+    Eq. 3.3.29 checks the quadrature of this z, not whether the mesh can hold the optimum:
+    when every element passes, everything is refined once and the optimum must stay put.
+    Algorithm 3.4 closes the cost between the nodes; where that closure fails the mesh is
+    refined everywhere instead, which needs no closure.
+    """
+    s = ctx.settings
+    k = p.problem.continuity
+    if all(p.ok):
+        return _ensure_freedom(_refine_all(p.problem.mesh, s), k, s.max_order)
+    try:
+        return _ensure_freedom(_remesh(p.problem, p.z, p.ok, s), k, s.max_order)
+    except ClosureError:
+        return _ensure_freedom(_refine_all(p.problem.mesh, s), k, s.max_order)
+
+
+def _chart_check(ctx: _Context, p: _Pass) -> Parametrization:
+    """Keep z, or re-choose it where its chart degrades along the pass's motion."""
+    par = p.problem.par
+    quality = ctx.result.iterations[-1].chart_quality
+    if not quality < ctx.settings.chart_min:
+        return par
+    other = _along(ctx, p.problem.latest_closure[1], par, better_than=2.0 * quality)
+    if other is None:
+        return par
+    why = f"chart quality {quality:.2g} below chart_min {ctx.settings.chart_min:g}"
+    ctx.result.z_changes.append((len(ctx.result.iterations), ctx.names(par), ctx.names(other), why))
+    return other
+
+
+def _step_back(
+    ctx: _Context, mesh: list[Element], par: Parametrization, error: ClosureError
+) -> _Pass | None:
+    """After a failed closure: re-choose z along the best iteration and solve ``mesh`` again.
+
+    Returns None when no other z parametrizes that motion better, or when the new z fails
+    too; the window then stops with the best iteration so far.
+    """
+    best = ctx.best
+    if best is None or best.samples is None:
+        return None
+    other = _along(ctx, best.samples, par)
+    if other is None:
+        return None
+    why = f"the closure failed ({error})"
+    ctx.result.z_changes.append((len(ctx.result.iterations), ctx.names(par), ctx.names(other), why))
+    try:
+        return _switch(ctx, mesh, other, best)
+    except ClosureError:
+        return None
+
+
+def _along(
+    ctx: _Context, q: FloatArray, par: Parametrization, better_than: float = 0.0
+) -> Parametrization | None:
+    """The z that best parametrizes the motion ``q`` (N, n), if it is not ``par``'s."""
+    J = task_value_jacobian(ctx.robot, ctx.task, q[:: max(1, len(q) // 200)])[1]
+    other = choose_z_along(J, len(par.z))
+    if other.z == par.z or other.sigma <= better_than:
+        return None
+    return other
+
+
+def _switch(ctx: _Context, mesh: list[Element], par: Parametrization, source: _Pass) -> _Pass:
+    """Solve ``mesh`` with new z joints, started from the motion of ``source``."""
+    w = ctx.window
+    t = ctx.reference[0][w.i0 : w.i_f + 1]
+    q = source.samples
+    if q is None:  # pragma: no cover - only passes with samples are switched from
+        raise ClosureError("no samples to re-parametrize from")
+    nodes = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
+    z0 = np.stack([np.interp(nodes, t, q[:, j]) for j in par.z], axis=1).reshape(-1)
+    return _solve_pass(ctx, mesh, par, z0, warm=(t, q))
+
+
+def _exact_peak(ctx: _Context, p: _Pass) -> float:
+    """Largest jerk norm of the kept motion at the samples, from the interpolant."""
+    if p.samples is None:  # pragma: no cover - only passes with samples are kept
+        return float("nan")
+    w = ctx.window
+    t = ctx.reference[0][w.i0 : w.i_f + 1]
+    try:
+        qddd = p.problem.joint_motion(p.z, t, p.samples)[3]
+    except ClosureError:  # pragma: no cover - these samples closed a moment ago
+        return float("nan")
+    return float(np.sqrt(np.einsum("bn,n,bn->b", qddd, p.problem.Q, qddd)).max())
+
+
+def _ensure_freedom(mesh: list[Element], continuity: int, max_order: int) -> list[Element]:
+    """Raise orders (or split) until the mesh leaves a free variable per z joint.
+
+    Each z joint has ``continuity`` conditions at each end and 3 at each inner boundary.
+    """
+    mesh = list(mesh)
+    k = continuity
+    while sum(e.order + 1 for e in mesh) - (2 * k + 3 * (len(mesh) - 1)) < 1:
+        room = [e.h if e.order < max_order and not e.held else -1.0 for e in mesh]
+        if max(room) < 0:  # every free element at the maximum order: split the longest
+            room = [e.h if not e.held else -1.0 for e in mesh]
+        i = int(np.argmax(room))
+        e = mesh[i]
+        if e.order < max_order:
+            mesh[i] = Element(e.t0, e.t1, e.order + 1, e.blend)
+        else:
+            mid = 0.5 * (e.t0 + e.t1)
+            halves = [Element(e.t0, mid, e.order, e.blend), Element(mid, e.t1, e.order, e.blend)]
+            mesh[i : i + 1] = halves
+    return mesh
 
 
 def _refine_all(mesh: list[Element], settings: OptimizerSettings) -> list[Element]:
     """Raise every element's order by one step; split those already at the maximum."""
     out: list[Element] = []
     for el in mesh:
-        if el.order + settings.order_step <= settings.max_order:
+        if el.held:
+            out.append(el)
+        elif el.order + settings.order_step <= settings.max_order:
             out.append(Element(el.t0, el.t1, el.order + settings.order_step, el.blend))
         else:
             mid = 0.5 * (el.t0 + el.t1)
@@ -338,96 +714,3 @@ def _remesh(
     for i, el in enumerate(problem.mesh):
         new.extend(refined.get(i, [el]))
     return new
-
-
-@dataclass(frozen=True)
-class _Fade:
-    """Where and how much of the nominal's offset from the manifold to add back."""
-
-    near: NDArray[np.bool_]
-    weight: FloatArray
-    offset: FloatArray
-
-
-def _nominal_offset(
-    problem: WindowProblem,
-    window: Window,
-    reference: tuple[FloatArray, FloatArray],
-    ramp: float = 0.05,
-) -> _Fade:
-    """Return the nominal's offset from the manifold near the window's ends, and its fade.
-
-    The nominal filter sits off the task by a few 1e-6 (it steps with the velocity at the
-    start of each period), while the closed window sits on it exactly; left alone, that
-    step between two samples reads as a jerk of thousands in the five-point measure. So
-    near each end the nominal's offset from the manifold, ``d = q_nom - closure(z_nom)``, is
-    added back and faded out with a C2 smoothstep over ``ramp`` seconds: the spliced plan
-    joins the nominal C2 and the fade adds a jerk of order ``|d| / ramp^3``.
-    """
-    ts, qs = reference
-    t = ts[window.i0 : window.i_f + 1]
-    q_nom = qs[window.i0 : window.i_f + 1]
-    length = min(ramp, 0.25 * (window.tf - window.t0))
-    u = np.minimum(t - window.t0, window.tf - t) / length
-    near = u < 1.0
-    if not near.any():
-        return _Fade(near, np.zeros(0), np.zeros((0, q_nom.shape[1])))
-    z_nom = q_nom[near][:, list(problem.par.z)]
-    closed = _close_positions(problem, z_nom, problem.trajectory.sample(t[near]), q_nom[near])
-    w = 1.0 - u[near] ** 3 * (10.0 - 15.0 * u[near] + 6.0 * u[near] ** 2)
-    return _Fade(near, w, q_nom[near] - closed)
-
-
-def _splice_samples(
-    problem: WindowProblem,
-    z: FloatArray,
-    window: Window,
-    reference: tuple[FloatArray, FloatArray],
-    fade: _Fade,
-    q_guess: FloatArray | None = None,
-) -> FloatArray:
-    """Sample the optimized window's positions at the nominal's sample times, to splice.
-
-    Positions only: the five-point measure and the splice need no more. The nominal's
-    offset (:func:`_nominal_offset`) is faded in at the ends.
-    """
-    ts, qs = reference
-    t = ts[window.i0 : window.i_f + 1]
-    z_t = problem.z_at(z, t)[0]
-    guess = q_guess if q_guess is not None else qs[window.i0 : window.i_f + 1]
-    out = _close_positions(problem, z_t, problem.trajectory.sample(t), guess)
-    out[fade.near] += fade.weight[:, None] * fade.offset
-    return out
-
-
-def _close_positions(
-    problem: WindowProblem, z: FloatArray, target: TaskSample, q_guess: FloatArray
-) -> FloatArray:
-    """Positions on the manifold for given z, shape (B, r) (warm-started at ``q_guess``)."""
-    return close_positions(
-        problem.robot, problem.task, problem.par, z, target.value, q_guess[:, list(problem.par.m)]
-    )
-
-
-def _measured_cost(
-    samples: FloatArray,
-    window: Window,
-    reference: tuple[FloatArray, FloatArray],
-    Q: FloatArray,
-    objective: str,
-) -> tuple[float, float]:
-    """Five-point integrals over the window and the stencil's reach, nominal around it.
-
-    Returns:
-        The integral of the jerk norm, and the integral of the objective's integrand.
-    """
-    ts, qs = reference
-    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
-    local = qs[lo:hi].copy()
-    local[window.i0 - lo : window.i_f + 1 - lo] = samples
-    T = float(ts[1] - ts[0])
-    inst = instantaneous_cost(local, T, Q)
-    a, b = max(window.i0 - 2, 2) - lo, min(window.i_f + 3, len(ts) - 2) - lo
-    part = inst[a:b]
-    integrand = part**2 if objective == "squared" else part
-    return float(T * part.sum()), float(T * integrand.sum())

@@ -1,0 +1,138 @@
+"""Splicing an optimized window into the nominal: its samples, the fade, their measure.
+
+The window's closed motion sits exactly on the task, the nominal filter a few 1e-6 off it;
+near each end the nominal's offset from the manifold is added back and faded out, so the
+spliced samples join the nominal with the continuity the window's boundary conditions
+give (C2 or C3). What is measured is what is written: the five-point jerk of the spliced
+samples, with the nominal around them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mjplan.metrics import Window, instantaneous_cost
+from mjplan.optimize.manifold import close_positions
+from mjplan.optimize.problem import WindowProblem
+from mjplan.trajectory import TaskSample
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Fade:
+    """Where and how much of the nominal's offset from the manifold to add back.
+
+    Attributes:
+        near: Which of the window's samples lie in a fade, shape (N,).
+        weight: The fade weight at those samples (1 at the window's ends), shape (K,).
+        offset: The nominal's offset from the manifold there, shape (K, n).
+    """
+
+    near: NDArray[np.bool_]
+    weight: FloatArray
+    offset: FloatArray
+
+
+def smoothstep_down(u: FloatArray, continuity: int) -> FloatArray:
+    """Return 1 - s(u) for a smoothstep s whose first derivatives vanish at both ends.
+
+    Args:
+        u: Points of [0, 1].
+        continuity: 3: the quintic smoothstep (q, q', q'' continuous: C2); 4: the septic
+            one, whose third derivative vanishes at both ends too (C3: it adds no jerk step).
+    """
+    if continuity == 3:
+        return 1.0 - u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+    return 1.0 - u**4 * (35.0 - 84.0 * u + 70.0 * u**2 - 20.0 * u**3)
+
+
+def nominal_offset(
+    problem: WindowProblem,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    ramp: float = 0.05,
+) -> Fade:
+    """Return the nominal's offset from the manifold near the window's ends, and its fade.
+
+    The nominal filter sits off the task by a few 1e-6 (it steps with the velocity at the
+    start of each period), while the closed window sits on it exactly; left alone, that
+    step between two samples reads as a jerk of thousands in the five-point measure. So
+    near each end the nominal's offset from the manifold, ``d = q_nom - closure(z_nom)``, is
+    added back and faded out over ``ramp`` seconds with a smoothstep of the splice's
+    continuity (:func:`smoothstep_down`): the spliced plan then matches the nominal's
+    derivatives at the ends as far as z does, and the fade adds a jerk of order
+    ``|d| / ramp^3``. The offset has no z components, so it depends on the choice of z.
+    """
+    ts, qs = reference
+    t = ts[window.i0 : window.i_f + 1]
+    q_nom = qs[window.i0 : window.i_f + 1]
+    length = min(ramp, 0.25 * (window.tf - window.t0))
+    u = np.minimum(t - window.t0, window.tf - t) / length
+    near = u < 1.0
+    if not near.any():
+        return Fade(near, np.zeros(0), np.zeros((0, q_nom.shape[1])))
+    z_nom = q_nom[near][:, list(problem.par.z)]
+    closed = _close_positions(problem, z_nom, problem.trajectory.sample(t[near]), q_nom[near])
+    w = smoothstep_down(u[near], problem.continuity)
+    return Fade(near, w, q_nom[near] - closed)
+
+
+def splice_samples(
+    problem: WindowProblem,
+    z: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    fade: Fade,
+) -> FloatArray:
+    """Sample the optimized window's positions at the nominal's sample times, to splice.
+
+    Positions only: the five-point measure and the splice need no more. The closure starts
+    from the problem's latest closure (:meth:`WindowProblem.warm_start`), and the nominal's
+    offset (:func:`nominal_offset`) is faded in at the ends.
+
+    Raises:
+        ClosureError: The closure failed at some sample.
+    """
+    ts = reference[0]
+    t = ts[window.i0 : window.i_f + 1]
+    z_t = problem.z_at(z, t)[0]
+    out = _close_positions(problem, z_t, problem.trajectory.sample(t), problem.warm_start(t))
+    out[fade.near] += fade.weight[:, None] * fade.offset
+    return out
+
+
+def _close_positions(
+    problem: WindowProblem, z: FloatArray, target: TaskSample, q_guess: FloatArray
+) -> FloatArray:
+    """Positions on the manifold for given z, shape (B, r) (warm-started at ``q_guess``)."""
+    return close_positions(
+        problem.robot, problem.task, problem.par, z, target.value, q_guess[:, list(problem.par.m)]
+    )
+
+
+def measured_cost(
+    samples: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    Q: FloatArray,
+    objective: str,
+) -> tuple[float, float]:
+    """Five-point integrals over the window and the stencil's reach, nominal around it.
+
+    Returns:
+        The integral of the jerk norm, and the integral of the objective's integrand.
+    """
+    ts, qs = reference
+    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
+    local = qs[lo:hi].copy()
+    local[window.i0 - lo : window.i_f + 1 - lo] = samples
+    T = float(ts[1] - ts[0])
+    inst = instantaneous_cost(local, T, Q)
+    a, b = max(window.i0 - 2, 2) - lo, min(window.i_f + 3, len(ts) - 2) - lo
+    part = inst[a:b]
+    integrand = part**2 if objective == "squared" else part
+    return float(T * part.sum()), float(T * integrand.sum())

@@ -67,7 +67,24 @@ def report_dict(result: PlanResult, config_path: str | None) -> dict[str, Any]:
         "optimized": {"cost": result.plan_cost.cost, "peak": result.plan_cost.peak},
         "objective": p.optimizer.objective,
         "windows": [_window_dict(result, i) for i in range(len(result.windows))],
+        "splice": _splice_summary(result),
         "timings": dict(result.timings),
+    }
+
+
+def _finite(x: float) -> float | None:
+    """A number for JSON: None where it is not finite (JSON has no infinity)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def _splice_summary(result: PlanResult) -> dict[str, Any]:
+    """The splice kind and the largest jerk step any window end makes."""
+    steps = [(j.jerk_step, j.t) for ends in result.junctions for j in ends]
+    largest = max(steps, default=(0.0, None))
+    return {
+        "kind": result.problem.optimizer.splice,
+        "largest_jerk_step": largest[0],
+        "t": largest[1],
     }
 
 
@@ -86,7 +103,9 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
             {
                 "z_joints": res.z_joints,
                 "status": res.status,
+                "stopped_by": res.stop,
                 "spliced": res.samples is not None,
+                "kept_iteration": None if res.kept is None else res.kept + 1,
                 "mesh_iterations": len(res.iterations),
                 "elements": res.elements,
                 "free_variables": res.free_variables,
@@ -106,8 +125,23 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                         "bounds": [e[0] for e in it.elements] + [it.elements[-1][1]],
                         "z_times": it.z_times.tolist(),
                         "z": it.z_trace.tolist(),
+                        "z_joints": list(it.z_joints),
+                        "chart_quality": _finite(it.chart_quality),
                     }
                     for it in res.iterations
+                ],
+                "starts": [
+                    {
+                        "line_order": st.line_order,
+                        "measured_objective": _finite(st.measured_objective),
+                        "solve_s": st.solve_s,
+                        "error": st.error,
+                    }
+                    for st in res.starts
+                ],
+                "z_changes": [
+                    {"iteration": it + 1, "from": old, "to": new, "why": why}
+                    for it, old, new, why in res.z_changes
                 ],
                 "measured": {
                     "nominal_cost": before.cost,
@@ -119,6 +153,16 @@ def _window_dict(result: PlanResult, i: int) -> dict[str, Any]:
                 "solve_s": res.solve_s,
             }
         )
+    if i < len(result.junctions):
+        out["splice"] = {
+            name: {
+                "t": j.t,
+                "jerk_step": j.jerk_step,
+                "plan_peak": j.plan_peak,
+                "nominal_level": j.nominal_level,
+            }
+            for name, j in zip(("start", "end"), result.junctions[i], strict=True)
+        }
     return out
 
 

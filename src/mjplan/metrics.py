@@ -66,7 +66,10 @@ class BoundaryState:
     Attributes:
         index: Sample index.
         t: Time [s].
-        q: Position. qd: velocity. qdd: acceleration. qddd: jerk.
+        q: Position. qd: velocity. qdd: acceleration.
+        qddd: Jerk; None at the second and the last-but-one sample, where the seven-point
+            difference does not reach (the trajectory's ends: nothing lies beyond them to
+            join with a continuous jerk).
     """
 
     index: int
@@ -74,7 +77,7 @@ class BoundaryState:
     q: FloatArray
     qd: FloatArray
     qdd: FloatArray
-    qddd: FloatArray
+    qddd: FloatArray | None
 
 
 @dataclass(frozen=True)
@@ -103,18 +106,16 @@ def boundary_state(q: FloatArray, t: FloatArray, index: int) -> BoundaryState:
     Fourth-order differences: a window that starts from these states joins the samples
     around it with an acceleration mismatch of order T^4, which the five-point jerk measure
     (it divides by T^3) does not see. The jerk takes the seven-point fourth-order
-    difference where three samples exist on each side, else the measure's own five-point
-    difference (at the second and the last-but-one sample).
+    difference, where three samples exist on each side.
     """
     T = float(t[1] - t[0])
     m2, m1, p1, p2 = q[index - 2], q[index - 1], q[index + 1], q[index + 2]
     qd = (m2 - 8 * m1 + 8 * p1 - p2) / (12 * T)
     qdd = (-m2 + 16 * m1 - 30 * q[index] + 16 * p1 - p2) / (12 * T**2)
+    qddd = None
     if 3 <= index <= len(q) - 4:
         m3, p3 = q[index - 3], q[index + 3]
         qddd = (m3 - 8 * m2 + 13 * m1 - 13 * p1 + 8 * p2 - p3) / (8 * T**3)
-    else:
-        qddd = (p2 - 2 * p1 + 2 * m1 - m2) / (2 * T**3)
     return BoundaryState(
         index=index, t=float(t[index]), q=q[index].copy(), qd=qd, qdd=qdd, qddd=qddd
     )

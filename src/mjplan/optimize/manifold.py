@@ -36,7 +36,16 @@ FloatArray = NDArray[np.float64]
 
 
 class ClosureError(MjplanError):
-    """The closure of q_m did not converge at some node (the manifold chart broke down)."""
+    """The closure of q_m did not converge at some node (the manifold chart broke down).
+
+    Attributes:
+        failed: Indices of the states of the batch that did not converge (empty when not
+            known).
+    """
+
+    def __init__(self, message: str, failed: NDArray[np.intp] | None = None) -> None:
+        super().__init__(message)
+        self.failed = np.zeros(0, dtype=np.intp) if failed is None else failed
 
 
 @dataclass(frozen=True)
@@ -216,7 +225,8 @@ def damped_newton(
         raise ClosureError(
             f"{what} did not converge at {int(bad.sum())} of {q.shape[0]} states: largest task "
             f"error {float(np.max(np.linalg.norm(e[bad], axis=1))):.2e} (tolerance {tol:g}); "
-            f"Newton {how}"
+            f"Newton {how}",
+            failed=np.flatnonzero(bad),
         )
     return q, J
 
@@ -381,15 +391,15 @@ def minimum_jerk(
     """Sample the quintic with the given position, velocity and acceleration at both ends.
 
     The minimum of the integral of the squared jerk between two states (eqs 3.3.8-3.3.15).
-    When the states also give the jerk, the septic that matches it too: the quintic plus
-    ``s^3 (1 - s)^3 (a + b s)``, which leaves position, velocity and acceleration at both
-    ends as they are.
+    Where a state also gives the jerk, the septic that matches it too: the quintic plus
+    ``a s^3 (1 - s)^4 + b s^4 (1 - s)^3``, which leaves position, velocity and acceleration
+    at both ends as they are (each term moves the jerk at one end only).
 
     Args:
         t0: Start time [s].
         tf: End time [s].
         start: (q, q', q'') or (q, q', q'', q''') at t0.
-        end: The same at tf.
+        end: The same at tf (either may have the jerk).
         t: Sample times [s].
 
     Returns:
@@ -404,13 +414,11 @@ def minimum_jerk(
     c4 = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
     c5 = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
     out = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
-    if len(start) < 4 or len(end) < 4:
-        return out
-    # jerks in units of s: the quintic's, and the correction's 6a at s = 0, -6(a + b) at 1
-    j0, j1 = start[3] * h**3, end[3] * h**3
-    a = (j0 - 6 * c3) / 6
-    b = -(j1 - (6 * c3 + 24 * c4 + 60 * c5)) / 6 - a
-    return out + s**3 * (1 - s) ** 3 * (a + b * s)
+    # jerks in units of s: the quintic's 6 c3 at s = 0 and 6 c3 + 24 c4 + 60 c5 at s = 1;
+    # the corrections' 6a at s = 0 and -6b at s = 1
+    a = (start[3] * h**3 - 6 * c3) / 6 if len(start) > 3 else 0.0
+    b = -(end[3] * h**3 - (6 * c3 + 24 * c4 + 60 * c5)) / 6 if len(end) > 3 else 0.0
+    return out + s**3 * (1 - s) ** 3 * (a * (1 - s) + b * s)
 
 
 def project_batch(

@@ -91,8 +91,10 @@ def initial_mesh(
     return elements
 
 
-def hold_ends(mesh: list[Element], length: float, order: int) -> list[Element]:
-    """Cut an element of ``length`` [s] and ``order`` off each end, held by re-meshing.
+def hold_ends(
+    mesh: list[Element], length: float, order: int, ends: tuple[bool, bool] = (True, True)
+) -> list[Element]:
+    """Cut an element of ``length`` [s] and ``order`` off the ends, held by re-meshing.
 
     A window that matches the nominal's jerk at its ends (a C3 splice) makes the jerk go
     from the nominal's value to its own inside the end elements. The integral of the
@@ -107,17 +109,19 @@ def hold_ends(mesh: list[Element], length: float, order: int) -> list[Element]:
         mesh: Contiguous elements.
         length: Length of each end element [s]; at most a quarter of the mesh.
         order: Their order.
+        ends: Which ends to hold (start, end).
     """
     t0, t1 = mesh[0].t0, mesh[-1].t1
     length = min(length, 0.25 * (t1 - t0))
+    lo, hi = t0 + length * ends[0], t1 - length * ends[1]
     inner: list[Element] = []
     for el in mesh:
-        a, b = max(el.t0, t0 + length), min(el.t1, t1 - length)
+        a, b = max(el.t0, lo), min(el.t1, hi)
         if b - a > 1e-9:
             inner.append(Element(a, b, el.order, el.blend))
-    first = Element(t0, t0 + length, order, mesh[0].blend, held=True)
-    last = Element(t1 - length, t1, order, mesh[-1].blend, held=True)
-    return [first, *inner, last]
+    first = [Element(t0, lo, order, mesh[0].blend, held=True)] if ends[0] else []
+    last = [Element(hi, t1, order, mesh[-1].blend, held=True)] if ends[1] else []
+    return [*first, *inner, *last]
 
 
 def converged(I_n: float, I_n2: float, eps: float) -> bool:

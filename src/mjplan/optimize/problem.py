@@ -79,7 +79,7 @@ class WindowProblem:
         objective: ``squared`` or ``norm``.
         reference: Reference samples ``(t, q)`` used to warm-start the closure [s, rad/m].
         continuity: Derivatives of z matched to the boundary states at both ends: 3 (q, q',
-            q'': a C2 splice) or 4 (and the jerk: C3).
+            q'': a C2 splice) or 4 (and the jerk: C3, at each end whose state has one).
     """
 
     def __init__(
@@ -189,12 +189,12 @@ class WindowProblem:
     # ------------------------------------------------------------------ constraints
     def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
         """A z = F: z and its derivatives at both ends, C2 between elements (per z joint)."""
-        r, E, k = self.r, len(self.mesh), self.continuity
+        r, E = self.r, len(self.mesh)
         rows, cols, vals = [], [], []
-        F = np.zeros((2 * k + 3 * (E - 1)) * r)
         zi = list(self.par.z)
-        zs = [np.asarray(v)[zi] for v in _jets(self.start)[:k]]
-        ze = [np.asarray(v)[zi] for v in _jets(self.end)[:k]]
+        zs = [np.asarray(v)[zi] for v in _jets(self.start)[: self.continuity]]
+        ze = [np.asarray(v)[zi] for v in _jets(self.end)[: self.continuity]]
+        F = np.zeros((len(zs) + len(ze) + 3 * (E - 1)) * r)
 
         # a derivative row of order d is scaled by (h/2)^d, a time unit of the element: the
         # rows are then O(1) whatever the element's length (a 10 ms element's jerk row is
@@ -215,7 +215,7 @@ class WindowProblem:
         first, last = self.mesh[0].h / 2, self.mesh[-1].h / 2
         row = 0
         for c in range(r):
-            for d in range(k):
+            for d in range(len(zs)):
                 put(row, 0, -1.0, d, 1.0, c, first)
                 F[row] = zs[d][c] * first**d
                 row += 1
@@ -225,7 +225,7 @@ class WindowProblem:
                     put(row, b, 1.0, d, 1.0, c, unit)
                     put(row, b + 1, -1.0, d, -1.0, c, unit)
                     row += 1
-            for d in range(k):
+            for d in range(len(ze)):
                 put(row, E - 1, 1.0, d, 1.0, c, last)
                 F[row] = ze[d][c] * last**d
                 row += 1
@@ -411,5 +411,11 @@ class WindowProblem:
 
 
 def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:
-    """Position, velocity, acceleration and jerk of a boundary state."""
-    return (state.q, state.qd, state.qdd, state.qddd)
+    """Position, velocity, acceleration and (where known) jerk of a boundary state."""
+    lower = (state.q, state.qd, state.qdd)
+    return lower if state.qddd is None else (*lower, state.qddd)
+
+
+def end_conditions(state: BoundaryState, continuity: int) -> int:
+    """How many derivatives of z a window end matches: the splice's, where the state has them."""
+    return min(continuity, len(_jets(state)))

@@ -35,7 +35,7 @@ from mjplan.optimize.manifold import (
 )
 from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh, refine
 from mjplan.optimize.operators import operators
-from mjplan.optimize.problem import Objective, WindowProblem
+from mjplan.optimize.problem import Objective, WindowProblem, end_conditions
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
 from mjplan.robot import Robot
@@ -90,6 +90,7 @@ class OptimizerSettings:
     chart_min: float = 0.02
     end_length: float = 0.05
     end_order: int = 6
+    start_tol: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.splice not in ("c2", "c3"):
@@ -178,6 +179,8 @@ class WindowResult:
         kept: The mesh iteration whose samples are kept (0-based), or None.
         starts: The starts tried on the first mesh.
         z_changes: Where z was re-chosen: (mesh iteration, old joints, new joints, why).
+        notes: Other steps taken on the way, in words (elements split where z left the
+            chart between nodes).
         exact_peak: Largest :math:`\|q'''\|_Q` of the optimized motion at the samples,
             from the interpolant itself (not from differences).
         evaluations, gradients, qp_solves: Totals over every start and pass.
@@ -196,6 +199,7 @@ class WindowResult:
     kept: int | None = None
     starts: list[StartOutcome] = field(default_factory=list)
     z_changes: list[tuple[int, list[str], list[str], str]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     exact_peak: float = 0.0
     evaluations: int = 0
     gradients: int = 0
@@ -224,7 +228,7 @@ class WindowResult:
             f"; z re-chosen at mesh iteration {it + 1} ({', '.join(a)} -> {', '.join(b)}: {why})"
             for it, a, b, why in self.z_changes
         )
-        self.status = words + kept + changes
+        self.status = words + kept + changes + "".join(f"; {n}" for n in self.notes)
 
 
 @dataclass
@@ -261,15 +265,20 @@ class _Context:
     def names(self, par: Parametrization) -> list[str]:
         return [self.robot.joint_names[i] for i in par.z]
 
+    def ends(self, continuity: int | None = None) -> tuple[int, int]:
+        """Conditions per z joint at the window's start and end."""
+        k = self.settings.continuity if continuity is None else continuity
+        return end_conditions(self.window.start, k), end_conditions(self.window.end, k)
+
     def first_mesh(self, line_order: int, continuity: int | None = None) -> list[Element]:
         w, tr, s = self.window, self.trajectory, self.settings
-        k = s.continuity if continuity is None else continuity
+        ends = self.ends(continuity)
         mesh = initial_mesh(
             w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend", line_order=line_order
         )
-        if k == 4:
-            mesh = hold_ends(mesh, s.end_length, s.end_order)
-        return _ensure_freedom(mesh, k, s.max_order)
+        if 4 in ends:
+            mesh = hold_ends(mesh, s.end_length, s.end_order, (ends[0] == 4, ends[1] == 4))
+        return _ensure_freedom(mesh, ends, s.max_order)
 
 
 def optimize_window(
@@ -432,6 +441,11 @@ def _solve_pass(
 ) -> _Pass:
     """Transcribe one mesh, solve it, and (``measure``) test it and sample its splice.
 
+    The transcription sees the closure at its nodes only; z can leave the region where any
+    q_m reaches the task between two nodes (near a fold of the chart). Where the samples
+    or the test points do not close, the elements holding them are split there and the
+    mesh is solved again from the same motion, up to ``_GAP_SPLITS`` times.
+
     Args:
         ctx: The window.
         mesh: The mesh.
@@ -443,8 +457,48 @@ def _solve_pass(
 
     Raises:
         ClosureError: The closure failed: no feasible start, or at the solution's test
-            points or samples.
+            points or samples after the splits.
     """
+    for _ in range(_GAP_SPLITS):
+        try:
+            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
+        except _GapError as gap:
+            split = _split_at(mesh, gap.times)
+            if len(split) == len(mesh):
+                raise
+            ctx.result.notes.append(
+                f"split {len(split) - len(mesh)} element(s) where z left the chart between "
+                f"nodes (t = {gap.times.min():.3f} .. {gap.times.max():.3f} s)"
+            )
+            z_start = _interpolate(gap.problem, gap.z, split)
+            warm = gap.problem.latest_closure
+            mesh = split
+    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
+
+
+class _GapError(ClosureError):
+    """The closure failed between the nodes of a solved mesh, at known times."""
+
+    def __init__(
+        self, error: ClosureError, times: FloatArray, problem: WindowProblem, z: FloatArray
+    ) -> None:
+        super().__init__(str(error), error.failed)
+        self.times, self.problem, self.z = times, problem, z
+
+
+_GAP_SPLITS = 3
+
+
+def _solve_once(
+    ctx: _Context,
+    mesh: list[Element],
+    par: Parametrization,
+    z_start: FloatArray | None,
+    warm: tuple[FloatArray, FloatArray] | None,
+    measure: bool,
+    continuity: int | None,
+) -> _Pass:
+    """One transcription of ``mesh`` solved (see :func:`_solve_pass`)."""
     s, w = ctx.settings, ctx.window
     problem = WindowProblem(
         ctx.robot,
@@ -464,24 +518,55 @@ def _solve_pass(
     qp_solves = 0
     try:
         z0 = _feasible_start(problem, z_start)
-        sol = ctx.nlp(problem, z0, tol=s.sqp_tol, max_iter=s.sqp_max_iter)
+        # a start's own mesh only picks a basin: solved loosely, it is refined on the first
+        tol = s.sqp_tol if measure else s.start_tol
+        sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter)
         qp_solves = sol.qp_solves
         p = _Pass(problem, sol.z, sol)
         if not measure:
             return p
         # evaluated once more at the solution: what follows starts its closures from here
         p.element_costs = problem.evaluate(p.z, gradient=False).element_costs
-        p.checked = problem.element_costs_at_higher_order(p.z, 2)
-        p.ok = [converged(a, b, s.eps) for a, b in zip(p.element_costs, p.checked, strict=True)]
+        try:
+            p.checked = problem.element_costs_at_higher_order(p.z, 2)
+        except ClosureError as e:
+            raise _GapError(e, _check_times(problem)[e.failed], problem, p.z) from e
+        # held elements are not refined (mesh.hold_ends), so they do not hold the mesh back
+        p.ok = [
+            el.held or converged(a, b, s.eps)
+            for el, a, b in zip(mesh, p.element_costs, p.checked, strict=True)
+        ]
         if par.z not in ctx.fades:
             ctx.fades[par.z] = nominal_offset(problem, w, ctx.reference)
-        p.samples = splice_samples(problem, p.z, w, ctx.reference, ctx.fades[par.z])
+        try:
+            p.samples = splice_samples(problem, p.z, w, ctx.reference, ctx.fades[par.z])
+        except ClosureError as e:
+            times = ctx.reference[0][w.i0 : w.i_f + 1][e.failed]
+            raise _GapError(e, times, problem, p.z) from e
         p.actual, p.objective = measured_cost(p.samples, w, ctx.reference, ctx.Q, s.objective)
         return p
     finally:
         ctx.result.evaluations += problem.n_evaluations
         ctx.result.gradients += problem.n_gradients
         ctx.result.qp_solves += qp_solves
+
+
+def _check_times(problem: WindowProblem) -> FloatArray:
+    """The times :meth:`WindowProblem.element_costs_at_higher_order` closes at [s]."""
+    return np.concatenate([el.times(operators(el.order + 2).nodes[1:]) for el in problem.mesh])
+
+
+def _split_at(mesh: list[Element], times: FloatArray) -> list[Element]:
+    """Split every free element holding some of ``times`` at their middle."""
+    out: list[Element] = []
+    for el in mesh:
+        inside = times[(times > el.t0) & (times < el.t1)]
+        cut = float(np.median(inside)) if inside.size else el.t0
+        if el.held or not el.t0 + 1e-3 < cut < el.t1 - 1e-3:
+            out.append(el)
+            continue
+        out += [Element(el.t0, cut, el.order, el.blend), Element(cut, el.t1, el.order, el.blend)]
+    return out
 
 
 def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:
@@ -556,13 +641,13 @@ def _next_mesh(ctx: _Context, p: _Pass) -> list[Element]:
     refined everywhere instead, which needs no closure.
     """
     s = ctx.settings
-    k = p.problem.continuity
+    ends = ctx.ends(p.problem.continuity)
     if all(p.ok):
-        return _ensure_freedom(_refine_all(p.problem.mesh, s), k, s.max_order)
+        return _ensure_freedom(_refine_all(p.problem.mesh, s), ends, s.max_order)
     try:
-        return _ensure_freedom(_remesh(p.problem, p.z, p.ok, s), k, s.max_order)
+        return _ensure_freedom(_remesh(p.problem, p.z, p.ok, s), ends, s.max_order)
     except ClosureError:
-        return _ensure_freedom(_refine_all(p.problem.mesh, s), k, s.max_order)
+        return _ensure_freedom(_refine_all(p.problem.mesh, s), ends, s.max_order)
 
 
 def _chart_check(ctx: _Context, p: _Pass) -> Parametrization:
@@ -637,14 +722,13 @@ def _exact_peak(ctx: _Context, p: _Pass) -> float:
     return float(np.sqrt(np.einsum("bn,n,bn->b", qddd, p.problem.Q, qddd)).max())
 
 
-def _ensure_freedom(mesh: list[Element], continuity: int, max_order: int) -> list[Element]:
+def _ensure_freedom(mesh: list[Element], ends: tuple[int, int], max_order: int) -> list[Element]:
     """Raise orders (or split) until the mesh leaves a free variable per z joint.
 
-    Each z joint has ``continuity`` conditions at each end and 3 at each inner boundary.
+    Each z joint has ``ends`` conditions at the start and the end, 3 at each inner boundary.
     """
     mesh = list(mesh)
-    k = continuity
-    while sum(e.order + 1 for e in mesh) - (2 * k + 3 * (len(mesh) - 1)) < 1:
+    while sum(e.order + 1 for e in mesh) - (sum(ends) + 3 * (len(mesh) - 1)) < 1:
         room = [e.h if e.order < max_order and not e.held else -1.0 for e in mesh]
         if max(room) < 0:  # every free element at the maximum order: split the longest
             room = [e.h if not e.held else -1.0 for e in mesh]

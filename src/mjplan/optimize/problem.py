@@ -188,13 +188,17 @@ class WindowProblem:
 
     # ------------------------------------------------------------------ constraints
     def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
-        """A z = F: z and its derivatives at both ends, C2 between elements (per z joint)."""
+        """A z = F: z's derivatives at both ends and where elements meet, per z joint.
+
+        C2 where elements meet, C3 next to a held element (:func:`joint_conditions`).
+        """
         r, E = self.r, len(self.mesh)
         rows, cols, vals = [], [], []
         zi = list(self.par.z)
         zs = [np.asarray(v)[zi] for v in _jets(self.start)[: self.continuity]]
         ze = [np.asarray(v)[zi] for v in _jets(self.end)[: self.continuity]]
-        F = np.zeros((len(zs) + len(ze) + 3 * (E - 1)) * r)
+        joins = [joint_conditions(a, b) for a, b in zip(self.mesh[:-1], self.mesh[1:], strict=True)]
+        F = np.zeros((len(zs) + len(ze) + sum(joins)) * r)
 
         # a derivative row of order d is scaled by (h/2)^d, a time unit of the element: the
         # rows are then O(1) whatever the element's length (a 10 ms element's jerk row is
@@ -221,7 +225,7 @@ class WindowProblem:
                 row += 1
             for b in range(E - 1):
                 unit = 0.25 * (self.mesh[b].h + self.mesh[b + 1].h)
-                for d in range(3):
+                for d in range(joins[b]):
                     put(row, b, 1.0, d, 1.0, c, unit)
                     put(row, b + 1, -1.0, d, -1.0, c, unit)
                     row += 1
@@ -414,6 +418,16 @@ def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:
     """Position, velocity, acceleration and (where known) jerk of a boundary state."""
     lower = (state.q, state.qd, state.qdd)
     return lower if state.qddd is None else (*lower, state.qddd)
+
+
+def joint_conditions(left: Element, right: Element) -> int:
+    """Derivatives of z continuous where two elements meet: 3 (C2), 4 next to a held one.
+
+    A held end element turns the jerk from the nominal's to the window's (a C3 splice); C2
+    there would let the jerk step at its inner end instead, and re-meshing would split the
+    neighbour at that step without end.
+    """
+    return 4 if left.held or right.held else 3
 
 
 def end_conditions(state: BoundaryState, continuity: int) -> int:

@@ -98,6 +98,9 @@ class ConicSubproblem:
         P, q, A, b, cones: The data Clarabel takes.
         nz: Length of the step.
         step_scale: Unit of each step variable, shape (nz,).
+        equilibrate: Let Clarabel equilibrate the data (off for the Gauss-Newton QP, which
+            comes scaled: on top of that scaling, Clarabel's stalled on Hessians with null
+            directions; the prox-linear SOCP needs it).
     """
 
     P: sparse.csc_matrix
@@ -107,6 +110,7 @@ class ConicSubproblem:
     cones: list[object]
     nz: int
     step_scale: FloatArray
+    equilibrate: bool = True
 
     def step(self, x: FloatArray) -> FloatArray:
         """Return the step d of a solution x."""
@@ -127,20 +131,21 @@ class _Model:
     cones: list[object]
 
 
-def _settings() -> clarabel.DefaultSettings:
+def _settings(equilibrate: bool) -> clarabel.DefaultSettings:
     s = clarabel.DefaultSettings()
     s.verbose = False
     s.max_iter = 200
+    s.equilibrate_enable = equilibrate
     return s
 
 
 def _solve_conic(sub: ConicSubproblem) -> FloatArray:
     """Solve a subproblem (Clarabel wants CSC and the upper triangle of P)."""
     Pu = sparse.triu(sub.P, format="csc")
-    solver = clarabel.DefaultSolver(
-        Pu, sub.q, sparse.csc_matrix(sub.A), sub.b, sub.cones, _settings()
-    )
-    sol = solver.solve()
+    settings = _settings(sub.equilibrate)
+    sol = clarabel.DefaultSolver(
+        Pu, sub.q, sparse.csc_matrix(sub.A), sub.b, sub.cones, settings
+    ).solve()
     status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
         raise SolverError(f"Clarabel subproblem ended with status {status}", status, sub)
@@ -175,7 +180,8 @@ def build_subproblem(
     """
     if ev.G is None:
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
-    if problem.objective == "squared":
+    squared = problem.objective == "squared"
+    if squared:
         if radius is None:
             raise SolverError("the squared step needs a trust-region radius", "no radius")
         model = _gauss_newton(problem, ev.qddd, ev.G, radius)
@@ -190,20 +196,29 @@ def build_subproblem(
         extra = width - M.shape[1]
         return sparse.hstack([M, sparse.csc_matrix((M.shape[0], extra))], format="csc")
 
-    nonneg = ([model.box] if model.box is not None else []) + [
-        widen(sparse.csc_matrix(r.G) @ S) for r in inequalities
-    ]
-    nonneg_rhs = [model.box_rhs] + [np.asarray(r.h, dtype=float) for r in inequalities]
+    ineq = [_unit_rows(widen(sparse.csc_matrix(r.G) @ S), r.h) for r in inequalities]
+    nonneg = ([model.box] if model.box is not None else []) + [g for g, _ in ineq]
+    nonneg_rhs = [model.box_rhs] + [h for _, h in ineq]
     cone_rows = [model.cone_rows] if model.cone_rows is not None else []
-    A = sparse.vstack([widen(problem.A @ S), *nonneg, *cone_rows], format="csc")
-    b = np.concatenate([problem.F - problem.A @ z, *nonneg_rhs, model.cone_rhs])
+    Aeq, beq = widen(problem.A @ S), problem.F - problem.A @ z
+    if squared:  # in the Jacobi-scaled units an equality row can be 1e-10 small
+        Aeq, beq = _unit_rows(Aeq, beq)
+    A = sparse.vstack([Aeq, *nonneg, *cone_rows], format="csc")
+    b = np.concatenate([beq, *nonneg_rhs, model.cone_rhs])
     cones: list[object] = [clarabel.ZeroConeT(problem.A.shape[0])]
     n_nonneg = sum(M.shape[0] for M in nonneg)
     if n_nonneg:
         cones.append(clarabel.NonnegativeConeT(n_nonneg))
     return ConicSubproblem(
-        model.P, model.q, A, b, cones + model.cones, problem.nz, model.step_scale
+        model.P, model.q, A, b, cones + model.cones, problem.nz, model.step_scale, not squared
     )
+
+
+def _unit_rows(M: sparse.csc_matrix, rhs: FloatArray) -> tuple[sparse.csc_matrix, FloatArray]:
+    """Scale the rows of ``M x (=, <=) rhs`` to unit norm (the same constraints)."""
+    norms = np.sqrt(np.asarray(M.multiply(M).sum(axis=1)).ravel())
+    inv = 1.0 / np.where(norms > 0, norms, 1.0)
+    return sparse.csc_matrix(sparse.diags(inv) @ M), np.asarray(rhs, dtype=float) * inv
 
 
 def _residuals(
@@ -215,23 +230,27 @@ def _residuals(
 
 
 def _gauss_newton(problem: WindowProblem, qddd: FloatArray, G: FloatArray, radius: float) -> _Model:
-    """The Gauss-Newton model of ``squared``, in its trust region.
+    """The Gauss-Newton model of ``squared``, in its trust region ``|d| <= radius``.
 
-    Each step variable is in units of its column of the residual Jacobian (Jacobi scaling):
-    a node of a short element moves the jerk by ~ 1/h^3, so the columns of a 50 ms
-    element and of a 0.5 s one differ a thousandfold, and unscaled, Clarabel resolves the
-    weak directions so poorly that the steps crawl.
+    Each step variable is in units of its column of the residual Jacobian, times the
+    residual's norm (Jacobi scaling): a node of a short element moves the jerk by ~ 1/h^3,
+    so the columns of a 50 ms element and of a 0.5 s one differ a thousandfold, and
+    unscaled, Clarabel resolves the weak directions so poorly that the steps crawl. In
+    these units the model's Hessian has a unit diagonal and the step is of order one.
     """
     res, Jr = _residuals(problem, qddd, G)
     nz = problem.nz
     norms = np.linalg.norm(Jr, axis=0)
-    unit = 1.0 / np.maximum(norms, 1e-12 * max(float(norms.max()), 1.0))
-    Js = Jr * unit[None, :]
+    norms = np.maximum(norms, 1e-12 * max(float(norms.max()), 1.0))
+    size = max(float(np.linalg.norm(res)), 1e-12)
+    unit = size / norms
+    Js = Jr / norms[None, :]
+    # the model ||res + Jr d||^2 divided by ||res||^2: the minimizer is unchanged
     P = sparse.csc_matrix(2.0 * (Js.T @ Js) + 1e-12 * np.eye(nz))
-    qv = 2.0 * (Js.T @ res)
-    D = sparse.diags(unit, format="csc")
-    box = sparse.vstack([D, -D], format="csc")
-    return _Model(P, qv, unit, box, np.full(2 * nz, radius), None, np.zeros(0), [])
+    qv = 2.0 * (Js.T @ res) / size
+    eye = sparse.identity(nz, format="csc")
+    box = sparse.vstack([eye, -eye], format="csc")
+    return _Model(P, qv, unit, box, np.tile(radius / unit, 2), None, np.zeros(0), [])
 
 
 def _prox_linear(problem: WindowProblem, qddd: FloatArray, G: FloatArray, t_prox: float) -> _Model:

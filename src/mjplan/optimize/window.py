@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -35,7 +36,12 @@ from mjplan.optimize.manifold import (
 )
 from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh, refine
 from mjplan.optimize.operators import operators
-from mjplan.optimize.problem import Objective, WindowProblem, end_conditions
+from mjplan.optimize.problem import (
+    Objective,
+    WindowProblem,
+    end_conditions,
+    joint_conditions,
+)
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
 from mjplan.robot import Robot
@@ -725,10 +731,15 @@ def _exact_peak(ctx: _Context, p: _Pass) -> float:
 def _ensure_freedom(mesh: list[Element], ends: tuple[int, int], max_order: int) -> list[Element]:
     """Raise orders (or split) until the mesh leaves a free variable per z joint.
 
-    Each z joint has ``ends`` conditions at the start and the end, 3 at each inner boundary.
+    Each z joint has ``ends`` conditions at the start and the end and
+    :func:`~mjplan.optimize.problem.joint_conditions` at each inner boundary.
     """
     mesh = list(mesh)
-    while sum(e.order + 1 for e in mesh) - (sum(ends) + 3 * (len(mesh) - 1)) < 1:
+
+    def conditions() -> int:
+        return sum(ends) + sum(joint_conditions(a, b) for a, b in pairwise(mesh))
+
+    while sum(e.order + 1 for e in mesh) - conditions() < 1:
         room = [e.h if e.order < max_order and not e.held else -1.0 for e in mesh]
         if max(room) < 0:  # every free element at the maximum order: split the longest
             room = [e.h if not e.held else -1.0 for e in mesh]

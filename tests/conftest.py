@@ -49,3 +49,21 @@ def rel_err(a: np.ndarray, b: np.ndarray) -> float:
 def random_state(n: int, seed: int, scale: float = 1.0) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng(seed)
     return tuple(rng.uniform(-scale, scale, n) for _ in range(4))
+
+
+def perturbed_config(name: str, seed: int, spread: float):
+    """A shipped config with its via points moved by up to ``spread`` [m] in x and y and its
+    speeds scaled by 0.7 .. 1.3, seeded: a random LSPB path on the config's robot."""
+    import dataclasses
+
+    from mjplan.config import load_config
+
+    cfg = load_config(ROOT / "configs" / f"{name}.yaml")
+    rng = np.random.default_rng([seed, 11])
+    via = np.array(cfg.trajectory.via)
+    via[:, :2] += rng.uniform(-spread, spread, size=(len(via), 2))
+    speeds = tuple(float(s) for s in rng.uniform(0.7, 1.3, size=len(cfg.trajectory.speeds)))
+    trajectory = dataclasses.replace(
+        cfg.trajectory, via=tuple(map(tuple, via.tolist())), speeds=speeds
+    )
+    return dataclasses.replace(cfg, trajectory=trajectory)

@@ -19,7 +19,7 @@ the cost gradient is its contraction.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -44,8 +44,8 @@ class Evaluation:
     """The problem evaluated at one z.
 
     Attributes:
-        cost: The transcribed cost.
-        element_costs: Its part on each element.
+        cost: The transcribed cost: the jerk's, plus the held elements' snap penalty.
+        element_costs: The jerk's part on each element.
         qddd: Joint jerk at the Gauss nodes, shape (B, n).
         G: d q''' / d z at the Gauss nodes, shape (B, n, Nz); None without gradient.
         gradient: d cost / d z, shape (Nz,); None without gradient.
@@ -53,6 +53,8 @@ class Evaluation:
         dq: The closure's sensitivities d q^(k) / d z^(d) at the nodes, shape
             (4, B, n, 4, r); None without gradient. :meth:`WindowProblem.jacobian` turns
             them into d q^(k) / d z, what a limit on q^(k) linearizes with.
+        penalty: The snap penalty's residuals ``penalty_rows @ z``; its cost is their
+            squared norm.
     """
 
     cost: float
@@ -62,6 +64,7 @@ class Evaluation:
     gradient: FloatArray | None
     q: FloatArray | None = None
     dq: FloatArray | None = None
+    penalty: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 class WindowProblem:
@@ -80,6 +83,9 @@ class WindowProblem:
         reference: Reference samples ``(t, q)`` used to warm-start the closure [s, rad/m].
         continuity: Derivatives of z matched to the boundary states at both ends: 3 (q, q',
             q'': a C2 splice) or 4 (and the jerk: C3, at each end whose state has one).
+        turn: On held elements the cost also prices the snap of z, ``turn^2`` times the
+            integral of its Q-weighted square, so the jerk turns from the nominal's to the
+            window's over about ``turn`` seconds [s] (see :meth:`_snap_rows`).
     """
 
     def __init__(
@@ -95,6 +101,7 @@ class WindowProblem:
         objective: Objective,
         reference: tuple[FloatArray, FloatArray],
         continuity: int = 3,
+        turn: float = 0.0,
     ) -> None:
         if continuity not in (3, 4):
             raise ShapeError(f"continuity = {continuity} must be 3 (a C2 splice) or 4 (C3)")
@@ -136,6 +143,7 @@ class WindowProblem:
         # the closure starts from the latest closed positions at the Gauss nodes
         self._q_nodes = self._reference_q(self.gauss_times)
         self.A, self.F = self._constraints()
+        self.penalty_rows = self._snap_rows(turn)
 
     # ------------------------------------------------------------------ layout
     @property
@@ -236,6 +244,36 @@ class WindowProblem:
         A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, self.nz))
         return A, F
 
+    def _snap_rows(self, turn: float) -> sparse.csr_matrix:
+        r"""Rows R with :math:`\|R z\|^2 = turn^2 \int_{held} \|z''''\|_{Q_z}^2 dt`.
+
+        A C3 end pins the jerk, and the integral of the squared jerk does not price how
+        fast the jerk then turns to the window's own: the optimum turns it as fast as the
+        end element's polynomial allows, and a turn within a sample or two reads as a jerk
+        step in the five-point measure. Pricing the snap there makes the turn take about
+        ``turn`` seconds (the two terms balance at that width). The quadrature is exact:
+        z'''' is a polynomial of degree n - 4 on an element of order n.
+        """
+        rows, cols, vals = [], [], []
+        Qz = self.Q[list(self.par.z)]
+        row = 0
+        for i, el in enumerate(self.mesh):
+            if not el.held or turn <= 0.0 or el.order < 4:
+                continue
+            ops = operators(el.order)
+            E4 = ops.evaluation(ops.nodes[1:], 4) * (2.0 / el.h) ** 4
+            w = 0.5 * el.h * ops.weights
+            base = int(self._offsets[i])
+            for b in range(el.order):
+                for c in range(self.r):
+                    scale = turn * np.sqrt(w[b] * Qz[c])
+                    for j, v in enumerate(E4[b]):
+                        rows.append(row)
+                        cols.append((base + j) * self.r + c)
+                        vals.append(scale * v)
+                    row += 1
+        return sparse.csr_matrix((vals, (rows, cols)), shape=(row, self.nz))
+
     def constraint_residual(self, z: FloatArray) -> FloatArray:
         """Return ``A z - F`` (each derivative row in a time unit of its element)."""
         return np.asarray(self.A @ z - self.F)
@@ -323,13 +361,15 @@ class WindowProblem:
         wphi = self.quad_weights * phi
         per_element = np.bincount(self._owner, weights=wphi, minlength=len(self.mesh))
         element_costs = per_element.astype(float)
-        cost = float(wphi.sum())
+        penalty = np.asarray(self.penalty_rows @ z)
+        cost = float(wphi.sum() + penalty @ penalty)
         if not gradient or cl.dq is None:
-            return Evaluation(cost, element_costs, qddd, None, None, q=cl.q)
+            return Evaluation(cost, element_costs, qddd, None, None, q=cl.q, penalty=penalty)
         self.n_gradients += 1
         Gz = self._assemble(cl.dq[3])
         grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
-        return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq)
+        grad = grad + 2.0 * np.asarray(self.penalty_rows.T @ penalty)
+        return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq, penalty=penalty)
 
     def _assemble(self, S: FloatArray) -> FloatArray:
         """Node sensitivities d q / d z^(d), (B, n, 4, r), as d q / d z, shape (B, n, Nz)."""

@@ -184,11 +184,11 @@ def build_subproblem(
     if squared:
         if radius is None:
             raise SolverError("the squared step needs a trust-region radius", "no radius")
-        model = _gauss_newton(problem, ev.qddd, ev.G, radius)
+        model = _gauss_newton(problem, ev, radius)
     else:
         if t_prox is None:
             raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
-        model = _prox_linear(problem, ev.qddd, ev.G, t_prox)
+        model = _prox_linear(problem, ev, t_prox)
     width = model.P.shape[0]
     S = sparse.diags(model.step_scale)
 
@@ -221,15 +221,21 @@ def _unit_rows(M: sparse.csc_matrix, rhs: FloatArray) -> tuple[sparse.csc_matrix
     return sparse.csc_matrix(sparse.diags(inv) @ M), np.asarray(rhs, dtype=float) * inv
 
 
-def _residuals(
-    problem: WindowProblem, qddd: FloatArray, G: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """The residuals sqrt(c_b) Q^(1/2) q'''_b, stacked, and their Jacobian in z."""
+def _residuals(problem: WindowProblem, ev: Evaluation) -> tuple[FloatArray, FloatArray]:
+    """The residuals of ``squared`` and their Jacobian in z.
+
+    sqrt(c_b) Q^(1/2) q'''_b at every Gauss node, stacked, then the snap penalty's rows
+    (:meth:`WindowProblem._snap_rows`, linear in z).
+    """
+    if ev.G is None:  # pragma: no cover - the callers check
+        raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
     sq = np.sqrt(problem.quad_weights)[:, None] * np.sqrt(problem.Q)[None, :]
-    return (sq * qddd).reshape(-1), (sq[:, :, None] * G).reshape(-1, problem.nz)
+    res = np.concatenate([(sq * ev.qddd).reshape(-1), ev.penalty])
+    J = (sq[:, :, None] * ev.G).reshape(-1, problem.nz)
+    return res, np.vstack([J, problem.penalty_rows.toarray()])
 
 
-def _gauss_newton(problem: WindowProblem, qddd: FloatArray, G: FloatArray, radius: float) -> _Model:
+def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Model:
     """The Gauss-Newton model of ``squared``, in its trust region ``|d| <= radius``.
 
     Each step variable is in units of its column of the residual Jacobian, times the
@@ -238,7 +244,7 @@ def _gauss_newton(problem: WindowProblem, qddd: FloatArray, G: FloatArray, radiu
     unscaled, Clarabel resolves the weak directions so poorly that the steps crawl. In
     these units the model's Hessian has a unit diagonal and the step is of order one.
     """
-    res, Jr = _residuals(problem, qddd, G)
+    res, Jr = _residuals(problem, ev)
     nz = problem.nz
     norms = np.linalg.norm(Jr, axis=0)
     norms = np.maximum(norms, 1e-12 * max(float(norms.max()), 1.0))
@@ -253,26 +259,30 @@ def _gauss_newton(problem: WindowProblem, qddd: FloatArray, G: FloatArray, radiu
     return _Model(P, qv, unit, box, np.tile(radius / unit, 2), None, np.zeros(0), [])
 
 
-def _prox_linear(problem: WindowProblem, qddd: FloatArray, G: FloatArray, t_prox: float) -> _Model:
+def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Model:
     """The prox-linear model of ``norm``: variables [d / sd (nz), epigraph s (B)]."""
-    B, n = qddd.shape
+    if ev.G is None:  # pragma: no cover - the callers check
+        raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
+    B, n = ev.qddd.shape
     nz = problem.nz
     sQ = np.sqrt(problem.Q)
-    a = sQ[None, :] * qddd  # (B, n)
-    M = sQ[None, :, None] * G  # (B, n, nz)
+    a = sQ[None, :] * ev.qddd  # (B, n)
+    M = sQ[None, :, None] * ev.G  # (B, n, nz)
     c = problem.quad_weights
-    current = float(c @ np.linalg.norm(a, axis=1))
+    current = float(c @ np.linalg.norm(a, axis=1) + ev.penalty @ ev.penalty)
     # Clarabel sees O(1) data: jerk in units of its largest value, cost in units of the
     # current cost, step in units of its natural size |a| / |M|; the minimizer is unchanged
     sa = max(float(np.max(np.abs(a))), 1e-12)
     sd = sa / max(float(np.max(np.abs(M))), 1e-12)
-    cs = c * sa / max(current, 1e-300)
+    scale = max(current, 1e-300)
+    cs = c * sa / scale
     a_s, M_s = a / sa, M * (sd / sa)
-    prox = sd**2 / (t_prox * max(current, 1e-300))
-    P = sparse.block_diag(
-        [prox * sparse.identity(nz, format="csc"), sparse.csc_matrix((B, B))], format="csc"
-    )
-    qv = np.concatenate([np.zeros(nz), cs])
+    prox = sd**2 / (t_prox * scale)
+    R = problem.penalty_rows
+    # the snap penalty ||p + R d||^2 is quadratic in the step
+    quad = prox * sparse.identity(nz, format="csc") + (2.0 * sd**2 / scale) * (R.T @ R)
+    P = sparse.block_diag([quad, sparse.csc_matrix((B, B))], format="csc")
+    qv = np.concatenate([(2.0 * sd / scale) * np.asarray(R.T @ ev.penalty), cs])
     # each cone: slack (s_b, a_b + M_b d) = b - A x, so its rows are (-e_b, 0) and (0, -M_b)
     blocks = []
     for k in range(B):
@@ -299,11 +309,13 @@ def _step(
     if ev.G is None:  # pragma: no cover - build_subproblem refuses it
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
     if problem.objective == "squared":
-        res, Jr = _residuals(problem, ev.qddd, ev.G)
+        res, Jr = _residuals(problem, ev)
         return d, float(np.sum(res**2)) - float(np.sum((res + Jr @ d) ** 2))
     sQ, c = np.sqrt(problem.Q), problem.quad_weights
     a, M = sQ[None, :] * ev.qddd, sQ[None, :, None] * ev.G
-    return d, float(c @ np.linalg.norm(a, axis=1)) - float(c @ np.linalg.norm(a + M @ d, axis=1))
+    p, p_new = ev.penalty, ev.penalty + problem.penalty_rows @ d
+    now = float(c @ np.linalg.norm(a, axis=1) + p @ p)
+    return d, now - float(c @ np.linalg.norm(a + M @ d, axis=1) + p_new @ p_new)
 
 
 def solve(

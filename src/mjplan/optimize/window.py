@@ -96,6 +96,7 @@ class OptimizerSettings:
     chart_min: float = 0.02
     end_length: float = 0.05
     end_order: int = 6
+    end_turn: float = 0.02
     start_tol: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -518,6 +519,7 @@ def _solve_once(
         s.objective,
         ctx.reference,
         s.continuity if continuity is None else continuity,
+        turn=s.end_turn,
     )
     if warm is not None:
         problem.set_warm_start(*warm)

@@ -1,0 +1,366 @@
+"""Windows of a plan: merging, jerk-continuous splices, closures that do not fail, starts and
+statuses in words."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import ROOT, perturbed_config
+
+from mjplan.config import load_config
+from mjplan.kinematics import task_value_jacobian
+from mjplan.metrics import find_windows, jerk_samples, junction_samples, junction_steps
+from mjplan.optimize.manifold import (
+    ClosureError,
+    Parametrization,
+    choose_z,
+    close_positions,
+    minimum_jerk,
+)
+from mjplan.optimize.problem import WindowProblem
+from mjplan.optimize.solver import solve
+from mjplan.optimize.window import STOPS, OptimizerSettings, optimize_window
+from mjplan.planner import PlanResult, build, plan
+from mjplan.tasks import TaskSpace
+
+# the five-point jerk of a C3 splice at a window's end sample may differ from the nominal's
+# by this fraction of the larger of the window's interior peak and the nominal's level
+# there: the jerk is continuous, and what is left is its turn over the stencil's reach
+# (up to 0.05 on the paths below). A C2 splice leaves a jerk step: 0.1 to 0.9 on them.
+C3_END_TOLERANCE = 0.1
+
+
+# --------------------------------------------------------------------------- merging
+def test_windows_a_few_samples_apart_merge_and_far_ones_do_not():
+    T = 0.001
+    t = np.arange(3000) * T
+    q = np.outer(t, np.ones(2))
+    inst = np.zeros(3000)
+    inst[300:310] = 600  # widened by the 0.1 s lead: samples 200 .. 409
+    inst[513:520] = 700  # 413 .. 619: three nominal samples between the two
+    inst[1500:1510] = 800  # 1400 .. 1609: far from both
+    wins = find_windows(t, q, inst, 500.0, 0.1)
+    assert [(w.i0, w.i_f) for w in wins] == [(200, 619), (1400, 1609)]
+    assert wins[0].nominal.peak == 700
+    # merging only overlapping windows (the old rule) keeps the first two apart
+    old = find_windows(t, q, inst, 500.0, 0.1, merge_gap=0.0)
+    assert [(w.i0, w.i_f) for w in old] == [(200, 409), (413, 619), (1400, 1609)]
+    # a gap of exactly the lead stays a gap
+    inst[513:520] = 0.0
+    inst[610:620] = 700  # 510 .. 719: 100 samples after 409
+    assert len(find_windows(t, q, inst, 500.0, 0.1)) == 3
+
+
+def test_junction_samples_are_those_whose_stencil_straddles_an_end():
+    start, end = junction_samples(10, 40, 100)
+    assert start == [9, 10, 11] and end == [39, 40, 41]
+    assert junction_samples(2, 97, 100) == ([2, 3], [96, 97])
+
+
+# --------------------------------------------------------------------------- closure
+def _plain_newton(robot, task, z_idx, m_idx, z, x, qm, iterations=30):
+    """The closure as it was: full Newton steps on q_m, no safeguard."""
+    q = np.zeros((1, robot.nq))
+    q[0, z_idx], q[0, m_idx] = z, qm
+    for _ in range(iterations):
+        value, J = task_value_jacobian(robot, task, q)
+        e = task.error_batch(value, x[None])
+        if np.max(np.abs(e)) <= 1e-12:
+            break
+        q[0, m_idx] += np.linalg.solve(J[0][:, m_idx], e[0])
+    value, _ = task_value_jacobian(robot, task, q)
+    return float(np.max(np.abs(task.error_batch(value, x[None]))))
+
+
+def test_damped_newton_closes_where_the_plain_one_diverges(rrrrr):
+    # the macro links close a 2R arm: from a guess 0.8 rad off, full Newton steps overshoot
+    task = TaskSpace("planar")
+    z_idx, m_idx = [2, 3], [0, 1, 4]
+    par = Parametrization(z=(2, 3), m=(0, 1, 4), sigma=1.0)
+    rng = np.random.default_rng(0)
+    q_true = rng.uniform(-3, 3, 5)
+    x = task.value(rrrrr.placement(q_true))
+    guess = q_true[m_idx] + rng.normal(0, 0.8, 3)
+    assert _plain_newton(rrrrr, task, z_idx, m_idx, q_true[z_idx], x, guess) > 1.0
+    q = close_positions(rrrrr, task, par, q_true[None, z_idx], x[None], guess[None])[0]
+    error = task.error(task.value(rrrrr.placement(q)), x)
+    assert np.max(np.abs(error)) <= 1e-12
+    np.testing.assert_allclose(q, q_true, atol=1e-9)  # the closure the guess was near
+
+
+def test_a_closure_with_no_solution_names_the_states(rrrrr):
+    task = TaskSpace("planar")
+    par = Parametrization(z=(2, 3), m=(0, 1, 4), sigma=1.0)
+    reached = task.value(rrrrr.placement(np.array([0.3, 1.0, 0.0, 0.0, -0.2])))
+    x = np.stack([reached, [9.0, 0.0, 0.0]])  # the second is out of reach
+    guess = np.array([[0.4, 0.9, -0.1], [0.4, 0.9, -0.1]])
+    with pytest.raises(ClosureError, match="1 of 2 states") as info:
+        close_positions(rrrrr, task, par, np.zeros((2, 2)), x, guess)
+    assert info.value.failed.tolist() == [1]
+
+
+@pytest.mark.parametrize("jerks", [(True, True), (True, False), (False, True)])
+def test_initial_guess_polynomial_matches_the_given_jerks(jerks):
+    rng = np.random.default_rng(3)
+    start = tuple(rng.normal(size=2) for _ in range(4))[: 3 + jerks[0]]
+    end = tuple(rng.normal(size=2) for _ in range(4))[: 3 + jerks[1]]
+    t0, tf = 0.3, 1.1
+
+    def jets(t):
+        coeffs = [
+            np.polynomial.Polynomial.fit(
+                np.linspace(t0, tf, 9),
+                minimum_jerk(t0, tf, start, end, np.linspace(t0, tf, 9))[:, j],
+                8,
+            ).convert()
+            for j in range(2)
+        ]
+        return [np.array([c.deriv(d)(t) for c in coeffs]) for d in range(4)]
+
+    for t, state in ((t0, start), (tf, end)):
+        got = jets(t)
+        for d, want in enumerate(state):
+            np.testing.assert_allclose(got[d], want, atol=1e-7 * 10**d)
+
+
+# --------------------------------------------------------------------------- C3 splices
+@pytest.fixture(scope="module")
+def c3_plans() -> dict[str, PlanResult]:
+    """rrrrr_constrained, and two random RRRTT paths (its via points moved up to 0.15 m)."""
+    out = {
+        "rrrrr_constrained": plan(build(load_config(ROOT / "configs" / "rrrrr_constrained.yaml")))
+    }
+    for seed in (3, 4):
+        out[f"rrrtt random {seed}"] = plan(build(perturbed_config("rrrtt_constrained", seed, 0.15)))
+    return out
+
+
+def _jerk_ends(res: PlanResult):
+    """Per spliced window end with a jerk condition: (plan - nominal jerk, scale) there.
+
+    Windows that begin at the trajectory's start are left out: they hold the nominal's start
+    transient (jerks of 1e5 in the first samples, which issue 10's start removes), their
+    optimum still turns thousands of jerk units within 20 ms of their far end, and their
+    start is C2.
+    """
+    T = res.problem.settings.period
+    Q = np.array(res.problem.settings.Q)
+    jn, jp = jerk_samples(res.nominal.q, T), jerk_samples(res.q, T)
+    for w, r in zip(res.windows, res.window_results, strict=True):
+        if r.samples is None or w.i0 == 2:
+            continue
+        interior = res.inst_plan[w.i0 + 2 : w.i_f - 1].max()
+        for j, state in ((w.i0, w.start), (w.i_f, w.end)):
+            if state.qddd is None:  # the trajectory's ends are C2 (no seven-point jerk)
+                continue
+            d = jp[j - 2] - jn[j - 2]
+            yield w, j, float(np.sqrt(d @ (Q * d))), max(interior, res.inst_nominal[j])
+
+
+@pytest.mark.parametrize("name", ["rrrrr_constrained", "rrrtt random 3", "rrrtt random 4"])
+def test_c3_splices_match_the_nominal_jerk_at_both_ends(c3_plans, name):
+    res = c3_plans[name]
+    ends = list(_jerk_ends(res))
+    assert len(ends) >= 4
+    for w, j, step, scale in ends:
+        assert step <= C3_END_TOLERANCE * scale, (w.t0, w.tf, j, step, scale)
+
+
+@pytest.mark.parametrize("name", ["rrrrr_constrained", "rrrtt random 3", "rrrtt random 4"])
+def test_no_splice_lifts_a_sample_outside_the_windows_above_the_threshold(c3_plans, name):
+    res = c3_plans[name]
+    inside = np.zeros(len(res.q), dtype=bool)
+    for w in res.windows:
+        # stencils that see window samples only; a window at the trajectory's start is all
+        # start transient (see _jerk_ends)
+        inside[w.i0 + 2 : w.i_f - 1] = True
+        if w.i0 == 2:
+            inside[: w.i_f + 2] = True
+    outside = ~inside
+    created = (
+        outside
+        & (res.inst_plan > res.problem.threshold)
+        & (res.inst_plan > res.inst_nominal + 1e-9)
+    )
+    assert not created.any(), np.flatnonzero(created)[:10]
+    # and no junction spike: at most 1.5 x the window's own peak or the nominal's level
+    for w, r in zip(res.windows, res.window_results, strict=True):
+        if r.samples is None:
+            continue
+        interior = max(r.exact_peak, res.inst_plan[w.i0 + 2 : w.i_f - 1].max())
+        for ks in junction_samples(w.i0, w.i_f, len(res.q)):
+            bound = 1.5 * max(interior, res.inst_nominal[ks].max())
+            assert res.inst_plan[ks].max() <= bound, (w.t0, ks)
+
+
+def test_c3_plan_reports_the_jerk_steps(c3_plans):
+    res = c3_plans["rrrrr_constrained"]
+    assert len(res.junctions) == len(res.windows)
+    for (a, b), w, r in zip(res.junctions, res.windows, res.window_results, strict=True):
+        assert (a.t, b.t) == (w.t0, w.tf)
+        if r.samples is None:
+            assert a.jerk_step == b.jerk_step == 0.0
+    # the window the C2 splice joined with a jerk of 655 where the nominal has 4
+    ends = zip(res.junctions, res.windows, strict=True)
+    start = next(a for (a, _), w in ends if abs(w.t0 - 6.18) < 1e-9)
+    assert start.plan_peak < 0.5 * 655 and start.jerk_step < 0.25 * 607
+
+
+def test_c2_splice_leaves_the_jerk_step_that_c3_removes_at_little_cost():
+    problem, base, w = _window("rrrrr_constrained", 6.18)
+    Q = np.array(problem.settings.Q)
+    step, objective = {}, {}
+    for splice in ("c2", "c3"):
+        r = _optimize(problem, base, w, splice=splice, extra_starts=())
+        q = base.nominal.q.copy()
+        q[w.i0 : w.i_f + 1] = r.samples
+        ends = junction_steps(q, base.nominal.q, base.nominal.t, Q, w.i0, w.i_f)
+        step[splice] = max(e.jerk_step for e in ends) / r.exact_peak
+        objective[splice] = r.iterations[r.kept].measured_objective
+    # the C2 splice joins a jerk of about 600 to the nominal's 4; C3 turns it inside
+    assert step["c2"] > 0.15 and step["c3"] < C3_END_TOLERANCE and step["c2"] > 4 * step["c3"]
+    assert objective["c3"] <= 1.02 * objective["c2"]  # measured as both minimize
+
+
+def test_matching_z_jerk_matches_every_joint_jerk():
+    """q_m''' follows from the closure: with z, z', z'', z''' and the task's x''' as the
+    nominal's, all of q''' at a window end is the nominal's (to the nominal's own distance
+    from the manifold and the differences' error)."""
+    problem = build(load_config(ROOT / "configs" / "rrrrr_constrained.yaml"))
+    base = plan(problem, optimize=False)
+    w = next(w for w in base.windows if abs(w.t0 - 6.18) < 1e-9)
+    Q = np.array(problem.settings.Q)
+    J0 = task_value_jacobian(problem.robot, problem.task, w.start.q[None])[1][0]
+    par = choose_z(J0, 2)
+    s = OptimizerSettings()
+    from mjplan.optimize.mesh import hold_ends, initial_mesh
+
+    tr = problem.trajectory
+    mesh = hold_ends(
+        initial_mesh(w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend"), 0.05, 6
+    )
+    prob = WindowProblem(
+        problem.robot,
+        problem.task,
+        tr,
+        mesh,
+        par,
+        w.start,
+        w.end,
+        Q,
+        "squared",
+        (base.nominal.t, base.nominal.q),
+        s.continuity,
+    )
+    z = solve(prob, prob.initial_guess()).z
+    for state in (w.start, w.end):
+        jets = prob.joint_motion(z, np.array([state.t]))[:, 0]
+        for d, want in enumerate((state.q, state.qd, state.qdd, state.qddd)):
+            scale = max(1.0, float(np.abs(want).max()))
+            np.testing.assert_allclose(jets[d], want, atol=2e-4 * scale * 10**d)
+
+
+# --------------------------------------------------------------------------- guarded closures
+def _window(name: str, t0: float):
+    problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
+    base = plan(problem, optimize=False)
+    w = next(w for w in base.windows if abs(w.t0 - t0) < 1e-9)
+    return problem, base, w
+
+
+def _optimize(problem, base, w, nlp=solve, **settings):
+    s = dataclasses.replace(problem.optimizer, **settings)
+    Q = np.array(problem.settings.Q)
+    ref = (base.nominal.t, base.nominal.q)
+    return optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, s, nlp)
+
+
+def test_a_mesh_iteration_whose_closure_fails_steps_back():
+    problem, base, w = _window("rrrrr_constrained", 6.18)
+    calls = []
+
+    def failing(prob, z0, **kw):
+        calls.append(len(prob.mesh))
+        if len(calls) >= 3:  # the third mesh's solve, and any retry with another z
+            raise ClosureError("injected: the closure of q_m did not converge")
+        return solve(prob, z0, **kw)
+
+    r = _optimize(problem, base, w, failing, extra_starts=())
+    assert r.stop == "closure_failed"
+    assert r.status.startswith("closure failed on mesh iteration 3 (injected")
+    assert r.samples is not None and r.kept is not None and r.kept < len(r.iterations)
+    assert "kept mesh iteration" in r.status
+
+
+def test_a_closure_failure_in_the_re_meshing_refines_everywhere(monkeypatch):
+    problem, base, w = _window("rrrrr_constrained", 6.18)
+
+    def failing(self, z, t):
+        raise ClosureError("injected: the cost between the nodes did not close")
+
+    monkeypatch.setattr(WindowProblem, "instantaneous_cost", failing)
+    r = _optimize(problem, base, w, extra_starts=())
+    assert r.stop in ("converged", "element_budget"), r.status
+    assert r.samples is not None
+    # Algorithm 3.4 needs the cost between the nodes: without it every element is refined
+    orders = [[e[2] for e in it.elements] for it in r.iterations]
+    assert len(r.iterations[1].elements) >= len(r.iterations[0].elements)
+    assert orders[1] != orders[0]
+
+
+def test_a_random_rrrtt_window_that_failed_by_closure_now_splices():
+    """Via points moved up to 0.4 m (seed 53): the first window failed with "closure of q_m
+    did not converge" (task error 6.4): the minimum-jerk start left the region of z any q_m
+    closes, and the Newton from the nominal's q_m diverged."""
+    problem = build(perturbed_config("rrrtt_constrained", 53, 0.4))
+    base = plan(problem, optimize=False)
+    r = _optimize(problem, base, base.windows[0])
+    assert r.stop in ("converged", "mesh_cap", "element_budget"), r.status
+    assert r.samples is not None
+
+
+# --------------------------------------------------------------------------- starts
+def test_the_cubic_continuation_finds_the_better_minimum():
+    """rrrrr_unconstrained, window 6.18 .. 6.88 s: an independent solver found 7 % below
+    the quintic start's minimum; the cubic start, carried onto the first mesh, finds it."""
+    problem, base, w = _window("rrrrr_unconstrained", 6.18)
+    single = _optimize(problem, base, w, extra_starts=())
+    multi = _optimize(problem, base, w)
+    assert [s.line_order for s in multi.starts] == [5, 3]
+    first, cubic = (s.measured_objective for s in multi.starts)
+    assert cubic < 0.97 * first
+    best = multi.iterations[multi.kept].measured_objective
+    assert best < 0.96 * single.iterations[single.kept].measured_objective
+    # the start kept is the one that measured lowest on the first mesh
+    assert multi.iterations[0].measured_objective == pytest.approx(min(first, cubic))
+
+
+# --------------------------------------------------------------------------- statuses
+PREFIX = {
+    "converged": "converged after ",
+    "mesh_cap": "mesh cap reached: ",
+    "element_budget": "element budget reached: the next mesh needs ",
+    "closure_failed": "closure failed on ",
+    "kept_nominal": "kept nominal because ",
+    "error": "stopped by an error: ",
+}
+
+
+def test_statuses_say_in_words_what_stopped_the_window(c3_plans):
+    problem, base, w = _window("rrrrr_constrained", 6.18)
+    results = [
+        _optimize(problem, base, w, max_mesh_iterations=2),
+        _optimize(problem, base, w, max_elements=4),
+        *[r for res in c3_plans.values() for r in res.window_results],
+    ]
+    stops = {r.stop for r in results}
+    assert {"converged", "mesh_cap", "element_budget"} <= stops <= set(STOPS)
+    for r in results:
+        assert r.status.startswith(PREFIX[r.stop]), (r.stop, r.status)
+        assert "limit" not in r.status  # the old "stopped at 33 elements (limit 60)"
+    capped = results[0]
+    assert capped.status.startswith("mesh cap reached: 2 mesh iterations")
+    budget = results[1]
+    assert "the budget is 4" in budget.status

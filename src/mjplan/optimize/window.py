@@ -18,7 +18,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -34,13 +33,16 @@ from mjplan.optimize.manifold import (
     choose_z,
     choose_z_along,
 )
-from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh, refine
+from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh
 from mjplan.optimize.operators import operators
-from mjplan.optimize.problem import (
-    Objective,
-    WindowProblem,
-    end_conditions,
-    joint_conditions,
+from mjplan.optimize.problem import Objective, WindowProblem, end_conditions
+from mjplan.optimize.remesh import (
+    check_times,
+    ensure_freedom,
+    interpolate,
+    refine_all,
+    remesh,
+    split_at,
 )
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
@@ -285,7 +287,7 @@ class _Context:
         )
         if 4 in ends:
             mesh = hold_ends(mesh, s.end_length, s.end_order, (ends[0] == 4, ends[1] == 4))
-        return _ensure_freedom(mesh, ends, s.max_order)
+        return ensure_freedom(mesh, ends, s.max_order)
 
 
 def optimize_window(
@@ -364,7 +366,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 if own == ctx.first_mesh(s.line_order, continuity=3):
                     continue  # nothing on this window to start differently
                 pre = _solve_pass(ctx, own, par, measure=False, continuity=3)
-                carried = _interpolate(pre.problem, pre.z, mesh)
+                carried = interpolate(pre.problem, pre.z, mesh)
                 p = _solve_pass(ctx, mesh, par, carried, warm=pre.problem.latest_closure)
         except ClosureError as e:
             ctx.result.starts.append(StartOutcome(order, np.inf, time.perf_counter() - t, str(e)))
@@ -421,7 +423,7 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
         par = _chart_check(ctx, current)
         try:
             if par == current.problem.par:
-                z = _interpolate(current.problem, current.z, mesh)
+                z = interpolate(current.problem, current.z, mesh)
                 nxt = _solve_pass(ctx, mesh, par, z, warm=current.problem.latest_closure)
             else:
                 nxt = _switch(ctx, mesh, par, current)
@@ -470,14 +472,14 @@ def _solve_pass(
         try:
             return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
         except _GapError as gap:
-            split = _split_at(mesh, gap.times)
+            split = split_at(mesh, gap.times)
             if len(split) == len(mesh):
                 raise
             ctx.result.notes.append(
                 f"split {len(split) - len(mesh)} element(s) where z left the chart between "
                 f"nodes (t = {gap.times.min():.3f} .. {gap.times.max():.3f} s)"
             )
-            z_start = _interpolate(gap.problem, gap.z, split)
+            z_start = interpolate(gap.problem, gap.z, split)
             warm = gap.problem.latest_closure
             mesh = split
     return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
@@ -538,7 +540,7 @@ def _solve_once(
         try:
             p.checked = problem.element_costs_at_higher_order(p.z, 2)
         except ClosureError as e:
-            raise _GapError(e, _check_times(problem)[e.failed], problem, p.z) from e
+            raise _GapError(e, check_times(problem)[e.failed], problem, p.z) from e
         # held elements are not refined (mesh.hold_ends), so they do not hold the mesh back
         p.ok = [
             el.held or converged(a, b, s.eps)
@@ -557,24 +559,6 @@ def _solve_once(
         ctx.result.evaluations += problem.n_evaluations
         ctx.result.gradients += problem.n_gradients
         ctx.result.qp_solves += qp_solves
-
-
-def _check_times(problem: WindowProblem) -> FloatArray:
-    """The times :meth:`WindowProblem.element_costs_at_higher_order` closes at [s]."""
-    return np.concatenate([el.times(operators(el.order + 2).nodes[1:]) for el in problem.mesh])
-
-
-def _split_at(mesh: list[Element], times: FloatArray) -> list[Element]:
-    """Split every free element holding some of ``times`` at their middle."""
-    out: list[Element] = []
-    for el in mesh:
-        inside = times[(times > el.t0) & (times < el.t1)]
-        cut = float(np.median(inside)) if inside.size else el.t0
-        if el.held or not el.t0 + 1e-3 < cut < el.t1 - 1e-3:
-            out.append(el)
-            continue
-        out += [Element(el.t0, cut, el.order, el.blend), Element(cut, el.t1, el.order, el.blend)]
-    return out
 
 
 def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:
@@ -649,13 +633,14 @@ def _next_mesh(ctx: _Context, p: _Pass) -> list[Element]:
     refined everywhere instead, which needs no closure.
     """
     s = ctx.settings
-    ends = ctx.ends(p.problem.continuity)
-    if all(p.ok):
-        return _ensure_freedom(_refine_all(p.problem.mesh, s), ends, s.max_order)
-    try:
-        return _ensure_freedom(_remesh(p.problem, p.z, p.ok, s), ends, s.max_order)
-    except ClosureError:
-        return _ensure_freedom(_refine_all(p.problem.mesh, s), ends, s.max_order)
+    everywhere = refine_all(p.problem.mesh, s.order_step, s.max_order)
+    mesh = everywhere
+    if not all(p.ok):
+        try:
+            mesh = remesh(p.problem, p.z, p.ok, s.rho, s.order_step, s.max_order)
+        except ClosureError:
+            mesh = everywhere
+    return ensure_freedom(mesh, ctx.ends(p.problem.continuity), s.max_order)
 
 
 def _chart_check(ctx: _Context, p: _Pass) -> Parametrization:
@@ -728,86 +713,3 @@ def _exact_peak(ctx: _Context, p: _Pass) -> float:
     except ClosureError:  # pragma: no cover - these samples closed a moment ago
         return float("nan")
     return float(np.sqrt(np.einsum("bn,n,bn->b", qddd, p.problem.Q, qddd)).max())
-
-
-def _ensure_freedom(mesh: list[Element], ends: tuple[int, int], max_order: int) -> list[Element]:
-    """Raise orders (or split) until the mesh leaves a free variable per z joint.
-
-    Each z joint has ``ends`` conditions at the start and the end and
-    :func:`~mjplan.optimize.problem.joint_conditions` at each inner boundary.
-    """
-    mesh = list(mesh)
-
-    def conditions() -> int:
-        return sum(ends) + sum(joint_conditions(a, b) for a, b in pairwise(mesh))
-
-    while sum(e.order + 1 for e in mesh) - conditions() < 1:
-        room = [e.h if e.order < max_order and not e.held else -1.0 for e in mesh]
-        if max(room) < 0:  # every free element at the maximum order: split the longest
-            room = [e.h if not e.held else -1.0 for e in mesh]
-        i = int(np.argmax(room))
-        e = mesh[i]
-        if e.order < max_order:
-            mesh[i] = Element(e.t0, e.t1, e.order + 1, e.blend)
-        else:
-            mid = 0.5 * (e.t0 + e.t1)
-            halves = [Element(e.t0, mid, e.order, e.blend), Element(mid, e.t1, e.order, e.blend)]
-            mesh[i : i + 1] = halves
-    return mesh
-
-
-def _refine_all(mesh: list[Element], settings: OptimizerSettings) -> list[Element]:
-    """Raise every element's order by one step; split those already at the maximum."""
-    out: list[Element] = []
-    for el in mesh:
-        if el.held:
-            out.append(el)
-        elif el.order + settings.order_step <= settings.max_order:
-            out.append(Element(el.t0, el.t1, el.order + settings.order_step, el.blend))
-        else:
-            mid = 0.5 * (el.t0 + el.t1)
-            half = max(3, (el.order + 1) // 2)
-            out += [Element(el.t0, mid, half, el.blend), Element(mid, el.t1, half, el.blend)]
-    return out
-
-
-def _interpolate(problem: WindowProblem, z: FloatArray, mesh: list[Element]) -> FloatArray:
-    """z(t) of the old mesh evaluated at the new mesh's nodes."""
-    times = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
-    return problem.z_at(z, times)[0].reshape(-1)
-
-
-def _remesh(
-    problem: WindowProblem, z: FloatArray, ok: list[bool], settings: OptimizerSettings
-) -> list[Element]:
-    """Algorithm 3.4 on every non-converged element (their costs closed in one batch)."""
-    todo = [i for i, good in enumerate(ok) if not good]
-    plans = []
-    for i in todo:
-        el = problem.mesh[i]
-        ops = operators(el.order)
-        mid_tau = np.concatenate(
-            [0.5 * (ops.nodes[:-1] + ops.nodes[1:]), [0.5 * (ops.nodes[-1] + 1)]]
-        )
-        plans.append((el, ops, mid_tau, el.times(ops.nodes), el.times(mid_tau)))
-    times = np.concatenate([np.concatenate([p[3], p[4]]) for p in plans]) if plans else None
-    phi = problem.instantaneous_cost(z, times) if times is not None else np.zeros(0)
-    refined: dict[int, list[Element]] = {}
-    start = 0
-    for i, (el, ops, mid_tau, node_t, mid_t) in zip(todo, plans, strict=True):
-        phi_nodes = phi[start : start + node_t.size]
-        phi_mid = phi[start + node_t.size : start + node_t.size + mid_t.size]
-        start += node_t.size + mid_t.size
-        interp = ops.evaluation(mid_tau, 0) @ phi_nodes
-        refined[i] = refine(
-            el,
-            np.abs(phi_mid - interp),
-            mid_t,
-            settings.rho,
-            settings.order_step,
-            settings.max_order,
-        )
-    new: list[Element] = []
-    for i, el in enumerate(problem.mesh):
-        new.extend(refined.get(i, [el]))
-    return new

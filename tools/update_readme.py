@@ -45,15 +45,19 @@ THESIS = {
 }
 
 
-_RUNS: dict[tuple[str, str, int | None], PlanResult] = {}
+_RUNS: dict[tuple[str, str, int | None, str], PlanResult] = {}
 
 
-def run(name: str, objective: str = "squared", cap: int | None = None) -> PlanResult:
-    """Plan one config (cached), with the given objective and mesh-iteration cap."""
-    key = (name, objective, cap)
+def run(
+    name: str, objective: str = "squared", cap: int | None = None, splice: str = "c3"
+) -> PlanResult:
+    """Plan one config (cached), with the given objective, mesh-iteration cap and splice."""
+    key = (name, objective, cap, splice)
     if key not in _RUNS:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
-        opt = dataclasses.replace(problem.optimizer, objective=objective, max_mesh_iterations=cap)
+        opt = dataclasses.replace(
+            problem.optimizer, objective=objective, max_mesh_iterations=cap, splice=splice
+        )
         if objective == "norm":  # the thesis's mesh settings: lines start as cubics
             opt = dataclasses.replace(opt, line_order=3)
         _RUNS[key] = plan(dataclasses.replace(problem, optimizer=opt))
@@ -99,6 +103,36 @@ def optimizer_table() -> str:
                 f"| | mjplan `{objective}` | {n.cost:.0f} | {p.cost:.0f} | {_pct(n.cost, p.cost)} "
                 f"| {n.peak:.0f} | {p.peak:.0f} | {_pct(n.peak, p.peak)} |"
             )
+    return "\n".join(rows)
+
+
+def _largest_step(res: PlanResult) -> float:
+    return max((j.jerk_step for ends in res.junctions for j in ends), default=0.0)
+
+
+def splice_table() -> str:
+    """What C3 splices cost against C2, per config (`squared`, default settings)."""
+    rows = [
+        "| run | C2 cost | C3 cost | change | C2 peak | C3 peak | change "
+        "| C2 largest jerk step | C3 largest jerk step "
+        "| C3 largest step off the trajectory's ends |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in [*THESIS, "panda_pose"]:
+        c2, c3 = run(name, splice="c2"), run(name)
+        a, b = c2.plan_cost, c3.plan_cost
+        n = len(c3.nominal.t)
+        inner = [
+            j.jerk_step
+            for w, ends in zip(c3.windows, c3.junctions, strict=False)
+            for j, i in zip(ends, (w.i0, w.i_f), strict=True)
+            if 3 <= i <= n - 4
+        ]
+        rows.append(
+            f"| `{name}` | {a.cost:.1f} | {b.cost:.1f} | {100 * (b.cost / a.cost - 1):+.1f}% "
+            f"| {a.peak:.0f} | {b.peak:.0f} | {100 * (b.peak / a.peak - 1):+.1f}% "
+            f"| {_largest_step(c2):.0f} | {_largest_step(c3):.0f} | {max(inner, default=0.0):.0f} |"
+        )
     return "\n".join(rows)
 
 
@@ -244,6 +278,7 @@ SECTIONS = {
     "nominal-table": nominal_table,
     "optimizer-table": optimizer_table,
     "solver-table": solver_table,
+    "splice-table": splice_table,
     "compensator-table": compensator_table,
     "compensator-noise-table": compensator_noise_table,
     "readme-figures": readme_figures,

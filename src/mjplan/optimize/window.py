@@ -521,7 +521,9 @@ def _solve_once(
         s.objective,
         ctx.reference,
         s.continuity if continuity is None else continuity,
-        turn=s.end_turn,
+        # the penalty is a squared snap, priced against the squared jerk; the norm objective
+        # (a total variation of the acceleration) is defined by its mesh limits instead
+        turn=s.end_turn if s.objective == "squared" else 0.0,
     )
     if warm is not None:
         problem.set_warm_start(*warm)

@@ -80,6 +80,13 @@ class OptimizerSettings:
 
     ``confirm``: besides eq. 3.3.29 on every element, require the optimum to move by less
     than ``eps`` (relative) when the whole mesh is refined once more.
+
+    ``end_length``, ``end_order``, ``end_turn``: a C3 window's held end elements [s], their
+    order, and the time over which the snap penalty on them lets the jerk turn [s] (see
+    :func:`~mjplan.optimize.mesh.hold_ends` and ``WindowProblem._snap_rows``).
+
+    ``start_tol``: SQP tolerance of an extra start on its own mesh (it only picks a basin;
+    it is solved to ``sqp_tol`` on the first mesh).
     """
 
     objective: Objective = "squared"

@@ -220,8 +220,10 @@ def _z_figure(run: RunData, out: Path) -> None:
             ls = ["-", "-.", ":"][j % 3]
             ax.plot(run.t[i0:i1], run.q_nominal[i0:i1, zi], "--", color=NOMINAL, lw=1)
             for k, it in enumerate(iters):
-                if it["z"]:
-                    zs = np.array(it["z"])[:, j]
+                # an iteration after z was re-chosen traces other joints: plot the ones shared
+                names = it.get("z_joints") or w["z_joints"]
+                if it["z"] and w["z_joints"][j] in names:
+                    zs = np.array(it["z"])[:, names.index(w["z_joints"][j])]
                     ax.plot(
                         it["z_times"],
                         zs,

@@ -364,3 +364,22 @@ def test_statuses_say_in_words_what_stopped_the_window(c3_plans):
     assert capped.status.startswith("mesh cap reached: 2 mesh iterations")
     budget = results[1]
     assert "the budget is 4" in budget.status
+
+
+def test_the_report_carries_the_splice_and_the_window_outcomes(c3_plans):
+    import json
+
+    from mjplan.io import report_dict
+
+    res = c3_plans["rrrrr_constrained"]
+    report = json.loads(json.dumps(report_dict(res, None), allow_nan=False))
+    assert report["splice"]["kind"] == "c3"
+    steps = [w["splice"][e]["jerk_step"] for w in report["windows"] for e in ("start", "end")]
+    assert report["splice"]["largest_jerk_step"] == pytest.approx(max(steps))
+    for w in report["windows"]:
+        assert w["stopped_by"] in STOPS and w["status"].startswith(PREFIX[w["stopped_by"]])
+        assert set(w["splice"]["start"]) == {"t", "jerk_step", "plan_peak", "nominal_level"}
+        assert w["starts"][0]["line_order"] == 5
+        assert all(it["z_joints"] for it in w["iterations"])
+        if w["spliced"]:
+            assert 1 <= w["kept_iteration"] <= w["mesh_iterations"]

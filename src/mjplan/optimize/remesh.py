@@ -129,3 +129,21 @@ def split_at(mesh: list[Element], times: FloatArray) -> list[Element]:
 def check_times(problem: WindowProblem) -> FloatArray:
     """The times :meth:`WindowProblem.element_costs_at_higher_order` closes at [s]."""
     return np.concatenate([el.times(operators(el.order + 2).nodes[1:]) for el in problem.mesh])
+
+
+def split_ends(mesh: list[Element], length: float) -> list[Element]:
+    """Cut an element of ``length`` [s] off each end of the mesh (held ends stay as they are).
+
+    The boundary conditions then bend a short element instead of a long one: where the
+    nominal's derivatives at an end are extreme (a start transient), a long end element
+    bent to meet them swings z out of the region any q_m closes.
+    """
+    t0, t1 = mesh[0].t0, mesh[-1].t1
+    out = list(mesh)
+    for cut, k in ((t0 + length, 0), (t1 - length, -1)):
+        el = out[k]
+        if el.held or not el.t0 + 0.5 * length < cut < el.t1 - 0.5 * length:
+            continue
+        halves = [Element(el.t0, cut, el.order, el.blend), Element(cut, el.t1, el.order, el.blend)]
+        out[k : (k + 1) or None] = halves
+    return out

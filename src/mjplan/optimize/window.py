@@ -43,6 +43,7 @@ from mjplan.optimize.remesh import (
     refine_all,
     remesh,
     split_at,
+    split_ends,
 )
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
@@ -356,8 +357,9 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     conditions (the jerk conditions of a C3 splice, imposed from the start, hold a cubic
     start in the minimum the quintic start finds), then carried onto the first mesh of
     ``line_order`` and solved there, so every start is measured on the same transcription.
-    When no start closes, z is re-chosen along the nominal's motion and the first start is
-    tried once more.
+    When no start closes, the first start is tried on the first mesh with short end
+    elements (:func:`~mjplan.optimize.remesh.split_ends`), then with z re-chosen along the
+    nominal's motion.
     """
     s = ctx.settings
     mesh = ctx.first_mesh(s.line_order)
@@ -381,6 +383,16 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             continue
         ctx.result.starts.append(StartOutcome(order, p.objective, time.perf_counter() - t))
         candidates.append(p)
+    if not candidates:
+        short = split_ends(mesh, s.end_length)
+        if short != mesh:
+            try:
+                candidates.append(_solve_pass(ctx, short, par))
+                ctx.result.notes.append(
+                    "short end elements on the first mesh: from the first mesh no start closed"
+                )
+            except ClosureError as e:
+                errors.append(str(e))
     if not candidates:
         nominal = ctx.reference[1][ctx.window.i0 : ctx.window.i_f + 1]
         other = _along(ctx, nominal, par)

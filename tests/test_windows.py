@@ -19,6 +19,7 @@ from mjplan.optimize.manifold import (
     close_positions,
     minimum_jerk,
 )
+from mjplan.optimize.mesh import hold_ends, initial_mesh
 from mjplan.optimize.problem import WindowProblem
 from mjplan.optimize.solver import solve
 from mjplan.optimize.window import STOPS, OptimizerSettings, optimize_window
@@ -235,12 +236,9 @@ def test_matching_z_jerk_matches_every_joint_jerk():
     J0 = task_value_jacobian(problem.robot, problem.task, w.start.q[None])[1][0]
     par = choose_z(J0, 2)
     s = OptimizerSettings()
-    from mjplan.optimize.mesh import hold_ends, initial_mesh
-
     tr = problem.trajectory
-    mesh = hold_ends(
-        initial_mesh(w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend"), 0.05, 6
-    )
+    mesh = initial_mesh(w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend")
+    mesh = hold_ends(mesh, s.end_length, s.end_order)
     prob = WindowProblem(
         problem.robot,
         problem.task,

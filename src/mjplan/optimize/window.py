@@ -104,7 +104,7 @@ class OptimizerSettings:
     splice: Splice = "c3"
     extra_starts: tuple[int, ...] = (3,)
     chart_min: float = 0.02
-    end_length: float = 0.05
+    end_length: float = 0.1
     end_order: int = 6
     end_turn: float = 0.02
     start_tol: float = 1e-3

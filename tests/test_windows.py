@@ -343,6 +343,7 @@ PREFIX = {
     "converged": "converged after ",
     "mesh_cap": "mesh cap reached: ",
     "element_budget": "element budget reached: the next mesh needs ",
+    "mesh_limit": "mesh limit reached: no element left to refine",
     "closure_failed": "closure failed on ",
     "kept_nominal": "kept nominal because ",
     "error": "stopped by an error: ",
@@ -384,3 +385,15 @@ def test_the_report_carries_the_splice_and_the_window_outcomes(c3_plans):
         assert all(it["z_joints"] for it in w["iterations"])
         if w["spliced"]:
             assert 1 <= w["kept_iteration"] <= w["mesh_iterations"]
+
+
+def test_refinement_never_makes_an_element_shorter_than_the_minimum():
+    from mjplan.optimize.mesh import MIN_LENGTH, Element, refine
+
+    errors = np.array([0.0, 0.0, 9.0, 0.0])  # not smooth: split at the worst midpoint
+    near_end = Element(0.0, 0.1, 8)
+    parts = refine(near_end, errors, np.array([0.02, 0.05, 0.0995, 0.1]), 3.0, 2, 8)
+    assert min(e.h for e in parts) >= MIN_LENGTH  # the cut 0.5 ms from the end moves
+    tiny = Element(1.0, 1.0 + 1.5 * MIN_LENGTH, 8)
+    times = 1.0 + np.array([0.2, 0.5, 0.8, 1.0]) * tiny.h
+    assert refine(tiny, errors, times, 3.0, 2, 8) == [tiny]

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 MIN_ORDER = 3  # C2 continuity between elements needs at least cubic z
+MIN_LENGTH = 1e-3  # shortest element [s]: the sample period of the thesis's runs
 
 
 @dataclass(frozen=True)
@@ -137,8 +138,14 @@ def refine(
     rho: float,
     order_step: int,
     max_order: int,
+    min_length: float = MIN_LENGTH,
 ) -> list[Element]:
     """Refine a non-converged element (Algorithm 3.4).
+
+    No part is made shorter than ``min_length``: where the cost is not smooth at a point
+    (a kink the optimum keeps), splitting at the worst midpoint again and again otherwise
+    shrinks elements without end, down to zero length. An element too short to split
+    whose order is at the maximum is returned as it is.
 
     Args:
         element: The element.
@@ -148,6 +155,7 @@ def refine(
         rho: Threshold on the mean-normalized error.
         order_step: Orders added when the order is raised.
         max_order: Largest order.
+        min_length: Shortest part [s].
 
     Returns:
         The element(s) replacing it.
@@ -162,8 +170,12 @@ def refine(
     else:
         cut_index = int(np.argmax(normalized))
     t_cut = float(midpoint_times[cut_index])
-    if not element.t0 < t_cut < element.t1:
+    if not element.t0 + min_length <= t_cut <= element.t1 - min_length:
         t_cut = 0.5 * (element.t0 + element.t1)
+    if element.h < 2 * min_length:
+        if element.order + order_step <= max_order:
+            return [Element(element.t0, element.t1, element.order + order_step, element.blend)]
+        return [element]
     # both parts keep the parent's order (see the module docstring)
     left = right = max(MIN_ORDER, element.order)
     return [

@@ -14,7 +14,7 @@ from itertools import pairwise
 import numpy as np
 from numpy.typing import NDArray
 
-from mjplan.optimize.mesh import Element, refine
+from mjplan.optimize.mesh import MIN_LENGTH, Element, refine
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import WindowProblem, joint_conditions
 
@@ -55,6 +55,8 @@ def refine_all(mesh: list[Element], order_step: int, max_order: int) -> list[Ele
             out.append(el)
         elif el.order + order_step <= max_order:
             out.append(Element(el.t0, el.t1, el.order + order_step, el.blend))
+        elif el.h < 2 * MIN_LENGTH:
+            out.append(el)
         else:
             mid = 0.5 * (el.t0 + el.t1)
             half = max(3, (el.order + 1) // 2)
@@ -119,7 +121,7 @@ def split_at(mesh: list[Element], times: FloatArray) -> list[Element]:
     for el in mesh:
         inside = times[(times > el.t0) & (times < el.t1)]
         cut = float(np.median(inside)) if inside.size else el.t0
-        if el.held or not el.t0 + 1e-3 < cut < el.t1 - 1e-3:
+        if el.held or not el.t0 + MIN_LENGTH < cut < el.t1 - MIN_LENGTH:
             out.append(el)
             continue
         out += [Element(el.t0, cut, el.order, el.blend), Element(cut, el.t1, el.order, el.blend)]

@@ -33,7 +33,14 @@ from mjplan.optimize.manifold import (
     choose_z,
     choose_z_along,
 )
-from mjplan.optimize.mesh import MIN_ORDER, Element, converged, hold_ends, initial_mesh
+from mjplan.optimize.mesh import (
+    MIN_LENGTH,
+    MIN_ORDER,
+    Element,
+    converged,
+    hold_ends,
+    initial_mesh,
+)
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import Objective, WindowProblem, end_conditions
 from mjplan.optimize.remesh import (
@@ -55,7 +62,15 @@ FloatArray = NDArray[np.float64]
 
 Splice = Literal["c2", "c3"]
 # What stopped a window; ``WindowResult.status`` says it in words.
-STOPS = ("converged", "mesh_cap", "element_budget", "closure_failed", "kept_nominal", "error")
+STOPS = (
+    "converged",
+    "mesh_cap",
+    "element_budget",
+    "mesh_limit",
+    "closure_failed",
+    "kept_nominal",
+    "error",
+)
 
 
 @dataclass(frozen=True)
@@ -432,6 +447,13 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
             return
         previous = total
         mesh = _next_mesh(ctx, current)
+        if mesh == current.problem.mesh:
+            ctx.result.finish(
+                "mesh_limit",
+                f"mesh limit reached: no element left to refine (those that fail the test "
+                f"are at order {s.max_order} and shorter than {2e3 * MIN_LENGTH:g} ms)",
+            )
+            return
         if len(mesh) > s.max_elements:
             ctx.result.finish(
                 "element_budget",

@@ -144,6 +144,7 @@ def report_dict(
         },
         "objective": p.optimizer.objective,
         "windows": [_window_dict(result, i, timings) for i in range(len(result.windows))],
+        "splice": _splice_summary(result),
         # a batch leaves the wall times out: its run files do not depend on the machine
         "timings": dict(result.timings) if timings else None,
     }
@@ -173,6 +174,22 @@ def usage_dict(usage: LimitUsage, joints: list[str]) -> dict[str, dict[str, floa
     }
 
 
+def _finite(x: float) -> float | None:
+    """A number for JSON: None where it is not finite (JSON has no infinity)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def _splice_summary(result: PlanResult) -> dict[str, Any]:
+    """The splice kind and the largest jerk step any window end makes."""
+    steps = [(j.jerk_step, j.t) for ends in result.junctions for j in ends]
+    largest = max(steps, default=(0.0, None))
+    return {
+        "kind": result.problem.optimizer.splice,
+        "largest_jerk_step": largest[0],
+        "t": largest[1],
+    }
+
+
 def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, Any]:
     w = result.windows[i]
     out: dict[str, Any] = {
@@ -188,7 +205,9 @@ def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, 
             {
                 "z_joints": res.z_joints,
                 "status": res.status,
+                "stopped_by": res.stop,
                 "spliced": res.samples is not None,
+                "kept_iteration": None if res.kept is None else res.kept + 1,
                 "mesh_iterations": len(res.iterations),
                 "elements": res.elements,
                 "free_variables": res.free_variables,
@@ -208,8 +227,23 @@ def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, 
                         "bounds": [e[0] for e in it.elements] + [it.elements[-1][1]],
                         "z_times": it.z_times.tolist(),
                         "z": it.z_trace.tolist(),
+                        "z_joints": list(it.z_joints),
+                        "chart_quality": _finite(it.chart_quality),
                     }
                     for it in res.iterations
+                ],
+                "starts": [
+                    {
+                        "line_order": st.line_order,
+                        "measured_objective": _finite(st.measured_objective),
+                        "solve_s": st.solve_s if timings else None,
+                        "error": st.error,
+                    }
+                    for st in res.starts
+                ],
+                "z_changes": [
+                    {"iteration": it + 1, "from": old, "to": new, "why": why}
+                    for it, old, new, why in res.z_changes
                 ],
                 "measured": {
                     "nominal_cost": before.cost,
@@ -223,6 +257,16 @@ def _window_dict(result: PlanResult, i: int, timings: bool = True) -> dict[str, 
                 "solve_s": res.solve_s if timings else None,
             }
         )
+    if i < len(result.junctions):
+        out["splice"] = {
+            name: {
+                "t": j.t,
+                "jerk_step": j.jerk_step,
+                "plan_peak": j.plan_peak,
+                "nominal_level": j.nominal_level,
+            }
+            for name, j in zip(("start", "end"), result.junctions[i], strict=True)
+        }
     return out
 
 

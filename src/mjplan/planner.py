@@ -36,7 +36,15 @@ from mjplan.limits import (
     fit_speed,
     limit_usage,
 )
-from mjplan.metrics import JerkCost, Window, find_windows, instantaneous_cost, jerk_cost
+from mjplan.metrics import (
+    JerkCost,
+    JunctionStep,
+    Window,
+    find_windows,
+    instantaneous_cost,
+    jerk_cost,
+    junction_steps,
+)
 from mjplan.mounting import Stage, mounted
 from mjplan.nominal import (
     JointLimitPenalty,
@@ -170,6 +178,8 @@ class PlanResult:
         usage_nominal: How much of each joint limit the nominal uses.
         usage_plan: How much of each joint limit the plan uses.
         plan_tracking_error: Largest task error norm of the plan's samples [m or rad].
+        junctions: Per window, the jerk step its splice makes at its start and its end
+            (zero steps where the nominal is kept).
     """
 
     problem: Problem
@@ -186,6 +196,7 @@ class PlanResult:
     usage_nominal: LimitUsage
     usage_plan: LimitUsage
     plan_tracking_error: float
+    junctions: list[tuple[JunctionStep, JunctionStep]] = field(default_factory=list)
 
 
 def _via_values(
@@ -350,6 +361,8 @@ def build(cfg: RunConfig) -> Problem:
         max_order=oc.max_order,
         line_order=oc.line_order,
         max_mesh_iterations=oc.max_mesh_iterations,
+        splice=oc.splice,
+        extra_starts=tuple(oc.extra_starts),
     )
     comp = _compensation(cfg, robot, task)
     return Problem(
@@ -481,37 +494,14 @@ def plan(
     Q = np.array(problem.settings.Q)
     limits = problem.settings.limits_of(problem.robot)
     inst = instantaneous_cost(nominal.q, T, Q)
+    # windows closer than the lead merge: two splices a few samples apart interact
     windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
-    q = nominal.q.copy()
-    costs: list[tuple[JerkCost, JerkCost]] = []
-    for w, res in zip(windows, results, strict=False):  # no results without optimize
-        # measured over the window and the samples the five-point stencil sees across it
-        lo, hi = max(w.i0 - 2, 2), min(w.i_f + 3, len(q) - 2)
-        before = jerk_cost(inst, T, slice(lo, hi))
-        if res.samples is None:
-            costs.append((before, before))
-            continue
-        trial = q.copy()
-        trial[w.i0 : w.i_f + 1] = res.samples
-        inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
-        after = jerk_cost(inst_after, T)
-        # "better" in the objective that was minimized, measured the same way on samples
-        squared = problem.optimizer.objective == "squared"
-        obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
-        obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
-        refusal = _splice_refusal(problem, nominal, q, trial, w, limits)
-        if refusal is None and obj_after < obj_before:
-            q = trial
-            costs.append((before, after))
-        else:
-            res.status = refusal or (
-                f"kept nominal: optimized {problem.optimizer.objective} measure "
-                f"{obj_after:.4g} >= {obj_before:.4g}"
-            )
-            res.samples = None
-            costs.append((before, before))
+    q, costs = _splice(problem, nominal, inst, windows, results, limits)
+    junctions = [
+        junction_steps(q, nominal.q, nominal.t, Q, w.i0, w.i_f) for w in windows[: len(results)]
+    ]
     inst_plan = instantaneous_cost(q, T, Q)
     usage_plan = limit_usage(q, T, limits)
     if usage_plan.violations:
@@ -537,6 +527,7 @@ def plan(
         usage_nominal=limit_usage(nominal.q, T, limits),
         usage_plan=usage_plan,
         plan_tracking_error=float(track.max()),
+        junctions=junctions,
     )
 
 
@@ -603,6 +594,58 @@ def _limit_error(problem: Problem, v: LimitViolation, t: FloatArray) -> LimitErr
         which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
         hint = f"it would fit at about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})"
     return LimitError(f"{head}; {hint}", v, time_s, fit)
+
+
+def _splice(
+    problem: Problem,
+    nominal: NominalTrajectory,
+    inst: FloatArray,
+    windows: list[Window],
+    results: list[WindowResult],
+    limits: JointLimits,
+) -> tuple[FloatArray, list[tuple[JerkCost, JerkCost]]]:
+    """Splice every window that lowers the objective; return the plan and the window costs.
+
+    Each window is measured over its samples and those the five-point stencil sees across
+    its ends, in the objective's integrand; one that is not better, or that would take the
+    plan off the path or past a joint limit (:func:`_splice_refusal`), keeps the nominal
+    and its status says so.
+    """
+    T = problem.settings.period
+    Q = np.array(problem.settings.Q)
+    q = nominal.q.copy()
+    squared = problem.optimizer.objective == "squared"
+    costs: list[tuple[JerkCost, JerkCost]] = []
+    for w, res in zip(windows, results, strict=False):  # no results without optimize
+        lo, hi = max(w.i0 - 2, 2), min(w.i_f + 3, len(q) - 2)
+        before = jerk_cost(inst, T, slice(lo, hi))
+        if res.samples is None:
+            costs.append((before, before))
+            continue
+        trial = q.copy()
+        trial[w.i0 : w.i_f + 1] = res.samples
+        inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
+        after = jerk_cost(inst_after, T)
+        # "better" in the objective that was minimized, measured the same way on samples
+        obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
+        obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
+        refusal = _splice_refusal(problem, nominal, q, trial, w, limits)
+        if refusal is not None:
+            res.finish("kept_nominal", f"{refusal} ({res.status})")
+            res.samples = None
+            costs.append((before, before))
+        elif obj_after < obj_before:
+            q = trial
+            costs.append((before, after))
+        else:
+            res.finish(
+                "kept_nominal",
+                f"kept nominal because the optimized {problem.optimizer.objective} measure "
+                f"{obj_after:.4g} is not below the nominal's {obj_before:.4g} ({res.status})",
+            )
+            res.samples = None
+            costs.append((before, before))
+    return q, costs
 
 
 _Job = tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]]

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 MIN_ORDER = 3  # C2 continuity between elements needs at least cubic z
+MIN_LENGTH = 1e-3  # shortest element [s]: the sample period of the thesis's runs
 
 
 @dataclass(frozen=True)
@@ -37,12 +38,14 @@ class Element:
         t0: Start time [s]. t1: End time [s].
         order: Number of Gauss points n (the interpolant has degree n).
         blend: Whether the element lies on a blend of the task trajectory.
+        held: Kept as it is by re-meshing (see :func:`hold_ends`).
     """
 
     t0: float
     t1: float
     order: int
     blend: bool = False
+    held: bool = False
 
     @property
     def h(self) -> float:
@@ -89,6 +92,39 @@ def initial_mesh(
     return elements
 
 
+def hold_ends(
+    mesh: list[Element], length: float, order: int, ends: tuple[bool, bool] = (True, True)
+) -> list[Element]:
+    """Cut an element of ``length`` [s] and ``order`` off the ends, held by re-meshing.
+
+    A window that matches the nominal's jerk at its ends (a C3 splice) makes the jerk go
+    from the nominal's value to its own inside the end elements. The integral of the
+    squared jerk does not price how fast it goes (the value of a jerk at a point is not
+    controlled by that integral), so refining an end element lets the optimum sharpen the
+    transition without limit: each refinement lowers the cost a little, the mesh never
+    settles, and a transition thinner than the sample period reads as a jerk spike in the
+    five-point measure. Held elements of a fixed length and order bound it: the jerk turns
+    over ``length`` with a polynomial of degree ``order - 3``.
+
+    Args:
+        mesh: Contiguous elements.
+        length: Length of each end element [s]; at most a quarter of the mesh.
+        order: Their order.
+        ends: Which ends to hold (start, end).
+    """
+    t0, t1 = mesh[0].t0, mesh[-1].t1
+    length = min(length, 0.25 * (t1 - t0))
+    lo, hi = t0 + length * ends[0], t1 - length * ends[1]
+    inner: list[Element] = []
+    for el in mesh:
+        a, b = max(el.t0, lo), min(el.t1, hi)
+        if b - a > 1e-9:
+            inner.append(Element(a, b, el.order, el.blend))
+    first = [Element(t0, lo, order, mesh[0].blend, held=True)] if ends[0] else []
+    last = [Element(hi, t1, order, mesh[-1].blend, held=True)] if ends[1] else []
+    return [*first, *inner, *last]
+
+
 def converged(I_n: float, I_n2: float, eps: float) -> bool:
     """Eq. 3.3.29: the relative change of the element cost from order n to n + 2."""
     scale = max(abs(I_n2), 1e-12)
@@ -102,8 +138,14 @@ def refine(
     rho: float,
     order_step: int,
     max_order: int,
+    min_length: float = MIN_LENGTH,
 ) -> list[Element]:
     """Refine a non-converged element (Algorithm 3.4).
+
+    No part is made shorter than ``min_length``: where the cost is not smooth at a point
+    (a kink the optimum keeps), splitting at the worst midpoint again and again otherwise
+    shrinks elements without end, down to zero length. An element too short to split
+    whose order is at the maximum is returned as it is.
 
     Args:
         element: The element.
@@ -113,6 +155,7 @@ def refine(
         rho: Threshold on the mean-normalized error.
         order_step: Orders added when the order is raised.
         max_order: Largest order.
+        min_length: Shortest part [s].
 
     Returns:
         The element(s) replacing it.
@@ -127,8 +170,12 @@ def refine(
     else:
         cut_index = int(np.argmax(normalized))
     t_cut = float(midpoint_times[cut_index])
-    if not element.t0 < t_cut < element.t1:
+    if not element.t0 + min_length <= t_cut <= element.t1 - min_length:
         t_cut = 0.5 * (element.t0 + element.t1)
+    if element.h < 2 * min_length:
+        if element.order + order_step <= max_order:
+            return [Element(element.t0, element.t1, element.order + order_step, element.blend)]
+        return [element]
     # both parts keep the parent's order (see the module docstring)
     left = right = max(MIN_ORDER, element.order)
     return [

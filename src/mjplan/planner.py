@@ -16,7 +16,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -137,9 +137,8 @@ class Problem:
             idx = [robot.joint_names.index(_chain_name(robot, j)) for j in penalty]
             lo, hi = zip(*(penalty[j] for j in penalty), strict=True)
             pen = JointLimitPenalty(tuple(idx), tuple(lo), tuple(hi))
-        settings = NominalSettings(
-            period, weights, gain=gain, penalty=pen, limits=limits or JointLimits.of_robot(robot)
-        )
+        joint_limits = limits or JointLimits.of_robot(robot)
+        settings = NominalSettings(period, weights, gain=gain, penalty=pen, limits=joint_limits)
         return cls(
             robot,
             task,
@@ -148,7 +147,7 @@ class Problem:
             robot.check_q(seed, "seed") if seed is not None else None,
             threshold,
             lead,
-            optimizer or OptimizerSettings(),
+            replace(optimizer or OptimizerSettings(), limits=joint_limits),
             workers,
         )
 
@@ -363,6 +362,7 @@ def build(cfg: RunConfig) -> Problem:
         max_mesh_iterations=oc.max_mesh_iterations,
         splice=oc.splice,
         extra_starts=tuple(oc.extra_starts),
+        limits=limits,
     )
     comp = _compensation(cfg, robot, task)
     return Problem(

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from mjplan.exceptions import ShapeError
+from mjplan.limits import JointLimits
 from mjplan.metrics import BoundaryState
 from mjplan.optimize.manifold import Parametrization, close, minimum_jerk, project_batch
 from mjplan.optimize.mesh import Element
@@ -86,7 +87,16 @@ class WindowProblem:
         turn: On held elements the cost also prices the snap of z, ``turn^2`` times the
             integral of its Q-weighted square, so the jerk turns from the nominal's to the
             window's over about ``turn`` seconds [s] (see :meth:`_snap_rows`).
+        limits: Joint limits the motion keeps at every Gauss node (position, velocity,
+            acceleration and jerk; :meth:`limit_rows`), or None.
     """
+
+    #: The node values are kept this fraction of each limit inside it, so that the
+    #: samples between the nodes (and their finite differences) keep the limit too.
+    LIMIT_MARGIN = 0.02
+    #: Rows enter a subproblem only where a node uses more than this fraction of a limit
+    #: (a step inside the trust region moves a value far less than the rest of the range).
+    NEAR_FRACTION = 0.3
 
     def __init__(
         self,
@@ -102,10 +112,12 @@ class WindowProblem:
         reference: tuple[FloatArray, FloatArray],
         continuity: int = 3,
         turn: float = 0.0,
+        limits: JointLimits | None = None,
     ) -> None:
         if continuity not in (3, 4):
             raise ShapeError(f"continuity = {continuity} must be 3 (a C2 splice) or 4 (C3)")
         self.continuity = continuity
+        self.limits = limits
         self.robot, self.task, self.trajectory = robot, task, trajectory
         self.mesh = list(mesh)
         self.par = par
@@ -398,6 +410,71 @@ class WindowProblem:
         if k == 3 and ev.G is not None:
             return ev.G
         return self._assemble(ev.dq[k])
+
+    # ------------------------------------------------------------------ joint limits
+    def _limit_kinds(self) -> list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]:
+        """Per derivative k with a finite limit: (k, lower, upper, centre, scale), shape (n,).
+
+        ``lower`` and ``upper`` are the bounds the nodes keep (the limit, a margin inside);
+        ``scale`` is the half-stroke or the limit, the unit a violation is counted in.
+        """
+        lim = self.limits
+        if lim is None:
+            return []
+        out = []
+        finite = np.isfinite(lim.lower) & np.isfinite(lim.upper)
+        if finite.any():
+            lo, hi = np.where(finite, lim.lower, -np.inf), np.where(finite, lim.upper, np.inf)
+            centre = np.where(finite, 0.5 * (lo + hi), 0.0)
+            half = np.where(finite, 0.5 * (hi - lo), np.inf)
+            shrink = self.LIMIT_MARGIN * np.where(finite, half, 0.0)
+            out.append((0, lo + shrink, hi - shrink, centre, half))
+        for k, rate in ((1, lim.velocity), (2, lim.acceleration), (3, lim.jerk)):
+            if np.isfinite(rate).any():
+                bound = rate * (1.0 - self.LIMIT_MARGIN)
+                out.append((k, -bound, bound, np.zeros_like(rate), rate))
+        return out
+
+    def limit_rows(self, ev: Evaluation) -> tuple[FloatArray, FloatArray] | None:
+        """The joint limits at the Gauss nodes, linearized at ``ev``: rows ``G d <= h``.
+
+        Each row is in units of its limit (a violation of 1 is a whole half-stroke or a
+        whole rate limit), for the nodes that use more than :data:`NEAR_FRACTION` of it;
+        None when there are none. ``ev`` must hold the sensitivities (``gradient=True``).
+        """
+        if ev.q is None:
+            raise ShapeError("the evaluation holds no joint motion: evaluate it first")
+        G_parts, h_parts = [], []
+        for k, lo, hi, centre, scale in self._limit_kinds():
+            v = ev.q[k]  # (B, n)
+            near = np.abs(v - centre) > self.NEAR_FRACTION * scale
+            near &= np.isfinite(scale)[None, :]
+            if not near.any():
+                continue
+            D = self.jacobian(ev, k)[near]  # (rows, Nz)
+            vv = v[near]
+            sc = np.broadcast_to(scale, v.shape)[near]
+            up, down = np.broadcast_to(hi, v.shape)[near], np.broadcast_to(lo, v.shape)[near]
+            G_parts += [D / sc[:, None], -D / sc[:, None]]
+            h_parts += [(up - vv) / sc, (vv - down) / sc]
+        if not G_parts:
+            return None
+        return np.vstack(G_parts), np.concatenate(h_parts)
+
+    def violation(self, ev: Evaluation) -> float:
+        """How far the nodes are outside the limits (0 inside every limit).
+
+        The sum over nodes and joints of each excess in units of its limit.
+        """
+        if ev.q is None:
+            raise ShapeError("the evaluation holds no joint motion: evaluate it first")
+        total = 0.0
+        for k, lo, hi, _, scale in self._limit_kinds():
+            v = ev.q[k]
+            excess = np.maximum(v - hi, 0.0) + np.maximum(lo - v, 0.0)
+            ok = np.isfinite(scale)
+            total += float(np.sum(excess[:, ok] / scale[ok]))
+        return total
 
     def cost(self, z: FloatArray) -> float:
         """Return the transcribed cost at ``z``."""

@@ -31,6 +31,10 @@ from mjplan.optimize.manifold import ClosureError
 from mjplan.optimize.problem import Evaluation, WindowProblem
 
 FloatArray = NDArray[np.float64]
+#: A unit of joint-limit violation (a whole half-stroke or rate limit, summed over the
+#: nodes) costs this many times the window's starting cost in the SQP's merit: the exact
+#: penalty that keeps the optimum inside the limits.
+LIMIT_PRICE = 100.0
 
 
 class SolverError(MjplanError):
@@ -101,6 +105,7 @@ class ConicSubproblem:
         equilibrate: Let Clarabel equilibrate the data (off for the Gauss-Newton QP, which
             comes scaled: on top of that scaling, Clarabel's stalled on Hessians with null
             directions; the prox-linear SOCP needs it).
+        slack: The elastic rows' slack variables: (offset, count) in x.
     """
 
     P: sparse.csc_matrix
@@ -111,10 +116,16 @@ class ConicSubproblem:
     nz: int
     step_scale: FloatArray
     equilibrate: bool = True
+    slack: tuple[int, int] = (0, 0)
 
     def step(self, x: FloatArray) -> FloatArray:
         """Return the step d of a solution x."""
         return x[: self.nz] * self.step_scale
+
+    def slacks(self, x: FloatArray) -> FloatArray:
+        """Return the elastic rows' slacks of a solution x (what the step leaves violated)."""
+        offset, count = self.slack
+        return np.maximum(x[offset : offset + count], 0.0)
 
 
 @dataclass(frozen=True)
@@ -160,6 +171,7 @@ def build_subproblem(
     radius: float | None = None,
     t_prox: float | None = None,
     inequalities: Sequence[StepRows] = (),
+    elastic: float | None = None,
 ) -> ConicSubproblem:
     """Build the conic subproblem of one SQP step at ``z``, for either objective.
 
@@ -174,6 +186,8 @@ def build_subproblem(
         radius: Trust-region radius (``squared``).
         t_prox: Prox parameter (``norm``).
         inequalities: Rows ``G d <= h`` to stack.
+        elastic: When given, the rows are elastic (``G d - s <= h``, ``s >= 0``) and each
+            unit of slack costs this much in the subproblem's objective units.
 
     Raises:
         SolverError: The evaluation has no Jacobian, or the step's parameter is missing.
@@ -189,17 +203,35 @@ def build_subproblem(
         if t_prox is None:
             raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
         model = _prox_linear(problem, ev, t_prox)
-    width = model.P.shape[0]
     S = sparse.diags(model.step_scale)
+    rows = [sparse.csc_matrix(r.G) @ S for r in inequalities]
+    rhs = [np.asarray(r.h, dtype=float) for r in inequalities]
+    n_slack = sum(M.shape[0] for M in rows) if elastic is not None else 0
+    model_width = model.P.shape[0]
+    width = model_width + n_slack
 
     def widen(M: sparse.spmatrix) -> sparse.csc_matrix:
         extra = width - M.shape[1]
         return sparse.hstack([M, sparse.csc_matrix((M.shape[0], extra))], format="csc")
 
-    ineq = [_unit_rows(widen(sparse.csc_matrix(r.G) @ S), r.h) for r in inequalities]
-    nonneg = ([model.box] if model.box is not None else []) + [g for g, _ in ineq]
+    P, qv = model.P, model.q
+    if elastic is None:
+        ineq = [_unit_rows(widen(G), h) for G, h in zip(rows, rhs, strict=True)]
+    else:
+        # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``: always
+        # feasible, so a start outside a limit is brought inside by the steps
+        G = sparse.vstack(rows, format="csc") if rows else sparse.csc_matrix((0, model_width))
+        eye = sparse.identity(n_slack, format="csc")
+        pad = sparse.csc_matrix((n_slack, model_width))
+        ineq = [
+            (sparse.hstack([G, -eye], format="csc"), np.concatenate([np.zeros(0), *rhs])),
+            (sparse.hstack([pad, -eye], format="csc"), np.zeros(n_slack)),
+        ]
+        P = sparse.block_diag([P, sparse.csc_matrix((n_slack, n_slack))], format="csc")
+        qv = np.concatenate([qv, np.full(n_slack, elastic)])
+    nonneg = ([widen(model.box)] if model.box is not None else []) + [g for g, _ in ineq]
     nonneg_rhs = [model.box_rhs] + [h for _, h in ineq]
-    cone_rows = [model.cone_rows] if model.cone_rows is not None else []
+    cone_rows = [widen(model.cone_rows)] if model.cone_rows is not None else []
     Aeq, beq = widen(problem.A @ S), problem.F - problem.A @ z
     if squared:  # in the Jacobi-scaled units an equality row can be 1e-10 small
         Aeq, beq = _unit_rows(Aeq, beq)
@@ -210,7 +242,15 @@ def build_subproblem(
     if n_nonneg:
         cones.append(clarabel.NonnegativeConeT(n_nonneg))
     return ConicSubproblem(
-        model.P, model.q, A, b, cones + model.cones, problem.nz, model.step_scale, not squared
+        P,
+        qv,
+        A,
+        b,
+        cones + model.cones,
+        problem.nz,
+        model.step_scale,
+        not squared,
+        slack=(model_width, n_slack),
     )
 
 
@@ -302,20 +342,42 @@ def _step(
     radius: float,
     t_prox: float,
     inequalities: Sequence[StepRows] = (),
+    weight: float | None = None,
 ) -> tuple[FloatArray, float]:
-    """Solve one step's subproblem; return the step d and the model's predicted decrease."""
-    sub = build_subproblem(problem, ev, z, radius=radius, t_prox=t_prox, inequalities=inequalities)
-    d = sub.step(_solve_conic(sub))
+    """Solve one step's subproblem; return the step d and the model's predicted decrease.
+
+    With ``weight`` (the price of a unit of limit violation in the merit, see
+    :func:`solve`), the joint limits at the nodes enter as elastic rows and the predicted
+    decrease is the merit's: the cost's model and the violation the rows say is removed.
+    """
+    rows = problem.limit_rows(ev) if weight is not None else None
+    extra = list(inequalities)
+    if rows is not None:
+        extra.append(StepRows(sparse.csc_matrix(rows[0]), rows[1]))
     if ev.G is None:  # pragma: no cover - build_subproblem refuses it
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
     if problem.objective == "squared":
         res, Jr = _residuals(problem, ev)
-        return d, float(np.sum(res**2)) - float(np.sum((res + Jr @ d) ** 2))
-    sQ, c = np.sqrt(problem.Q), problem.quad_weights
-    a, M = sQ[None, :] * ev.qddd, sQ[None, :, None] * ev.G
-    p, p_new = ev.penalty, ev.penalty + problem.penalty_rows @ d
+        unit = max(float(np.sum(res**2)), 1e-300)  # the QP's objective is in these units
+    else:
+        sQ, c = np.sqrt(problem.Q), problem.quad_weights
+        a, M = sQ[None, :] * ev.qddd, sQ[None, :, None] * ev.G
+        p = ev.penalty
+        unit = max(float(c @ np.linalg.norm(a, axis=1) + p @ p), 1e-300)
+    elastic = weight / unit if weight is not None and rows is not None else None
+    sub = build_subproblem(
+        problem, ev, z, radius=radius, t_prox=t_prox, inequalities=extra, elastic=elastic
+    )
+    x = _solve_conic(sub)
+    d = sub.step(x)
+    violated = 0.0
+    if elastic is not None and rows is not None and weight is not None:
+        violated = weight * (float(np.sum(np.maximum(-rows[1], 0.0))) - float(sub.slacks(x).sum()))
+    if problem.objective == "squared":
+        return d, float(np.sum(res**2)) - float(np.sum((res + Jr @ d) ** 2)) + violated
+    p_new = ev.penalty + problem.penalty_rows @ d
     now = float(c @ np.linalg.norm(a, axis=1) + p @ p)
-    return d, now - float(c @ np.linalg.norm(a + M @ d, axis=1) + p_new @ p_new)
+    return d, now - float(c @ np.linalg.norm(a + M @ d, axis=1) + p_new @ p_new) + violated
 
 
 def solve(
@@ -337,6 +399,14 @@ def solve(
     start = time.perf_counter()
     z = z0.copy()
     ev = problem.evaluate(z)
+    # joint limits: an exact penalty, the merit = cost + weight * violation (in units of
+    # each limit), with the steps' rows elastic, so a start outside a limit is brought in
+    weight = LIMIT_PRICE * max(ev.cost, 1e-12) if problem.limits is not None else None
+
+    def merit(e: Evaluation) -> float:
+        return e.cost + (weight * problem.violation(e) if weight is not None else 0.0)
+
+    current = merit(ev)
     result = SolveResult(z=z, cost=ev.cost, status="max_iter", history=[ev.cost])
     squared = problem.objective == "squared"
     radius = max(1e-3, 0.1 * float(np.max(np.abs(z)) + 1.0))
@@ -345,7 +415,7 @@ def solve(
     for _ in range(max_iter):
         result.iterations += 1
         try:
-            d, predicted = _step(problem, ev, z, radius, t_prox)
+            d, predicted = _step(problem, ev, z, radius, t_prox, weight=weight)
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
             result.qp_solves += 1
@@ -356,19 +426,20 @@ def solve(
                 break
             continue
         result.qp_solves += 1
-        if predicted <= tol * max(ev.cost, 1e-12):
+        if predicted <= tol * max(current, 1e-12):
             result.status = "converged"
             break
         try:
             trial = problem.evaluate(z + d)
-            actual = ev.cost - trial.cost
+            trial_merit = merit(trial)
+            actual = current - trial_merit
         except ClosureError:
-            actual, trial = -np.inf, ev
+            actual, trial, trial_merit = -np.inf, ev, current
         ratio = actual / predicted
         if ratio > 0.1:
-            z, ev = z + d, trial
+            z, ev, current = z + d, trial, trial_merit
             result.history.append(ev.cost)
-            if actual <= tol * max(ev.cost, 1e-12):  # the step no longer pays
+            if actual <= tol * max(current, 1e-12):  # the step no longer pays
                 result.status = "converged"
                 break
             step = float(np.max(np.abs(d)))

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.kinematics import task_value_jacobian
+from mjplan.limits import JointLimits, limit_usage
 from mjplan.metrics import Window
 from mjplan.optimize.manifold import (
     ClosureError,
@@ -103,9 +104,14 @@ class OptimizerSettings:
 
     ``start_tol``: SQP tolerance of an extra start on its own mesh (it only picks a basin;
     it is solved to ``sqp_tol`` on the first mesh).
+
+    ``limits``: joint limits every Gauss node keeps (position, velocity, acceleration,
+    jerk; the SQP's subproblems take them as elastic rows), and every sample of a kept
+    iteration: an iteration whose samples pass a limit is kept only when none keeps them.
     """
 
     objective: Objective = "squared"
+    limits: JointLimits | None = None
     eps: float = 1e-3
     rho: float = 3.0
     order_step: int = 2
@@ -276,6 +282,7 @@ class _Pass:
     samples: FloatArray | None = None
     actual: float = float("inf")
     objective: float = float("inf")
+    excess: float = 0.0  # how far its samples pass a joint limit (0: inside every one)
 
 
 @dataclass
@@ -565,6 +572,7 @@ def _solve_once(
         # the penalty is a squared snap, priced against the squared jerk; the norm objective
         # (a total variation of the acceleration) is defined by its mesh limits instead
         turn=s.end_turn if s.objective == "squared" else 0.0,
+        limits=s.limits,
     )
     if warm is not None:
         problem.set_warm_start(*warm)
@@ -597,11 +605,33 @@ def _solve_once(
             times = ctx.reference[0][w.i0 : w.i_f + 1][e.failed]
             raise _GapError(e, times, problem, p.z) from e
         p.actual, p.objective = measured_cost(p.samples, w, ctx.reference, ctx.Q, s.objective)
+        if s.limits is not None:
+            p.excess = _limit_excess(p.samples, w, ctx.reference, s.limits)
         return p
     finally:
         ctx.result.evaluations += problem.n_evaluations
         ctx.result.gradients += problem.n_gradients
         ctx.result.qp_solves += qp_solves
+
+
+def _limit_excess(
+    samples: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    limits: JointLimits,
+) -> float:
+    """How far a pass's samples pass the limits (0 inside them).
+
+    The largest fraction of a limit used, above 1; the nominal's samples around the window
+    are included for the differences across its ends.
+    """
+    ts, qs = reference
+    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
+    local = qs[lo:hi].copy()
+    local[window.i0 - lo : window.i_f + 1 - lo] = samples
+    usage = limit_usage(local, float(ts[1] - ts[0]), limits)
+    worst = max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
+    return max(0.0, worst - 1.0)
 
 
 def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:
@@ -661,8 +691,11 @@ def _record(ctx: _Context, p: _Pass) -> None:
             chart_quality=float(chart_quality(J, par.z).min()),
         )
     )
-    # judged by what is minimized: a squared optimum may measure worse in the norm
-    if p.samples is not None and (ctx.best is None or p.objective < ctx.best.objective):
+    # judged by what is minimized (a squared optimum may measure worse in the norm), after
+    # the limits: an iteration inside them beats one outside, whatever their objectives
+    if p.samples is not None and (
+        ctx.best is None or (p.excess, p.objective) < (ctx.best.excess, ctx.best.objective)
+    ):
         ctx.best = p
         ctx.result.kept = len(ctx.result.iterations) - 1
 

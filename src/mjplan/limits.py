@@ -304,6 +304,18 @@ def limit_usage(q: ArrayLike, period: float, limits: JointLimits) -> LimitUsage:
     return LimitUsage(fraction=fraction, worst=worst)
 
 
+def outside_limits(q: ArrayLike, period: float, limits: JointLimits) -> NDArray[np.bool_]:
+    """The samples at which some joint is outside a limit (see the module doc), shape (N,)."""
+    qq = np.asarray(q, dtype=float)
+    out = np.any((qq < limits.lower * (1 + 0) - 1e-12) | (qq > limits.upper + 1e-12), axis=1)
+    for kind, rate in zip(
+        ("velocity", "acceleration", "jerk"), motion_rates(qq, period), strict=True
+    ):
+        bound = limits.of(kind)  # type: ignore[arg-type]
+        out |= np.any(np.abs(rate) > bound * (1 + CHECK_SLACK), axis=1)
+    return np.asarray(out)
+
+
 class LimitError(MjplanError):
     """A path the robot cannot follow within its joint limits.
 

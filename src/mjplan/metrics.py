@@ -136,6 +136,7 @@ def find_windows(
     threshold: float,
     lead: float,
     merge_gap: float | None = None,
+    also: NDArray[np.bool_] | None = None,
 ) -> list[Window]:
     """Find the windows where the instantaneous cost exceeds a threshold.
 
@@ -157,9 +158,13 @@ def find_windows(
         lead: Lead-in and lead-out time [s] (0.150; 0.250 for RRRRR).
         merge_gap: Windows with fewer than this many seconds of nominal between them merge
             (default: ``lead``).
+        also: Further samples a window must cover, shape (N,) (for example where the
+            nominal passes a joint limit, for the optimizer to repair).
     """
     T = float(t[1] - t[0])
     above = inst > threshold
+    if also is not None:
+        above = above | np.asarray(also, dtype=bool)
     if not above.any():
         return []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], above.astype(int), [0]])))

@@ -35,6 +35,7 @@ from mjplan.limits import (
     LimitViolation,
     fit_speed,
     limit_usage,
+    outside_limits,
 )
 from mjplan.metrics import (
     JerkCost,
@@ -495,7 +496,12 @@ def plan(
     limits = problem.settings.limits_of(problem.robot)
     inst = instantaneous_cost(nominal.q, T, Q)
     # windows closer than the lead merge: two splices a few samples apart interact
-    windows = find_windows(nominal.t, nominal.q, inst, problem.threshold, problem.lead)
+    # where the nominal passes a limit (an acceleration or jerk limit: it holds the others)
+    # is a window too, whatever its jerk, so the optimizer can bring it inside
+    passing = outside_limits(nominal.q, T, limits)
+    windows = find_windows(
+        nominal.t, nominal.q, inst, problem.threshold, problem.lead, also=passing
+    )
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
     q, costs = _splice(problem, nominal, inst, windows, results, limits)

@@ -1,0 +1,60 @@
+"""Joint limits inside the segment optimizer: for each kind, a config whose unconstrained
+optimum breaks a limit the nominal keeps, planned with that limit, keeps it at every
+sample, and still splices its windows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_runs import _config, _plan
+
+from mjplan.limits import motion_rates
+
+CASES = [  # config, kind, joint, limit: between the nominal's largest and the optimum's
+    ("rrrtt_constrained", "position", "joint5", 0.15),
+    ("rrrrr_constrained", "velocity", "joint3", 4.5),
+    ("rrrrr_unconstrained", "acceleration", "joint3", 45.0),
+    ("rrrrr_unconstrained", "jerk", "joint4", 150.0),
+]
+KIND = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}
+
+
+def _largest(q: np.ndarray, kind: str, j: int) -> float:
+    """The largest |value| of a kind over the samples (rates by the limits' differences)."""
+    if kind == "position":
+        return float(np.abs(q[:, j]).max())
+    rate = motion_rates(q, 0.001)[KIND[kind] - 1]
+    return float(np.abs(rate[:, j]).max())
+
+
+@pytest.fixture(scope="module")
+def unconstrained(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("free")
+    names = sorted({c[0] for c in CASES})
+    return {name: _plan(_config(folder, name=name)) for name in names}
+
+
+@pytest.mark.parametrize(("name", "kind", "joint", "limit"), CASES, ids=[c[1] for c in CASES])
+def test_a_limit_the_optimum_breaks_is_kept(tmp_path, unconstrained, name, kind, joint, limit):
+    free = unconstrained[name]
+    j = free.problem.robot.joint_names.index(joint)
+    # the case is what it says: the nominal keeps the limit, the free optimum does not
+    assert _largest(free.nominal.q, kind, j) < limit < _largest(free.q, kind, j)
+    value = [-limit, limit] if kind == "position" else limit
+    result = _plan(_config(tmp_path, name=name, limits={kind: {joint: value}}))
+    assert _largest(result.q, kind, j) <= limit * (1 + 1e-9)
+    assert not result.usage_plan.violations
+    # and the optimizer still works inside it: every window spliced, the objective lower
+    assert all(r.samples is not None for r in result.window_results)
+    assert result.plan_cost.squared < result.nominal_cost.squared
+
+
+def test_windows_where_the_nominal_passes_a_limit_are_repaired(tmp_path):
+    # the constrained RRRTT nominal jerks joint1 at 18,000 rad/s^3 in its corners; with a
+    # jerk limit of 300 the windows there (and any other sample past it) are optimized
+    # inside the limit
+    result = _plan(_config(tmp_path, limits={"jerk": {"joint1": 300.0}}))
+    j = 0
+    assert _largest(result.nominal.q, "jerk", j) > 10 * 300.0
+    assert _largest(result.q, "jerk", j) <= 300.0 * (1 + 1e-9)
+    assert not result.usage_plan.violations

@@ -167,6 +167,18 @@ def test_jerk_identity_and_batch(robots):
         assert rel_err(batch.partials[:, :, b], one.partials[:, :, 0]) <= 1e-12
 
 
+@pytest.mark.parametrize(("robot_name", "task_name", "m"), [("rrrrr", "planar", 3), ("panda", "axis", 5)])
+def test_one_state_keeps_a_batch_axis(robots, robot_name, task_name, m):
+    """The README's shapes: one state gives B = 1 (the axis value is position + unit axis)."""
+    robot = robots[robot_name]
+    n = robot.nq
+    kin = task_kinematics(robot, TaskSpace(task_name), *random_state(n, 3))
+    assert kin.value.shape == (1, 6 if task_name == "axis" else m)
+    assert kin.xd.shape == (3, 1, m)
+    assert kin.J.shape == (4, 1, m, n)
+    assert kin.partials.shape == (3, 4, 1, m, n)
+
+
 def test_shape_errors(robots):
     from mjplan.exceptions import ShapeError
 

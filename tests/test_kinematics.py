@@ -167,7 +167,9 @@ def test_jerk_identity_and_batch(robots):
         assert rel_err(batch.partials[:, :, b], one.partials[:, :, 0]) <= 1e-12
 
 
-@pytest.mark.parametrize(("robot_name", "task_name", "m"), [("rrrrr", "planar", 3), ("panda", "axis", 5)])
+@pytest.mark.parametrize(
+    ("robot_name", "task_name", "m"), [("rrrrr", "planar", 3), ("panda", "axis", 5)]
+)
 def test_one_state_keeps_a_batch_axis(robots, robot_name, task_name, m):
     """The README's shapes: one state gives B = 1 (the axis value is position + unit axis)."""
     robot = robots[robot_name]

@@ -31,7 +31,7 @@ trajectory:
   end_at_rest: true
 planner:
   period: 0.001
-  Q: [20.0, 20.0, 20.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  Q: {"stage_*": 20.0}           # the stage heavy (macro), the arm joints 1 (micro)
   # keep the stage in the middle of its strokes and the UR wrist 2 off its singularities
   gain: 1.0
   penalty:

@@ -23,7 +23,7 @@ trajectory:
 planner:
   period: 0.001
   # the stage axes are heavy (macro), the arm joints light (micro)
-  Q: [20.0, 20.0, 20.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  Q: {"stage_*": 20.0}           # the stage heavy (macro), the arm joints 1 (micro)
   # The least-norm motion lets the stage drift until an axis meets its stop (the nominal
   # is then held there, and jerks when it arrives), and lets wrist 2 pass 0, where the
   # UR wrist is singular: the penalty of section 4.4 keeps each stage axis in the middle

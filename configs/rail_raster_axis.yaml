@@ -25,6 +25,6 @@ trajectory:
   end_at_rest: true
 planner:
   period: 0.001
-  Q: [20.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  Q: {stage_y: 20.0}             # the rail heavy (macro), the arm joints 1 (micro)
 optimizer:
   threshold: 20.0

@@ -170,10 +170,27 @@ def test_period_not_positive(tmp_path):
 
 
 def test_bad_Q(tmp_path):
-    with pytest.raises(ShapeError, match="must have 5 entries > 0"):
+    with pytest.raises(ShapeError, match=r"planner.Q = \[1.0, 1.0\] must have 5 entries"):
         _plan(_config(tmp_path, planner__Q=[1.0, 1.0]))
     with pytest.raises(ConfigError, match=r"'planner.Q\[2\]' .*-1\.0 is out of range.*> 0"):
         _plan(_config(tmp_path, planner__Q=[1.0, 1.0, -1.0, 1.0, 1.0]))
+    with pytest.raises(ConfigError, match=r"'planner.Q.joint2' .*-1\.0 is out of range.*> 0"):
+        _plan(_config(tmp_path, planner__Q={"joint2": -1.0}))
+    with pytest.raises(ShapeError, match=r"planner.Q names 'stage_\*', which matches no chain"):
+        _plan(_config(tmp_path, planner__Q={"stage_*": 20.0}))
+    with pytest.raises(ConfigError, match=r"'planner.Q' .*expected a list of a number or a map"):
+        _plan(_config(tmp_path, planner__Q=5.0))
+
+
+def test_Q_by_joint_name_and_pattern(tmp_path):
+    """A mapping weighs joints by name or pattern, later entries winning, the rest 1."""
+    from mjplan.planner import joint_weights
+
+    problem = build(load_config(_config(tmp_path, planner__Q={"joint*": 100.0, "joint4": 1.0})))
+    assert problem.settings.Q == (100.0, 100.0, 100.0, 1.0, 100.0)
+    robot = problem.robot
+    assert joint_weights(robot, {"joint[45]": 2.0}) == (1.0, 1.0, 1.0, 2.0, 2.0)
+    assert joint_weights(robot, [3.0] * 5) == (3.0,) * 5
 
 
 def test_penalty_joint_missing(tmp_path):

@@ -255,8 +255,11 @@ class PlannerConfig(_Section):
     _key: ClassVar[str] = "planner."
 
     period: float = _doc("interpolation period T [s]", 0.001, valid=Valid(0.0, 1.0, lo_open=True))
-    Q: tuple[float, ...] | None = _doc(
-        "joint weight diagonal, in joint order (default: ones)", None, valid=POSITIVE
+    Q: tuple[float, ...] | dict[str, float] | None = _doc(
+        "joint weight diagonal: a list in joint order, or a mapping of joint names or "
+        "patterns (`stage_*`, `*`; the last match wins) to weights, the rest 1 (default: ones)",
+        None,
+        valid=POSITIVE,
     )
     gain: float = _doc("null-space gain K (0: unconstrained)", 0.0, valid=NON_NEGATIVE)
     penalty: dict[str, tuple[float, float]] = _doc(
@@ -691,6 +694,15 @@ def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
+        containers = [a for a in inner if get_origin(a) in (dict, tuple)]
+        if len(containers) > 1 and not isinstance(value, dict | list | tuple):
+            raise ConfigError(
+                f"key {key!r} in {where}: expected {_type_name(tp)}, got {short_repr(value)}"
+            )
+        if isinstance(value, dict):  # a union of a list and a mapping: take the mapping's
+            inner = [a for a in inner if get_origin(a) is dict] or inner
+        else:
+            inner = [a for a in inner if get_origin(a) is not dict] or inner
         return _convert(inner[0], value, key, where)
     if dataclasses.is_dataclass(tp):
         return _build(tp, value if value is not None else {}, key + ".", where)  # type: ignore[arg-type]

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fnmatch
 import multiprocessing as mp
 import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -100,7 +101,7 @@ class Problem:
         trajectory: TaskTrajectory,
         *,
         period: float = 0.001,
-        Q: Sequence[float] | None = None,
+        Q: Sequence[float] | Mapping[str, float] | None = None,
         gain: float = 0.0,
         penalty: dict[str, tuple[float, float]] | None = None,
         seed: ArrayLike | None = None,
@@ -117,7 +118,8 @@ class Problem:
             task: The task space.
             trajectory: The task trajectory (see :meth:`TaskTrajectory.lspb`).
             period: Interpolation period T [s].
-            Q: Joint weight diagonal (default: ones).
+            Q: Joint weight diagonal, in joint order or by joint name or pattern (see
+                :func:`joint_weights`; default: ones).
             gain: Null-space gain K of the joint-limit penalty (0: none).
             penalty: Joint name -> penalty stroke [lower, upper] [rad or m].
             seed: Preferred start pose [rad or m] (default: the middle of the strokes).
@@ -130,9 +132,7 @@ class Problem:
         Raises:
             MjplanError: A bad setting, named.
         """
-        weights = tuple(float(w) for w in Q) if Q is not None else (1.0,) * robot.nq
-        if len(weights) != robot.nq:
-            raise ShapeError(f"Q has {len(weights)} entries; {robot!r} has {robot.nq} joints")
+        weights = joint_weights(robot, Q, "Q")
         pen = None
         if penalty:
             idx = [robot.joint_names.index(_chain_name(robot, j)) for j in penalty]
@@ -151,6 +151,53 @@ class Problem:
             replace(optimizer or OptimizerSettings(), limits=joint_limits),
             workers,
         )
+
+
+def joint_weights(
+    robot: Robot, Q: Sequence[float] | Mapping[str, float] | None, key: str = "planner.Q"
+) -> tuple[float, ...]:
+    """The joint weight diagonal from a list in joint order or a mapping by name.
+
+    A mapping gives weights by joint name or by a shell-style pattern (``stage_*``, ``*``);
+    entries apply in order, so a later match overrides an earlier one, and joints no entry
+    matches weigh 1. It is how a macro-micro robot's slow joints are weighted heavily and
+    the fast ones lightly (the thesis's RRRTT: 100 on the three revolute, 1 on the two
+    prismatic joints) without counting positions.
+
+    Args:
+        robot: The robot.
+        Q: The weights [dimensionless], or None for ones.
+        key: The setting's name, for errors.
+
+    Raises:
+        ShapeError: A list of the wrong length, a weight that is not > 0, or a name or
+            pattern that matches no joint.
+    """
+    names = robot.joint_names
+    if Q is None:
+        return (1.0,) * robot.nq
+    if isinstance(Q, Mapping):
+        out = [1.0] * robot.nq
+        for pattern, w in Q.items():
+            hits = [i for i, n in enumerate(names) if fnmatch.fnmatchcase(n, pattern)]
+            if not hits:
+                raise ShapeError(
+                    f"{key} names {pattern!r}, which matches no chain joint; the joints are {names}"
+                )
+            for i in hits:
+                out[i] = float(w)
+        weights = tuple(out)
+    else:
+        weights = tuple(float(w) for w in Q)
+        if len(weights) != robot.nq:
+            raise ShapeError(
+                f"{key} = {list(weights)} must have {robot.nq} entries, one per joint {names} "
+                "(or give a mapping of joint names to weights)"
+            )
+    bad = [(n, w) for n, w in zip(names, weights, strict=True) if not (np.isfinite(w) and w > 0)]
+    if bad:
+        raise ShapeError(f"{key}: weight {bad[0][1]} of joint {bad[0][0]!r} must be a number > 0")
+    return weights
 
 
 def _chain_name(robot: Robot, name: str) -> str:
@@ -318,12 +365,7 @@ def build(cfg: RunConfig) -> Problem:
     task.require_redundancy(robot.nq)
     pc = cfg.planner
     sample_count(trajectory.duration, pc.period)  # before anything of that size exists
-    Q = pc.Q if pc.Q is not None else tuple([1.0] * robot.nq)
-    if len(Q) != robot.nq or any(not w > 0 for w in Q):
-        raise ShapeError(
-            f"planner.Q = {list(Q)} must have {robot.nq} entries > 0, one per joint "
-            f"{robot.joint_names}"
-        )
+    Q = joint_weights(robot, pc.Q)
     penalty = None
     if pc.penalty:
         idx, lo, hi = [], [], []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -24,6 +25,19 @@ from mjplan.planner import build, plan
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
+
+
+def test_first_mesh_on_a_dense_polyline_keeps_its_element_cap():
+    """A window over thousands of primitives starts with at most the cap, elements that span
+    several primitives at order 5; a window over few primitives keeps one element each."""
+    dense = np.arange(0.0, 1.0, 4e-4)  # a primitive boundary every 0.4 ms
+    mesh = initial_mesh(0.002, 0.569, dense, lambda t: False, max_elements=20)
+    assert 10 <= len(mesh) <= 20
+    assert mesh[0].t0 == 0.002 and mesh[-1].t1 == 0.569
+    assert all(a.t1 == b.t0 for a, b in itertools.pairwise(mesh))
+    assert all(e.order == 5 for e in mesh)
+    few = initial_mesh(0.0, 1.0, np.array([0.2, 0.5]), lambda t: 0.2 < t < 0.5, max_elements=20)
+    assert [(e.t0, e.t1, e.order) for e in few] == [(0.0, 0.2, 3), (0.2, 0.5, 5), (0.5, 1.0, 3)]
 
 
 # --------------------------------------------------------------------------- operators

@@ -64,11 +64,16 @@ def initial_mesh(
     is_blend,
     min_length: float = 1e-3,
     line_order: int = MIN_ORDER,
+    max_elements: int | None = None,
 ) -> list[Element]:
     """The first mesh: element boundaries at the task primitives' boundaries in (t0, tf).
 
     Blend elements start at order 5, the others at ``line_order`` (section 3.3: 3).
-    Breakpoints closer than ``min_length`` [s] to a neighbour are skipped.
+    Breakpoints closer than ``min_length`` [s] to a neighbour are skipped. A path of many
+    short primitives (a CAM polyline of thousands of points) would put hundreds of elements
+    into a window; with ``max_elements``, breakpoints closer than the window's length over
+    ``max_elements`` are skipped instead, and an element that spans several primitives
+    starts at order 5 like a blend (refinement splits it where the jerk needs it).
 
     Args:
         t0: Window start [s].
@@ -77,17 +82,23 @@ def initial_mesh(
         is_blend: Function of a time telling whether it lies on a blend.
         min_length: Shortest element [s].
         line_order: Starting order of the elements off the blends, at least 3.
+        max_elements: Most elements (default: no cap).
     """
     if line_order < MIN_ORDER:
         raise ValueError(f"line_order must be >= {MIN_ORDER}; got {line_order}")
+    inside = breakpoints[(breakpoints > t0) & (breakpoints < tf)]
+    coarse = max_elements is not None and len(inside) + 1 > max_elements
+    if coarse:
+        min_length = max(min_length, (tf - t0) / max_elements)  # type: ignore[operator]
     cuts = [t0]
-    for b in breakpoints:
+    for b in inside:
         if t0 + min_length < b < tf - min_length and b - cuts[-1] >= min_length:
             cuts.append(float(b))
     cuts.append(tf)
     elements = []
     for a, b in pairwise(cuts):
-        blend = bool(is_blend(0.5 * (a + b)))
+        spans = coarse and bool(np.any((inside > a) & (inside < b)))
+        blend = bool(is_blend(0.5 * (a + b))) or spans
         elements.append(Element(a, b, 5 if blend else line_order, blend))
     return elements
 

@@ -313,7 +313,13 @@ class _Context:
         w, tr, s = self.window, self.trajectory, self.settings
         ends = self.ends(continuity)
         mesh = initial_mesh(
-            w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend", line_order=line_order
+            w.t0,
+            w.tf,
+            tr.breakpoints,
+            lambda t: tr.kind_at(t) == "blend",
+            line_order=line_order,
+            # room for refinement inside the element budget
+            max_elements=max(4, s.max_elements // 3),
         )
         if 4 in ends:
             mesh = hold_ends(mesh, s.end_length, s.end_order, (ends[0] == 4, ends[1] == 4))

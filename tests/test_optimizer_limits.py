@@ -58,3 +58,25 @@ def test_windows_where_the_nominal_passes_a_limit_are_repaired(tmp_path):
     assert _largest(result.nominal.q, "jerk", j) > 10 * 300.0
     assert _largest(result.q, "jerk", j) <= 300.0 * (1 + 1e-9)
     assert not result.usage_plan.violations
+
+
+def test_limits_hold_under_the_norm_objective(tmp_path):
+    # the prox-linear SOCP has epigraph variables after the step: the limit rows must be
+    # padded past them (they once crashed it with a shape mismatch)
+    name, kind, joint, limit = CASES[0]
+    result = _plan(
+        _config(
+            tmp_path,
+            name=name,
+            limits={kind: {joint: [-limit, limit]}},
+            optimizer__objective="norm",
+        )
+    )
+    j = result.problem.robot.joint_names.index(joint)
+    assert _largest(result.q, kind, j) <= limit * (1 + 1e-9)
+    assert not result.usage_plan.violations
+    # a window whose samples pass the limit keeps the nominal and says so; the rest splice
+    for r in result.window_results:
+        assert r.samples is not None or "passes the position limit" in r.status
+    assert sum(r.samples is not None for r in result.window_results) >= 4
+    assert result.plan_cost.cost < result.nominal_cost.cost

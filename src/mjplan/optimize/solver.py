@@ -220,7 +220,9 @@ def build_subproblem(
     else:
         # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``: always
         # feasible, so a start outside a limit is brought inside by the steps
-        G = sparse.vstack(rows, format="csc") if rows else sparse.csc_matrix((0, model_width))
+        G = sparse.vstack(rows, format="csc") if rows else sparse.csc_matrix((0, problem.nz))
+        # the rows act on the step; the norm model's epigraph variables follow it
+        G = sparse.hstack([G, sparse.csc_matrix((G.shape[0], model_width - G.shape[1]))])
         eye = sparse.identity(n_slack, format="csc")
         pad = sparse.csc_matrix((n_slack, model_width))
         ineq = [

@@ -1,9 +1,9 @@
 # yaml-language-server: $schema=../docs/config.schema.json
 # The Panda (example-robot-data) spray-painting a flat panel: the raster of
-# configs/panel_raster.csv (783 points a CAM tool would export, 5 mm apart; made by
+# configs/panel_raster.csv (781 points a CAM tool would export, 5 mm apart; made by
 # tools/make_raster.py) with the tool axis task. The process fixes the spray direction
 # (straight down) but not the rotation about it: m = 5 on 7 joints, so r = 2 (a pose task
-# would leave r = 1). The straight runs of the file merge into 22 via points.
+# would leave r = 1). The straight runs of the file merge into 12 via points.
 name: panda_raster_axis
 robot:
   example: panda

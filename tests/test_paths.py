@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from itertools import pairwise
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 import yaml
 from conftest import ROOT
 
+from mjplan.cli import main
 from mjplan.config import ConfigError, load_config, read_path_file
 from mjplan.planner import build
 from mjplan.tasks import TaskSpace
@@ -107,3 +109,19 @@ def test_bad_rows_are_named(tmp_path, csv, match):
     cfg = _config_with_file(tmp_path, csv, speeds=[0.5])
     with pytest.raises(ConfigError, match=match):
         build(cfg)
+
+
+def test_the_run_reports_what_the_file_became(tmp_path, capsys):
+    rows = "x,y\n1.0,0.0\n1.2,0.0\n1.4,0.0\n1.4,0.06\n1.0,0.06\n"
+    cfg = _config_with_file(tmp_path, rows, speeds=[0.5])
+    out = tmp_path / "run"
+    assert main(["run", str(cfg.path), "--out", str(out), "--nominal-only"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("path"))
+    assert "5 rows -> 4 via points" in line and "2 corners too close" in line
+    report = json.loads((out / "report.json").read_text())
+    assert report["path"] == {
+        "rows": 5,
+        "via_points": 4,
+        "reduced_blends": 2,
+        "smallest_blend_radius": pytest.approx(0.45 * 0.06),
+    }

@@ -20,6 +20,8 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import dataclasses  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 from mjplan.config import load_config, reference_table  # noqa: E402
 from mjplan.planner import PlanResult, build, plan  # noqa: E402
 from mjplan.study import CompensationSettings, StudyResult, compensation_study  # noqa: E402
@@ -280,6 +282,79 @@ def robot_sweep_table() -> str:
     return sweep_robots.readme_table()
 
 
+EXAMPLES = {  # the real-cell examples (README "Real cells"): config, what it is
+    "cell_stage_pose": "UR5 hanging from an xyz stage (Fig. 1.2 cell), blended rectangle",
+    "rail_raster_axis": "UR5 on a linear rail, panel raster from `panel_raster.csv`",
+    "panda_raster_axis": "Panda, the same raster",
+}
+
+
+def _usage(res: PlanResult) -> str:
+    """The largest fraction of each limit kind the plan uses, and of which joint."""
+    names = res.problem.robot.joint_names
+    parts = []
+    for kind, frac in res.usage_plan.fraction.items():
+        if np.isfinite(frac).any():
+            j = int(np.nanargmax(frac))
+            parts.append(f"{kind} {100 * frac[j]:.0f}% ({names[j]})")
+    return ", ".join(parts)
+
+
+def examples_table() -> str:
+    """The real-cell examples planned with their shipped configs (default settings)."""
+    rows = [
+        "| example | robot and path | task, n, r | path rows -> via points | windows spliced "
+        "| integral [rad/s^2] nominal -> plan | squared integral [rad^2/s^5] nominal -> plan "
+        "| peak [rad/s^3] nominal -> plan | tracking [m or rad] | largest limit use "
+        "| plan time [s] |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for name, what in EXAMPLES.items():
+        r = run(name)
+        p = r.problem
+        n, c = r.nominal_cost, r.plan_cost
+        fit = p.trajectory.fit
+        rows_via = f"{fit.points} -> {len(fit.kept)}" if fit is not None else "-"
+        spliced = sum(w.samples is not None for w in r.window_results)
+        rows.append(
+            f"| `{name}` | {what} | {p.task.name}, {p.robot.nq}, {p.robot.nq - p.task.m} "
+            f"| {rows_via} | {spliced} of {len(r.window_results)} "
+            f"| {n.cost:.1f} -> {c.cost:.1f} ({100 * (c.cost / n.cost - 1):+.1f}%) "
+            f"| {n.squared:.4g} -> {c.squared:.4g} ({100 * (c.squared / n.squared - 1):+.1f}%) "
+            f"| {n.peak:.0f} -> {c.peak:.0f} ({100 * (c.peak / n.peak - 1):+.1f}%) "
+            f"| {r.plan_tracking_error:.1e} | {_usage(r)} | {r.timings['total_s']:.1f} |"
+        )
+    return "\n".join(rows)
+
+
+def examples_figures() -> str:
+    """Figures of two real-cell examples, kept in docs/figures."""
+    import shutil
+    import tempfile
+
+    from mjplan.io import load_run, write_run
+    from mjplan.viz.figures import write_figures
+
+    dest = ROOT / "docs" / "figures"
+    dest.mkdir(parents=True, exist_ok=True)
+    kept = {"cell_stage_pose": ("path.png", "cost.png"), "rail_raster_axis": ("path.png",)}
+    for name, figures in kept.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = ROOT / "configs" / f"{name}.yaml"
+            folder = write_run(Path(tmp) / "run", run(name), config_path=str(cfg))
+            write_figures(load_run(folder))
+            for fig in figures:
+                shutil.copy(folder / "figures" / fig, dest / f"{name}_{fig}")
+    return (
+        "![Tool path of the Fig. 1.2 cell, the UR5's tool on the blended rectangle, and the "
+        "trace of its wrist](docs/figures/cell_stage_pose_path.png)\n\n"
+        "![Instantaneous jerk cost of the same cell, nominal dashed, optimized solid]"
+        "(docs/figures/cell_stage_pose_cost.png)\n\n"
+        "![The panel raster painted by the UR5 on a rail: tool path and wrist trace]"
+        "(docs/figures/rail_raster_axis_path.png)"
+    )
+
+
 SECTIONS = {
     "config-keys": reference_table,
     "nominal-table": nominal_table,
@@ -289,6 +364,8 @@ SECTIONS = {
     "compensator-table": compensator_table,
     "compensator-noise-table": compensator_noise_table,
     "readme-figures": readme_figures,
+    "examples-table": examples_table,
+    "examples-figures": examples_figures,
     "robot-sweep": robot_sweep_table,
 }
 

@@ -40,8 +40,22 @@ from mjplan.io import (
     write_run,
 )
 from mjplan.metrics import JerkCost
-from mjplan.planner import PlanResult, build, plan, sample_count
+from mjplan.planner import PlanResult, Problem, build, plan, sample_count
 from mjplan.study import StudyResult, compensation_study
+
+
+def _path_line(p: Problem) -> list[str]:
+    """What the path file became (nothing for via points in the config)."""
+    fit = p.trajectory.fit
+    if fit is None:
+        return []
+    line = f"path       {fit.points} rows -> {len(fit.kept)} via points (straight runs merged)"
+    if len(fit.reduced):
+        line += (
+            f"; {len(fit.reduced)} corners too close for the blend radius got smaller blends "
+            f"(smallest {min(fit.radii):.3g} m)"
+        )
+    return [line]
 
 
 def summary(result: PlanResult) -> str:
@@ -54,6 +68,7 @@ def summary(result: PlanResult) -> str:
         f"trajectory {nom.t[-1]:.3f} s, {nom.t.size} samples at T = {p.settings.period:g} s, "
         f"tracking error {nom.tracking_error:.2e} (nominal), "
         f"{result.plan_tracking_error:.2e} (plan) [m or rad]",
+        *_path_line(p),
         f"start      {_vector(nom.q_start)} [rad or m]",
         f"limits     plan uses {_usage(result)}"
         + (f"; nominal held at a limit on {nom.saturated} samples" if nom.saturated else ""),

@@ -36,6 +36,7 @@ from mjplan.planner import PlanResult, Problem, build, sample_count
 from mjplan.robot import Robot
 from mjplan.study import SimulationResult, StudyResult
 from mjplan.tasks import TASK_SPACES, TaskSpace
+from mjplan.trajectory import PathFit
 
 FORMAT_VERSION = 1
 
@@ -120,6 +121,7 @@ def report_dict(
         "task": {"tool_axis": list(p.task.tool_axis), "pole": list(p.task.pole)}
         if p.task.name == "axis"
         else None,
+        "path": _path_dict(p.trajectory.fit),
         "T": p.settings.period,
         "Q": list(p.settings.Q),
         "samples": int(result.nominal.t.size),
@@ -147,6 +149,18 @@ def report_dict(
         "splice": _splice_summary(result),
         # a batch leaves the wall times out: its run files do not depend on the machine
         "timings": dict(result.timings) if timings else None,
+    }
+
+
+def _path_dict(fit: PathFit | None) -> dict[str, Any] | None:
+    """How a path file became via points (null for a config's via points)."""
+    if fit is None:
+        return None
+    return {
+        "rows": fit.points,
+        "via_points": len(fit.kept),
+        "reduced_blends": len(fit.reduced),
+        "smallest_blend_radius": float(np.min(fit.radii)) if len(fit.radii) else None,
     }
 
 

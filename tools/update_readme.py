@@ -355,6 +355,31 @@ def examples_figures() -> str:
     )
 
 
+def replay_sizes() -> str:
+    """The size of the standalone HTML replay of two runs (default settings)."""
+    import tempfile
+
+    from mjplan import write_replay
+    from mjplan.io import load_run, write_run
+
+    cases = {
+        "rrrrr_constrained": "boxes and cylinders",
+        "panda_raster_axis": "the Panda's meshes",
+    }
+    parts = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, what in cases.items():
+            cfg = ROOT / "configs" / f"{name}.yaml"
+            folder = write_run(Path(tmp) / name, run(name), config_path=str(cfg))
+            html = write_replay(load_run(folder), Path(tmp) / f"{name}.html")
+            r = run(name)
+            parts.append(
+                f"`{name}` ({what}, {r.nominal.t[-1]:.0f} s of motion): "
+                f"{html.stat().st_size / 1e6:.1f} MB"
+            )
+    return "Measured sizes: " + "; ".join(parts) + "."
+
+
 SECTIONS = {
     "config-keys": reference_table,
     "nominal-table": nominal_table,
@@ -366,6 +391,7 @@ SECTIONS = {
     "readme-figures": readme_figures,
     "examples-table": examples_table,
     "examples-figures": examples_figures,
+    "replay-sizes": replay_sizes,
     "robot-sweep": robot_sweep_table,
 }
 

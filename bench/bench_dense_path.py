@@ -100,27 +100,39 @@ def main() -> None:
     fit = tr.fit
     wr = result.window_results
     iters = [it for w in wr for it in w.iterations]
-    print(f"path          {args.points} rows -> {len(tr.breakpoints)} breakpoints, "
-          f"{tr.duration:.2f} s of motion, {result.nominal.t.size} samples")
+    print(
+        f"path          {args.points} rows -> {len(tr.breakpoints)} breakpoints, "
+        f"{tr.duration:.2f} s of motion, {result.nominal.t.size} samples"
+    )
     if fit is not None:
-        print(f"fit           {len(fit.kept)} via points kept of {fit.points} rows, "
-              f"{len(fit.reduced)} corners with a smaller blend (smallest radius "
-              f"{float(np.min(fit.radii)) * 1e3:.3f} mm)")
-    print(f"windows       {len(wr)}, {sum(w.samples is not None for w in wr)} spliced; "
-          f"{len(iters)} mesh iterations, largest mesh "
-          f"{max((len(it.elements) for it in iters), default=0)} elements, "
-          f"{sum(it.qp_solves for it in iters)} Clarabel solves")
+        print(
+            f"fit           {len(fit.kept)} via points kept of {fit.points} rows, "
+            f"{len(fit.reduced)} corners with a smaller blend (smallest radius "
+            f"{float(np.min(fit.radii)) * 1e3:.3f} mm)"
+        )
+    print(
+        f"windows       {len(wr)}, {sum(w.samples is not None for w in wr)} spliced; "
+        f"{len(iters)} mesh iterations, largest mesh "
+        f"{max((len(it.elements) for it in iters), default=0)} elements, "
+        f"{sum(it.qp_solves for it in iters)} Clarabel solves"
+    )
     for w in wr:
         print(f"  window {w.t0:6.3f} .. {w.tf:6.3f} s: {w.status}")
     print(f"tracking      {result.plan_tracking_error:.2e} [m or rad]")
-    print(f"cost          nominal {result.nominal_cost.squared:.4g}, "
-          f"plan {result.plan_cost.squared:.4g} (squared integral)")
-    print(f"phase times   median of {args.repeat} run(s) [s]"
-          f"{'; workers = 1 in the profiled run' if args.profile else ''}")
+    print(
+        f"cost          nominal {result.nominal_cost.squared:.4g}, "
+        f"plan {result.plan_cost.squared:.4g} (squared integral)"
+    )
+    print(
+        f"phase times   median of {args.repeat} run(s) [s]"
+        f"{'; workers = 1 in the profiled run' if args.profile else ''}"
+    )
     for key, values in phases.items():
         print(f"  {key:42s} {statistics.median(values):8.2f}   (min {min(values):.2f})")
-    print(f"motion / plan {tr.duration / statistics.median(phases['total']):.3f} "
-          "(seconds of motion planned per second)")
+    print(
+        f"motion / plan {tr.duration / statistics.median(phases['total']):.3f} "
+        "(seconds of motion planned per second)"
+    )
     if profiler is not None:
         out = io.StringIO()
         pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(args.profile)

@@ -369,6 +369,19 @@ class OptimizerConfig(_Section):
         (3,),
         valid=Valid(3, 20),
     )
+    time_budget: float | None = _doc(
+        "wall time the run's windows may take together [s] (none: no limit); windows still "
+        "running then return their best iteration so far, windows not started keep the "
+        "nominal, and each says so",
+        None,
+        valid=POSITIVE,
+    )
+    window_time_budget: float | None = _doc(
+        "wall time each window may take [s] (none: no limit), for planning window by window "
+        "while the robot moves",
+        None,
+        valid=POSITIVE,
+    )
 
     def _check(self) -> None:
         if self.line_order > self.max_order:

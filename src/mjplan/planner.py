@@ -216,7 +216,9 @@ class PlanResult:
         inst_nominal: Instantaneous jerk cost of the nominal at every sample.
         nominal_cost: Integral cost and peak of the nominal.
         windows: The high-jerk windows.
-        timings: Wall-clock seconds per stage (``nominal_s``, ``optimize_s``, ``total_s``).
+        timings: Wall-clock seconds per stage (``start_s``, ``nominal_s``, ``windows_s`` (the
+            windows alone: what ``optimizer.time_budget`` bounds), ``optimize_s`` (with
+            splicing and checking the plan), ``total_s``).
         q: The plan: the nominal with every improved window spliced in, shape (N, n).
         inst_plan: Instantaneous jerk cost of the plan at every sample.
         plan_cost: Integral cost and peak of the plan.
@@ -406,6 +408,8 @@ def build(cfg: RunConfig) -> Problem:
         splice=oc.splice,
         extra_starts=tuple(oc.extra_starts),
         limits=limits,
+        time_budget=oc.time_budget,
+        window_time_budget=oc.window_time_budget,
     )
     comp = _compensation(cfg, robot, task)
     return Problem(
@@ -546,6 +550,7 @@ def plan(
     )
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
+    windows_s = time.perf_counter() - t1
     q, costs = _splice(problem, nominal, inst, windows, results, limits)
     junctions = [
         junction_steps(q, nominal.q, nominal.t, Q, w.i0, w.i_f) for w in windows[: len(results)]
@@ -564,6 +569,7 @@ def plan(
         timings={
             "start_s": start_s,
             "nominal_s": nominal_s,
+            "windows_s": windows_s,
             "optimize_s": time.perf_counter() - t1,
             "total_s": time.perf_counter() - t_start,
         },
@@ -696,12 +702,19 @@ def _splice(
     return q, costs
 
 
-_Job = tuple[Problem, NominalTrajectory, Window, Callable[..., SolveResult]]
+# the last two: the run's deadline (time.time()) and the window's share of the budget [s]
+_Job = tuple[
+    Problem, NominalTrajectory, Window, Callable[..., SolveResult], float | None, float | None
+]
 _FORKED_JOBS: list[_Job] = []  # set before a fork pool starts: workers inherit, not unpickle
 
 
 def _window_job(job: _Job | int) -> WindowResult:
-    problem, nominal, window, nlp = _FORKED_JOBS[job] if isinstance(job, int) else job
+    problem, nominal, window, nlp, deadline, share = (
+        _FORKED_JOBS[job] if isinstance(job, int) else job
+    )
+    if deadline is not None and share is not None:
+        deadline = min(deadline, time.time() + share)
     return optimize_window(
         problem.robot,
         problem.task,
@@ -711,6 +724,7 @@ def _window_job(job: _Job | int) -> WindowResult:
         np.array(problem.settings.Q),
         problem.optimizer,
         nlp,
+        deadline=deadline,
     )
 
 
@@ -723,7 +737,23 @@ def _optimize_windows(
 ) -> list[WindowResult]:
     """Optimize independent windows, in a process pool when more than one worker is asked."""
     workers = problem.workers or os.cpu_count() or 1
-    jobs: list[_Job] = [(problem, nominal, w, nlp) for w in windows]
+    budget = problem.optimizer.time_budget
+    # an absolute wall time, so that it means the same in every worker process; a part is
+    # kept for what the windows cannot see: starting the pool and collecting the results
+    deadline = time.time() + 0.95 * budget - 0.02 if budget is not None else None
+    # each window's share of the budget goes by its length, so that the first windows do
+    # not take it all: each worker's windows add up to about the whole budget
+    lengths = np.array([w.tf - w.t0 for w in windows])
+    lanes = min(workers, len(windows))
+    shares = (
+        budget * lanes * lengths / lengths.sum()
+        if budget is not None and len(windows)
+        else [None] * len(windows)
+    )
+    jobs: list[_Job] = [
+        (problem, nominal, w, nlp, deadline, None if sh is None else float(sh))
+        for w, sh in zip(windows, shares, strict=True)
+    ]
     if workers <= 1 or len(jobs) <= 1:
         results: list[WindowResult] = []
         for job in jobs:

@@ -388,6 +388,7 @@ def solve(
     *,
     tol: float = 1e-5,
     max_iter: int = 60,
+    deadline: float | None = None,
 ) -> SolveResult:
     """Minimize the window's transcribed cost from ``z0`` (feasible for A z = F).
 
@@ -397,10 +398,15 @@ def solve(
         tol: Stop when the model's predicted relative decrease, or an accepted step's
             actual relative decrease, falls below this.
         max_iter: Cap on steps (accepted or rejected).
+        deadline: Wall time (:func:`time.time`) to end by: no step is started that would
+            end after it (by the last step's duration), with time left to evaluate the
+            result a few times; the current iterate is returned with status ``time_budget``.
     """
     start = time.perf_counter()
     z = z0.copy()
     ev = problem.evaluate(z)
+    eval_s = time.perf_counter() - start  # what measuring the result will cost, roughly
+    step_s = 0.0
     # joint limits: an exact penalty, the merit = cost + weight * violation (in units of
     # each limit), with the steps' rows elastic, so a start outside a limit is brought in
     weight = LIMIT_PRICE * max(ev.cost, 1e-12) if problem.limits is not None else None
@@ -414,7 +420,14 @@ def solve(
     radius = max(1e-3, 0.1 * float(np.max(np.abs(z)) + 1.0))
     t_prox = 1.0  # prox weight: 1/(2t) ||d||^2 relative to the cost; adapted by the ratio
     failures = 0
+    t_step: float | None = None
     for _ in range(max_iter):
+        if t_step is not None:  # the previous step's duration
+            step_s = time.perf_counter() - t_step
+        if deadline is not None and time.time() + step_s + 5.0 * eval_s >= deadline:
+            result.status = "time_budget"
+            break
+        t_step = time.perf_counter()
         result.iterations += 1
         try:
             d, predicted = _step(problem, ev, z, radius, t_prox, weight=weight)

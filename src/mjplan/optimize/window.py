@@ -70,6 +70,7 @@ STOPS = (
     "mesh_limit",
     "closure_failed",
     "kept_nominal",
+    "time_budget",
     "error",
 )
 
@@ -108,6 +109,11 @@ class OptimizerSettings:
     ``limits``: joint limits every Gauss node keeps (position, velocity, acceleration,
     jerk; the SQP's subproblems take them as elastic rows), and every sample of a kept
     iteration: an iteration whose samples pass a limit is kept only when none keeps them.
+
+    ``time_budget``, ``window_time_budget``: wall time [s] the run's windows may take
+    together, and each window. When it runs out, the SQP stops at its current iterate,
+    that pass is measured like any other, and the window keeps its best iteration so far
+    (a window not yet started keeps the nominal); its stop is ``time_budget``.
     """
 
     objective: Objective = "squared"
@@ -129,6 +135,8 @@ class OptimizerSettings:
     end_order: int = 6
     end_turn: float = 0.02
     start_tol: float = 1e-3
+    time_budget: float | None = None
+    window_time_budget: float | None = None
 
     def __post_init__(self) -> None:
         if self.splice not in ("c2", "c3"):
@@ -300,6 +308,11 @@ class _Context:
     result: WindowResult
     fades: dict[tuple[int, ...], Fade] = field(default_factory=dict)
     best: _Pass | None = None
+    deadline: float | None = None  # wall time (time.time()) the window must end by
+    measure_s: float = 0.0  # how long measuring the last pass took (kept free of the SQP)
+
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.time() >= self.deadline
 
     def names(self, par: Parametrization) -> list[str]:
         return [self.robot.joint_names[i] for i in par.z]
@@ -335,6 +348,8 @@ def optimize_window(
     Q: FloatArray,
     settings: OptimizerSettings,
     nlp: Callable[..., SolveResult] = solve,
+    *,
+    deadline: float | None = None,
 ) -> WindowResult:
     """Optimize one window (Algorithm 3.1) and sample the result at the window's samples.
 
@@ -346,8 +361,11 @@ def optimize_window(
         reference: The nominal's ``(t, q)`` samples (warm starts for the closure).
         Q: Joint weight diagonal.
         settings: Optimizer settings.
-        nlp: The NLP solver for one mesh, ``nlp(problem, z0, tol=, max_iter=)``; the
-            benchmarks pass the thesis's way (SLSQP with finite differences) here.
+        nlp: The NLP solver for one mesh, ``nlp(problem, z0, tol=, max_iter=)`` (and
+            ``deadline=`` when a time budget is set); the benchmarks pass the thesis's way
+            (SLSQP with finite differences) here.
+        deadline: Wall time (:func:`time.time`) by which the run's windows must end
+            (``settings.time_budget``); ``settings.window_time_budget`` may end it earlier.
 
     Returns:
         The result; its status says in words what stopped it, and ``samples`` is None when
@@ -365,6 +383,18 @@ def optimize_window(
         status="",
     )
     ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
+    if settings.window_time_budget is not None:
+        own = time.time() + settings.window_time_budget
+        deadline = own if deadline is None else min(deadline, own)
+    ctx.deadline = deadline
+    if ctx.out_of_time():
+        result.finish(
+            "time_budget",
+            "not optimized: the time budget (optimizer.time_budget) ran out before the window "
+            "started; the nominal is kept",
+        )
+        result.solve_s = time.perf_counter() - start
+        return result
     try:
         first = _first_pass(ctx, par)
         if first is not None:
@@ -394,6 +424,9 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     candidates: list[_Pass] = []
     errors: list[str] = []
     for order in dict.fromkeys((s.line_order, *s.extra_starts)):
+        if order != s.line_order and candidates and ctx.out_of_time():
+            ctx.result.notes.append(f"the start from line order {order} skipped: out of time")
+            continue
         t = time.perf_counter()
         try:
             if order == s.line_order:
@@ -456,6 +489,13 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
         if done >= cap:
             ctx.result.finish(
                 "mesh_cap", f"mesh cap reached: {cap} mesh iterations (max_mesh_iterations)"
+            )
+            return
+        if ctx.out_of_time():
+            ctx.result.finish(
+                "time_budget",
+                f"time budget reached after {done} mesh iterations (optimizer.time_budget or "
+                "window_time_budget)",
             )
             return
         previous = total
@@ -587,11 +627,13 @@ def _solve_once(
         z0 = _feasible_start(problem, z_start)
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
         tol = s.sqp_tol if measure else s.start_tol
-        sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter)
+        budget = {"deadline": ctx.deadline - ctx.measure_s} if ctx.deadline is not None else {}
+        sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **budget)
         qp_solves = sol.qp_solves
         p = _Pass(problem, sol.z, sol)
         if not measure:
             return p
+        t_measure = time.perf_counter()
         # evaluated once more at the solution: what follows starts its closures from here
         p.element_costs = problem.evaluate(p.z, gradient=False).element_costs
         try:
@@ -613,6 +655,7 @@ def _solve_once(
         p.actual, p.objective = measured_cost(p.samples, w, ctx.reference, ctx.Q, s.objective)
         if s.limits is not None:
             p.excess = _limit_excess(p.samples, w, ctx.reference, s.limits)
+        ctx.measure_s = time.perf_counter() - t_measure
         return p
     finally:
         ctx.result.evaluations += problem.n_evaluations

@@ -1,0 +1,59 @@
+"""A time budget for the optimizer (optimizer.time_budget, window_time_budget): windows
+stop when it runs out, keep their best iteration or the nominal, say so, and the plan stays
+a valid one (on the path, inside the limits, not worse than the nominal)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_runs import _config, _plan
+
+from mjplan.cli import main
+from mjplan.config import ConfigError, load_config
+
+
+def _valid(result) -> None:
+    assert result.plan_tracking_error <= 1e-5
+    assert not result.usage_plan.violations
+    assert result.plan_cost.squared <= result.nominal_cost.squared * (1 + 1e-12)
+
+
+def test_a_spent_run_budget_keeps_the_nominal_and_says_so(tmp_path):
+    # a budget far below what starting one window takes: no window is optimized
+    cfg = _config(tmp_path, optimizer__time_budget=1e-6, optimizer__workers=1)
+    out = tmp_path / "run"
+    assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["windows"]
+    for w in report["windows"]:
+        assert w["stopped_by"] == "time_budget" and not w["spliced"]
+        assert "time budget" in w["status"]
+    assert report["optimized"]["squared_cost"] == report["nominal"]["squared_cost"]
+
+
+def test_a_window_budget_cuts_each_window_short(tmp_path):
+    # each window gets a tenth of a millisecond: its SQP takes no step, and the window
+    # keeps the better of its first iterate and the nominal
+    result = _plan(_config(tmp_path, optimizer__window_time_budget=1e-4))
+    assert result.window_results
+    for w in result.window_results:
+        assert w.stop in ("time_budget", "kept_nominal")
+        assert "time budget" in w.status
+        assert len(w.iterations) <= 1
+    _valid(result)
+
+
+def test_an_ample_budget_changes_nothing(tmp_path):
+    free = _plan(_config(tmp_path))
+    budgeted = _plan(_config(tmp_path, optimizer__time_budget=3600.0))
+    assert [w.stop for w in budgeted.window_results] == [w.stop for w in free.window_results]
+    assert budgeted.plan_cost.squared == pytest.approx(free.plan_cost.squared, rel=1e-12)
+
+
+@pytest.mark.parametrize("key", ["time_budget", "window_time_budget"])
+@pytest.mark.parametrize("value", [0.0, -1.0, ".nan"])
+def test_a_budget_must_be_positive(tmp_path, key, value):
+    cfg = _config(tmp_path, **{f"optimizer__{key}": value})
+    with pytest.raises(ConfigError, match=f"optimizer.{key}"):
+        load_config(cfg)

@@ -349,7 +349,7 @@ def main() -> int:
     table = markdown(args.robots, rows, args)
     print(table)
     if args.readme:
-        cmd = "python bench/bench_random.py " + " ".join(sys.argv[1:])
+        cmd = ".venv/bin/python bench/bench_random.py " + " ".join(sys.argv[1:])
         _write_readme(table, cmd.strip())
     return 0
 

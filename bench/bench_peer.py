@@ -1,0 +1,215 @@
+"""mjplan's windows against the tool a user would pick instead: CasADi + IPOPT, exact Hessian.
+
+Run: .venv/bin/pip install -e ".[bench]" && .venv/bin/python bench/bench_peer.py
+     [--configs NAME ...] [--tol 1e-8]
+
+For every high-jerk window of each config (default: the four thesis configs), mjplan's plan
+is made with default settings (one worker, so each window's ``solve_s`` is its own time).
+The peer solves the same window on the sample grid, the way a user of CasADi would write
+it: every joint at every sample inside the window is a variable; the tool is on the task
+at every sample (the forward kinematics written in CasADi from the Pinocchio model's joint
+placements, checked against Pinocchio here); the three samples before the window and
+after it are the nominal's, so the window joins the nominal as mjplan's C3 splice does;
+and the objective is the squared measure mjplan reports and minimizes,
+``T sum_k ||q'''_k||_Q^2`` with the five-point jerk, over every sample whose stencil
+reaches into the window. IPOPT (MUMPS) starts from the nominal with CasADi's exact
+Hessian of the Lagrangian.
+
+Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
+on the spliced samples). Printed per window: the two costs and their ratio, both solve
+times and their ratio; then the medians and how many windows are within 1 % (or lower).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from mjplan.config import load_config
+from mjplan.limits import limit_usage
+from mjplan.metrics import instantaneous_cost
+from mjplan.nominal import tracking_errors
+from mjplan.planner import build, plan
+from mjplan.robot import Robot
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS = ["rrrtt_unconstrained", "rrrtt_constrained", "rrrrr_unconstrained", "rrrrr_constrained"]
+STENCIL = 2  # the five-point jerk reaches two samples either side
+HELD = 3  # nominal samples held at each end: position, velocity, acceleration, jerk match
+
+
+def _rotation(ca, axis: np.ndarray, angle):
+    """Rodrigues' formula for a unit axis and a symbolic angle."""
+    K = ca.DM([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return ca.DM.eye(3) + ca.sin(angle) * K + (1 - ca.cos(angle)) * (K @ K)
+
+
+def casadi_tool(robot: Robot):
+    """The tool frame's placement as a CasADi function of the chain joints: (R, p)."""
+    import casadi as ca
+
+    model = robot.model
+    q = ca.SX.sym("q", model.nq)
+    frames: list[tuple] = [(ca.DM.eye(3), ca.DM.zeros(3))]
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        R_par, p_par = frames[model.parents[j]]
+        M = model.jointPlacements[j]
+        R = R_par @ ca.DM(M.rotation)
+        p = p_par + R_par @ ca.DM(M.translation)
+        kind = joint.shortname()
+        if kind in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+            axis = np.eye(3)["XYZ".index(kind[-1])]
+            R = R @ _rotation(ca, axis, q[joint.idx_q])
+        elif kind == "JointModelRevoluteUnaligned":
+            R = R @ _rotation(ca, np.asarray(joint.axis), q[joint.idx_q])
+        elif kind in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+            p = p + R[:, "XYZ".index(kind[-1])] * q[joint.idx_q]
+        elif kind == "JointModelPrismaticUnaligned":
+            p = p + R @ ca.DM(np.asarray(joint.axis)) * q[joint.idx_q]
+        else:
+            raise SystemExit(f"bench_peer writes no CasADi kinematics for {kind}")
+        frames.append((R, p))
+    frame = model.frames[robot.tool_frame_id]
+    R_par, p_par = frames[frame.parentJoint]
+    R = R_par @ ca.DM(frame.placement.rotation)
+    p = p_par + R_par @ ca.DM(frame.placement.translation)
+    fk = ca.Function("tool", [q], [R, p])
+    # the CasADi kinematics are Pinocchio's, or the comparison means nothing
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        qq = rng.uniform(-1.0, 1.0, model.nq)
+        pin.framesForwardKinematics(model, data, qq)
+        Rc, pc = fk(qq)
+        M = data.oMf[robot.tool_frame_id]
+        err = max(
+            np.abs(np.asarray(Rc) - M.rotation).max(),
+            np.abs(np.asarray(pc).ravel() - M.translation).max(),
+        )
+        if err > 1e-12:
+            raise SystemExit(f"CasADi kinematics differ from Pinocchio's by {err:.1e}")
+    return fk
+
+
+def peer_window(
+    fk,
+    task: str,
+    q_nom: np.ndarray,
+    x: np.ndarray,
+    i0: int,
+    i_f: int,
+    T: float,
+    Q: np.ndarray,
+    tol: float,
+) -> tuple[np.ndarray, float, str]:
+    """Solve one window on the sample grid; return the samples, IPOPT's wall time, status."""
+    import casadi as ca
+
+    a, b = i0 + 1, i_f - 1  # free samples; the rest is the nominal's
+    # at a trajectory's end, fewer nominal samples are there to hold
+    lo, hi = max(0, a - HELD - STENCIL), min(len(q_nom) - 1, b + HELD + STENCIL)
+    n = q_nom.shape[1]
+    free = ca.SX.sym("q", b - a + 1, n)
+    rows = [ca.DM(q_nom[k]).T for k in range(lo, a)] + [free[k, :] for k in range(b - a + 1)]
+    rows += [ca.DM(q_nom[k]).T for k in range(b + 1, hi + 1)]
+    Qs = ca.DM(np.sqrt(Q))
+    cost = 0
+    for k in range(STENCIL, len(rows) - STENCIL):
+        d3 = (rows[k + 2] - 2 * rows[k + 1] + 2 * rows[k - 1] - rows[k - 2]) / (2 * T**3)
+        cost += T * ca.sumsqr(d3 * Qs.T)
+    g = []
+    for k in range(b - a + 1):
+        R, p = fk(free[k, :].T)
+        xk = x[a + k]
+        if task == "planar":  # x, y and the heading, as sin of the heading error
+            g += [p[0] - xk[0], p[1] - xk[1], R[1, 0] * np.cos(xk[2]) - R[0, 0] * np.sin(xk[2])]
+        elif task == "position":
+            g += [p[0] - xk[0], p[1] - xk[1], p[2] - xk[2]]
+        else:
+            raise SystemExit(f"bench_peer compares planar and position tasks, not {task}")
+    # in units of the nominal's cost: the raw jerk terms are ~1e14 and IPOPT's steps fail
+    c0 = _squared(q_nom, T, Q, i0, i_f)
+    nlp = {"x": ca.vec(free), "f": cost / c0, "g": ca.vertcat(*g)}
+    opts = {
+        "ipopt.tol": tol,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "ipopt.max_iter": 500,
+    }
+    solver = ca.nlpsol("peer", "ipopt", nlp, opts)
+    start = time.perf_counter()
+    sol = solver(x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=0, ubg=0)
+    wall = time.perf_counter() - start
+    out = q_nom.copy()
+    out[a : b + 1] = np.asarray(sol["x"]).reshape(n, b - a + 1).T
+    return out, wall, str(solver.stats()["return_status"])
+
+
+def _squared(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
+    """The squared measure over the window and the stencil's reach (the report's)."""
+    inst = instantaneous_cost(q, T, Q)[max(0, i0 - STENCIL - HELD) : i_f + STENCIL + HELD + 1]
+    return float(T * inst @ inst)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--configs", nargs="+", default=THESIS)
+    parser.add_argument("--tol", type=float, default=1e-8)
+    args = parser.parse_args()
+    cost_ratios, time_ratios = [], []
+    checks: list[tuple[float, bool]] = []
+    print(
+        f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
+        f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s}  status"
+    )
+    for name in args.configs:
+        problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
+        result = plan(dataclasses.replace(problem, workers=1))
+        fk = casadi_tool(problem.robot)
+        T, Q = problem.settings.period, np.asarray(problem.settings.Q)
+        nominal = result.nominal
+        for w, wr in zip(result.windows, result.window_results, strict=True):
+            ours = _squared(result.q, T, Q, w.i0, w.i_f)
+            q_peer, wall, status = peer_window(
+                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol
+            )
+            theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
+            # the peer's samples are a motion too: on the path, inside the limits
+            track = float(tracking_errors(problem.robot, problem.task, q_peer, nominal.x).max())
+            usage = limit_usage(q_peer, T, problem.settings.limits_of(problem.robot))
+            checks.append((track, not usage.violations))
+            cost_ratios.append(ours / theirs)
+            time_ratios.append(wall / wr.solve_s)
+            print(
+                f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
+                f"{ours / theirs:7.4f} {wr.solve_s:10.3f} {wall:9.3f} {wall / wr.solve_s:11.1f}"
+                f"  {status}",
+                flush=True,
+            )
+    within = sum(r <= 1.01 for r in cost_ratios)
+    print()
+    print(
+        f"windows {len(cost_ratios)}: mjplan within 1 % of the peer's cost (or lower) on "
+        f"{within}; median cost ratio mjplan/peer {statistics.median(cost_ratios):.4f}, "
+        f"worst {max(cost_ratios):.4f}"
+    )
+    print(
+        f"peer's samples: worst tracking error {max(c[0] for c in checks):.1e} [m or rad], "
+        f"inside the limits in {sum(c[1] for c in checks)} of {len(checks)} windows"
+    )
+    print(
+        f"median time ratio peer/mjplan {statistics.median(time_ratios):.1f} "
+        f"(min {min(time_ratios):.1f}, max {max(time_ratios):.1f}; the target is >= 10)"
+    )
+
+
+if __name__ == "__main__":
+    main()

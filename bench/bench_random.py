@@ -187,9 +187,12 @@ def run_one(job: tuple[str, int, int, bool]) -> dict[str, Any]:
     half = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), np.inf)
     pos_frac = float(np.max(np.abs(q - 0.5 * (lo + hi)) / half))
     inst_n, inst_p = result.inst_nominal, result.inst_plan
-    failed = [r for r in result.window_results if r.status.startswith("failed")]
-    closure = [r for r in failed if "closure" in r.status]
+    # a window fails when nothing of it could be spliced for a reason other than the
+    # nominal being as good (closure, error); the words are in its status
+    failed = [r for r in result.window_results if r.stop in ("closure_failed", "error")]
+    closure = [r for r in failed if r.stop == "closure_failed"]
     spikes = 0
+    spike_at: list[str] = []
     for w, r in zip(result.windows, result.window_results, strict=False):
         if r.samples is None:
             continue
@@ -199,6 +202,10 @@ def run_one(job: tuple[str, int, int, bool]) -> dict[str, Any]:
             level = max(interior, inst_n[a:b].max())
             if inst_p[a:b].max() > 1.5 * level:
                 spikes += 1
+                spike_at.append(
+                    f"t = {result.nominal.t[end]:.3f} s: plan {inst_p[a:b].max():.4g} against "
+                    f"{level:.4g} (window {w.t0:.3f} .. {w.tf:.3f} s, {r.stop})"
+                )
     sq_n = T * float(np.sum(inst_n**2))
     sq_p = T * float(np.sum(inst_p**2))
     out.update(
@@ -214,7 +221,7 @@ def run_one(job: tuple[str, int, int, bool]) -> dict[str, Any]:
         windows=len(result.windows),
         failed_windows=len(failed),
         closure_failures=len(closure),
-        failed_status=[r.status for r in failed],
+        failed_status=[r.status for r in failed] + spike_at,
         spikes=spikes,
         start_s=result.timings["start_s"],
         total_s=result.timings["total_s"],

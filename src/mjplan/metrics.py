@@ -142,8 +142,9 @@ def find_windows(
 
     Each run of samples above ``threshold`` is widened by ``lead`` seconds on both sides;
     windows that overlap, or leave fewer than ``merge_gap`` seconds of nominal between
-    them, are merged; the result is clipped to the samples where the boundary states and
-    the five-point measure are defined (index 2 .. N-3).
+    them, are merged; the result is clipped to the samples where the boundary states have
+    a jerk (index 3 .. N-4, the seven-point difference's reach), so that a C3 splice
+    matches the jerk at both ends also at the trajectory's first and last samples.
 
     Two windows a few samples apart each join the nominal in between: the five-point
     stencils of both splices overlap there, and each window was optimized against a
@@ -171,7 +172,9 @@ def find_windows(
     runs = edges.reshape(-1, 2)  # [start, stop) of each run
     pad = round(lead / T)
     gap = pad if merge_gap is None else round(merge_gap / T)
-    lo_lim, hi_lim = 2, len(t) - 3
+    # at 2 and N-3 the state has no jerk: a window ending there is C2, and its optimum could
+    # end the trajectory on a jerk step (4.5x the nominal's on a random planar6 path)
+    lo_lim, hi_lim = 3, len(t) - 4
     merged: list[list[int]] = []
     for a, b in runs:
         lo, hi = max(a - pad, lo_lim), min(b - 1 + pad, hi_lim)

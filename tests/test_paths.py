@@ -12,6 +12,7 @@ from conftest import ROOT
 
 from mjplan.cli import main
 from mjplan.config import ConfigError, load_config, read_path_file
+from mjplan.io import config_digest, file_digest, load_run
 from mjplan.planner import build
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory, TrajectoryError
@@ -125,3 +126,19 @@ def test_the_run_reports_what_the_file_became(tmp_path, capsys):
         "reduced_blends": 2,
         "smallest_blend_radius": pytest.approx(0.45 * 0.06),
     }
+
+
+def test_an_edited_path_file_makes_the_run_stale(tmp_path):
+    rows = "x,y\n1.0,0.0\n1.4,0.0\n1.4,0.3\n"
+    cfg = _config_with_file(tmp_path, rows, speeds=[0.5])
+    before = config_digest(cfg.path)
+    assert before != file_digest(cfg.path)  # the path file is covered, not only the YAML
+    (tmp_path / "path.csv").write_text(rows.replace("1.4,0.3", "1.4,-0.3"))
+    assert config_digest(cfg.path) != before
+    # a run of the old path is drawn with a warning (mirrored: the same sample count)
+    out = tmp_path / "run"
+    (tmp_path / "path.csv").write_text(rows)
+    assert main(["run", str(cfg.path), "--out", str(out), "--nominal-only", "--quiet"]) == 0
+    (tmp_path / "path.csv").write_text(rows.replace("1.4,0.3", "1.4,-0.3"))
+    warnings = load_run(out, config=cfg.path).warnings
+    assert any("has changed since run" in w for w in warnings)

@@ -83,8 +83,33 @@ def file_digest(path: str | Path | None) -> str | None:
 
 
 def config_digest(config_path: str | Path | None) -> str | None:
-    """Return the SHA-256 of a config file's bytes (None without a file)."""
-    return file_digest(config_path)
+    """Return the SHA-256 of a config file's bytes (None without a file).
+
+    A config that reads its path from a file (``trajectory.file``) is as stale as that
+    file: then the digest covers the config's bytes and the path file's.
+    """
+    digest = file_digest(config_path)
+    if digest is None or config_path is None:
+        return digest
+    path_file = _path_file(Path(config_path))
+    if path_file is None:
+        return digest
+    h = hashlib.sha256(Path(config_path).read_bytes())
+    h.update(b"\0" + (path_file.read_bytes() if path_file.is_file() else b"missing"))
+    return h.hexdigest()
+
+
+def _path_file(config_path: Path) -> Path | None:
+    """The path file a config names (``trajectory.file``), or None."""
+    import yaml  # a config is YAML; an unreadable one has no path file to cover
+
+    try:
+        data = yaml.safe_load(config_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    traj = data.get("trajectory") if isinstance(data, dict) else None
+    name = traj.get("file") if isinstance(traj, dict) else None
+    return config_path.parent / name if isinstance(name, str) else None
 
 
 def model_digest(robot: Robot) -> str | None:

@@ -80,3 +80,34 @@ def test_limits_hold_under_the_norm_objective(tmp_path):
         assert r.samples is not None or "passes the position limit" in r.status
     assert sum(r.samples is not None for r in result.window_results) >= 4
     assert result.plan_cost.cost < result.nominal_cost.cost
+
+
+def test_limits_the_optimum_keeps_do_not_hold_the_norm_objective_back(tmp_path):
+    # the constrained RRRTT nominal comes near joint 1's speed limit, so the limit rows
+    # enter the prox-linear SOCPs; Clarabel once stalled on them (InsufficientProgress) and
+    # the SQP stopped early at 2.3x the cost it reaches with the limits widened tenfold,
+    # although that optimum keeps the real limits
+    import dataclasses
+
+    from mjplan.config import load_config
+    from mjplan.limits import limit_usage
+    from mjplan.planner import build, plan
+
+    # the thesis's mesh settings (cubic lines, one start), two mesh iterations: enough to
+    # show it (the stall was on the first mesh: 1422 against 617 before the fix)
+    cfg = _config(
+        tmp_path,
+        optimizer__objective="norm",
+        optimizer__max_mesh_iterations=2,
+        optimizer__line_order=3,
+        optimizer__extra_starts=[],
+    )
+    problem = build(load_config(cfg))
+    real = problem.optimizer.limits
+    wide = dataclasses.replace(real, velocity=10 * real.velocity)
+    free = plan(
+        dataclasses.replace(problem, optimizer=dataclasses.replace(problem.optimizer, limits=wide))
+    )
+    assert not limit_usage(free.q, problem.settings.period, real).violations
+    held = plan(problem)
+    assert held.plan_cost.cost <= 1.05 * free.plan_cost.cost

@@ -151,13 +151,19 @@ def _settings(equilibrate: bool) -> clarabel.DefaultSettings:
 
 
 def _solve_conic(sub: ConicSubproblem) -> FloatArray:
-    """Solve a subproblem (Clarabel wants CSC and the upper triangle of P)."""
+    """Solve a subproblem (Clarabel wants CSC and the upper triangle of P).
+
+    A prox-linear SOCP with limit rows can stall with Clarabel's equilibration
+    (``InsufficientProgress`` on rrrtt_constrained's speed limits) and solve without it:
+    then it is solved again without.
+    """
     Pu = sparse.triu(sub.P, format="csc")
-    settings = _settings(sub.equilibrate)
-    sol = clarabel.DefaultSolver(
-        Pu, sub.q, sparse.csc_matrix(sub.A), sub.b, sub.cones, settings
-    ).solve()
+    A = sparse.csc_matrix(sub.A)
+    sol = clarabel.DefaultSolver(Pu, sub.q, A, sub.b, sub.cones, _settings(sub.equilibrate)).solve()
     status = str(sol.status)
+    if status not in ("Solved", "AlmostSolved") and sub.equilibrate:
+        sol = clarabel.DefaultSolver(Pu, sub.q, A, sub.b, sub.cones, _settings(False)).solve()
+        status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
         raise SolverError(f"Clarabel subproblem ended with status {status}", status, sub)
     return np.asarray(sol.x)

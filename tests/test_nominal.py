@@ -68,7 +68,9 @@ def test_windows_widen_merge_and_clip():
     inst[160:170] = 700
     inst[900:995] = 800  # clipped at the end
     wins = find_windows(t, q, inst, 500.0, 0.1)
-    assert [(w.i0, w.i_f) for w in wins] == [(2, 269), (800, 997)]
+    # clipped to 3 .. N-4, where the boundary states have a jerk (seven-point difference)
+    assert [(w.i0, w.i_f) for w in wins] == [(3, 269), (800, 996)]
+    assert all(w.start.qddd is not None and w.end.qddd is not None for w in wins)
     assert wins[0].nominal.peak == 700
     assert wins[0].nominal.cost == pytest.approx(T * (10 * 600 + 10 * 700))
     np.testing.assert_allclose(wins[0].start.qd, 1.0)

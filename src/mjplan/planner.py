@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from mjplan._threads import one_blas_thread
 from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ShapeError
@@ -523,7 +524,20 @@ def plan(
         progress: Called as ``progress(done, total)`` after each window (for the CLI).
         nlp: The NLP solver of each mesh (default: mjplan's SQP on Clarabel); the
             benchmarks pass the thesis's way here. Must be picklable for the pool.
+
+    BLAS runs on one thread meanwhile (:mod:`mjplan._threads`): the plan is the same to
+    the byte in this process, in a pool and on a Dask worker.
     """
+    with one_blas_thread():
+        return _plan(problem, optimize, progress, nlp)
+
+
+def _plan(
+    problem: Problem,
+    optimize: bool,
+    progress: Callable[[int, int], None] | None,
+    nlp: Callable[..., SolveResult],
+) -> PlanResult:
     t_start = time.perf_counter()
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mjplan._threads import one_blas_thread
 from mjplan.compensator import (
     Compensator,
     CompensatorGains,
@@ -290,8 +291,24 @@ def study_run(
 
     Run i draws its kinematic errors from ``numpy.random.default_rng([seed, i])`` and its
     sensor noise from ``default_rng([seed, i, 1])``, so it is the same wherever and in
-    whatever order it runs (one process, a pool, a Dask cluster).
+    whatever order it runs (one process, a pool, a Dask cluster), with BLAS on one thread
+    (:mod:`mjplan._threads`).
     """
+    with one_blas_thread():
+        return _study_run(robot, task, refs, gains, Q, settings, seed, index, x_task)
+
+
+def _study_run(
+    robot: Robot,
+    task: TaskSpace,
+    refs: dict[str, PlanReference],
+    gains: CompensatorGains,
+    Q: FloatArray,
+    settings: CompensationSettings,
+    seed: int,
+    index: int,
+    x_task: FloatArray | None,
+) -> StudyRun:
     rng = np.random.default_rng([seed, index])
     errors = sample_errors(robot, settings.offset_std, settings.length_std, rng)
     true_robot = disturbed_robot(robot, errors)

@@ -19,8 +19,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from mjplan.config import load_config
-from mjplan.optimize.solver import solve
-from mjplan.planner import _plan, build
+from mjplan.planner import build, plan
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,13 +30,14 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     problem = build(load_config(ROOT / "configs" / f"{args.config}.yaml"))
-    _plan(problem, False, None, solve)  # the compiled kernels loaded once, outside the timing
+    unlimited = plan.__wrapped__  # type: ignore[attr-defined]
+    unlimited(problem, optimize=False)  # the compiled kernels loaded once, outside the timing
     times: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
     plans: dict[int, np.ndarray] = {}
     for _ in range(args.repeat):
         for n in (1, 2):
             with threadpool_limits(limits=n, user_api="blas"):
-                r = _plan(problem, True, None, solve)
+                r = unlimited(problem)
             times[n].append((r.timings["total_s"], r.timings["windows_s"]))
             plans[n] = r.q
     med = {n: [statistics.median(x) for x in zip(*times[n], strict=True)] for n in times}

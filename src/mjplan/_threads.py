@@ -16,7 +16,10 @@ from collections.abc import Iterator
 
 @contextlib.contextmanager
 def one_blas_thread() -> Iterator[None]:
-    """Limit the loaded BLAS libraries to one thread inside the block."""
+    """Limit the loaded BLAS libraries to one thread inside the block.
+
+    Also a decorator (``@one_blas_thread()``); the undecorated function is ``__wrapped__``.
+    """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):

@@ -509,6 +509,7 @@ def check_reachable(problem: Problem) -> FloatArray:
     return np.stack(poses)
 
 
+@one_blas_thread()
 def plan(
     problem: Problem,
     *,
@@ -528,16 +529,6 @@ def plan(
     BLAS runs on one thread meanwhile (:mod:`mjplan._threads`): the plan is the same to
     the byte in this process, in a pool and on a Dask worker.
     """
-    with one_blas_thread():
-        return _plan(problem, optimize, progress, nlp)
-
-
-def _plan(
-    problem: Problem,
-    optimize: bool,
-    progress: Callable[[int, int], None] | None,
-    nlp: Callable[..., SolveResult],
-) -> PlanResult:
     t_start = time.perf_counter()
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start

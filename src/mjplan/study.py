@@ -276,6 +276,7 @@ class StudyResult:
         return 1.0 - opt.cost / nom.cost
 
 
+@one_blas_thread()
 def study_run(
     robot: Robot,
     task: TaskSpace,
@@ -294,21 +295,6 @@ def study_run(
     whatever order it runs (one process, a pool, a Dask cluster), with BLAS on one thread
     (:mod:`mjplan._threads`).
     """
-    with one_blas_thread():
-        return _study_run(robot, task, refs, gains, Q, settings, seed, index, x_task)
-
-
-def _study_run(
-    robot: Robot,
-    task: TaskSpace,
-    refs: dict[str, PlanReference],
-    gains: CompensatorGains,
-    Q: FloatArray,
-    settings: CompensationSettings,
-    seed: int,
-    index: int,
-    x_task: FloatArray | None,
-) -> StudyRun:
     rng = np.random.default_rng([seed, index])
     errors = sample_errors(robot, settings.offset_std, settings.length_std, rng)
     true_robot = disturbed_robot(robot, errors)

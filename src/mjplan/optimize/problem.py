@@ -156,6 +156,9 @@ class WindowProblem:
         self._q_nodes = self._reference_q(self.gauss_times)
         self.A, self.F = self._constraints()
         self.penalty_rows = self._snap_rows(turn)
+        # dense copies for the SQP's subproblems, assembled dense (they are small)
+        self.A_dense = self.A.toarray()
+        self.penalty_dense = self.penalty_rows.toarray()
 
     # ------------------------------------------------------------------ layout
     @property

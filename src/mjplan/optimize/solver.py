@@ -18,7 +18,7 @@ promises less than ``tol`` relative decrease, or after ``max_iter`` steps.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import clarabel
@@ -81,11 +81,11 @@ class StepRows:
     them.
 
     Attributes:
-        G: Row matrix, shape (k, Nz).
+        G: Row matrix, shape (k, Nz), dense or sparse.
         h: Right-hand side, shape (k,).
     """
 
-    G: sparse.csc_matrix
+    G: FloatArray | sparse.spmatrix
     h: FloatArray
 
 
@@ -99,7 +99,8 @@ class ConicSubproblem:
     cones of the ``norm`` model.
 
     Attributes:
-        P, q, A, b, cones: The data Clarabel takes.
+        P: The upper triangle of the objective's Hessian, CSC (what Clarabel takes).
+        q, A, b, cones: The rest of the data Clarabel takes (A in CSC).
         nz: Length of the step.
         step_scale: Unit of each step variable, shape (nz,).
         equilibrate: Let Clarabel equilibrate the data (off for the Gauss-Newton QP, which
@@ -130,16 +131,32 @@ class ConicSubproblem:
 
 @dataclass(frozen=True)
 class _Model:
-    """The objective's part of a subproblem: P, q, and the rows that belong to the model."""
+    """The objective's part of a subproblem, dense.
 
-    P: sparse.csc_matrix
+    The subproblems are small (tens to a few hundred variables), where one dense assembly
+    converted to CSC once costs a fraction of stacking sparse blocks.
+
+    Attributes:
+        P: Hessian of the model, shape (w, w): the step's variables, then the model's own
+            (the ``norm`` model's epigraph variables).
+        q: Its linear term, shape (w,).
+        step_scale: Unit of each step variable, shape (nz,).
+        box: Trust-region radius of each step variable in its unit (rows ``|x| <= box``),
+            or None.
+        cone_rows: The second-order cones' rows, shape (m, w), and their right-hand side.
+        predicted: The model's decrease for a step d (in cost units, before the limits).
+        unit: The subproblem's objective unit, in cost units.
+    """
+
+    P: FloatArray
     q: FloatArray
     step_scale: FloatArray
-    box: sparse.csc_matrix | None  # nonnegative rows on x (the trust region)
-    box_rhs: FloatArray
-    cone_rows: sparse.csc_matrix | None
+    box: FloatArray | None
+    cone_rows: FloatArray | None
     cone_rhs: FloatArray
     cones: list[object]
+    predicted: Callable[[FloatArray], float]
+    unit: float
 
 
 def _settings(equilibrate: bool) -> clarabel.DefaultSettings:
@@ -151,18 +168,20 @@ def _settings(equilibrate: bool) -> clarabel.DefaultSettings:
 
 
 def _solve_conic(sub: ConicSubproblem) -> FloatArray:
-    """Solve a subproblem (Clarabel wants CSC and the upper triangle of P).
+    """Solve a subproblem.
 
     A prox-linear SOCP with limit rows can stall with Clarabel's equilibration
     (``InsufficientProgress`` on rrrtt_constrained's speed limits) and solve without it:
     then it is solved again without.
     """
-    Pu = sparse.triu(sub.P, format="csc")
-    A = sparse.csc_matrix(sub.A)
-    sol = clarabel.DefaultSolver(Pu, sub.q, A, sub.b, sub.cones, _settings(sub.equilibrate)).solve()
+    sol = clarabel.DefaultSolver(
+        sub.P, sub.q, sub.A, sub.b, sub.cones, _settings(sub.equilibrate)
+    ).solve()
     status = str(sol.status)
     if status not in ("Solved", "AlmostSolved") and sub.equilibrate:
-        sol = clarabel.DefaultSolver(Pu, sub.q, A, sub.b, sub.cones, _settings(False)).solve()
+        sol = clarabel.DefaultSolver(
+            sub.P, sub.q, sub.A, sub.b, sub.cones, _settings(False)
+        ).solve()
         status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
         raise SolverError(f"Clarabel subproblem ended with status {status}", status, sub)
@@ -198,75 +217,106 @@ def build_subproblem(
     Raises:
         SolverError: The evaluation has no Jacobian, or the step's parameter is missing.
     """
+    return _assemble(problem, _model(problem, ev, radius, t_prox), z, inequalities, elastic)
+
+
+def _model(
+    problem: WindowProblem, ev: Evaluation, radius: float | None, t_prox: float | None
+) -> _Model:
     if ev.G is None:
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
-    squared = problem.objective == "squared"
-    if squared:
+    if problem.objective == "squared":
         if radius is None:
             raise SolverError("the squared step needs a trust-region radius", "no radius")
-        model = _gauss_newton(problem, ev, radius)
-    else:
-        if t_prox is None:
-            raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
-        model = _prox_linear(problem, ev, t_prox)
-    S = sparse.diags(model.step_scale)
-    rows = [sparse.csc_matrix(r.G) @ S for r in inequalities]
-    rhs = [np.asarray(r.h, dtype=float) for r in inequalities]
-    n_slack = sum(M.shape[0] for M in rows) if elastic is not None else 0
+        return _gauss_newton(problem, ev, radius)
+    if t_prox is None:
+        raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
+    return _prox_linear(problem, ev, t_prox)
+
+
+def _assemble(
+    problem: WindowProblem,
+    model: _Model,
+    z: FloatArray,
+    inequalities: Sequence[StepRows],
+    elastic: float | None,
+) -> ConicSubproblem:
+    """Stack a model, the equalities and the inequality rows into one subproblem.
+
+    Every block is written into one dense matrix, converted to CSC once.
+    """
+    nz = problem.nz
+    squared = problem.objective == "squared"
+    scale = model.step_scale
+    G = [
+        (r.G.toarray() if sparse.issparse(r.G) else np.asarray(r.G, dtype=float)) * scale[None, :]
+        for r in inequalities
+    ]
+    h = [np.asarray(r.h, dtype=float) for r in inequalities]
+    n_ineq = sum(g.shape[0] for g in G)
     model_width = model.P.shape[0]
+    n_slack = n_ineq if elastic is not None else 0
     width = model_width + n_slack
-
-    def widen(M: sparse.spmatrix) -> sparse.csc_matrix:
-        extra = width - M.shape[1]
-        return sparse.hstack([M, sparse.csc_matrix((M.shape[0], extra))], format="csc")
-
-    P, qv = model.P, model.q
-    if elastic is None:
-        ineq = [_unit_rows(widen(G), h) for G, h in zip(rows, rhs, strict=True)]
-    else:
-        # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``: always
-        # feasible, so a start outside a limit is brought inside by the steps
-        G = sparse.vstack(rows, format="csc") if rows else sparse.csc_matrix((0, problem.nz))
-        # the rows act on the step; the norm model's epigraph variables follow it
-        G = sparse.hstack([G, sparse.csc_matrix((G.shape[0], model_width - G.shape[1]))])
-        eye = sparse.identity(n_slack, format="csc")
-        pad = sparse.csc_matrix((n_slack, model_width))
-        ineq = [
-            (sparse.hstack([G, -eye], format="csc"), np.concatenate([np.zeros(0), *rhs])),
-            (sparse.hstack([pad, -eye], format="csc"), np.zeros(n_slack)),
-        ]
-        P = sparse.block_diag([P, sparse.csc_matrix((n_slack, n_slack))], format="csc")
-        qv = np.concatenate([qv, np.full(n_slack, elastic)])
-    nonneg = ([widen(model.box)] if model.box is not None else []) + [g for g, _ in ineq]
-    nonneg_rhs = [model.box_rhs] + [h for _, h in ineq]
-    cone_rows = [widen(model.cone_rows)] if model.cone_rows is not None else []
-    Aeq, beq = widen(problem.A @ S), problem.F - problem.A @ z
+    n_eq = problem.A.shape[0]
+    n_box = 2 * nz if model.box is not None else 0
+    n_cone = model.cone_rows.shape[0] if model.cone_rows is not None else 0
+    n_slack_rows = n_slack  # s >= 0
+    A = np.zeros((n_eq + n_box + n_ineq + n_slack_rows + n_cone, width))
+    b = np.zeros(A.shape[0])
+    # the equalities A d = F - A z
+    A[:n_eq, :nz] = problem.A_dense * scale[None, :]
+    b[:n_eq] = problem.F - problem.A @ z
     if squared:  # in the Jacobi-scaled units an equality row can be 1e-10 small
-        Aeq, beq = _unit_rows(Aeq, beq)
-    A = sparse.vstack([Aeq, *nonneg, *cone_rows], format="csc")
-    b = np.concatenate([beq, *nonneg_rhs, model.cone_rhs])
-    cones: list[object] = [clarabel.ZeroConeT(problem.A.shape[0])]
-    n_nonneg = sum(M.shape[0] for M in nonneg)
-    if n_nonneg:
-        cones.append(clarabel.NonnegativeConeT(n_nonneg))
+        _unit_rows(A[:n_eq], b[:n_eq])
+    row = n_eq
+    if model.box is not None:  # the trust region |x| <= box
+        idx = np.arange(nz)
+        A[row + idx, idx] = 1.0
+        A[row + nz + idx, idx] = -1.0
+        b[row : row + n_box] = np.tile(model.box, 2)
+        row += n_box
+    if n_ineq:
+        A[row : row + n_ineq, :nz] = np.vstack(G)
+        b[row : row + n_ineq] = np.concatenate(h)
+        if elastic is None:
+            _unit_rows(A[row : row + n_ineq], b[row : row + n_ineq])
+        else:
+            # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``:
+            # always feasible, so a start outside a limit is brought inside by the steps
+            idx = np.arange(n_slack)
+            A[row + idx, model_width + idx] = -1.0
+            A[row + n_ineq + idx, model_width + idx] = -1.0
+        row += n_ineq + n_slack_rows
+    if model.cone_rows is not None:
+        A[row:, :model_width] = model.cone_rows
+        b[row:] = model.cone_rhs
+    P, qv = model.P, model.q
+    if n_slack:
+        P = np.zeros((width, width))
+        P[:model_width, :model_width] = model.P
+        qv = np.concatenate([model.q, np.full(n_slack, elastic)])
+    cones: list[object] = [clarabel.ZeroConeT(n_eq)]
+    if n_box + n_ineq + n_slack_rows:
+        cones.append(clarabel.NonnegativeConeT(n_box + n_ineq + n_slack_rows))
     return ConicSubproblem(
-        P,
+        sparse.csc_matrix(np.triu(P)),
         qv,
-        A,
+        sparse.csc_matrix(A),
         b,
         cones + model.cones,
-        problem.nz,
-        model.step_scale,
+        nz,
+        scale,
         not squared,
         slack=(model_width, n_slack),
     )
 
 
-def _unit_rows(M: sparse.csc_matrix, rhs: FloatArray) -> tuple[sparse.csc_matrix, FloatArray]:
-    """Scale the rows of ``M x (=, <=) rhs`` to unit norm (the same constraints)."""
-    norms = np.sqrt(np.asarray(M.multiply(M).sum(axis=1)).ravel())
+def _unit_rows(M: FloatArray, rhs: FloatArray) -> None:
+    """Scale the rows of ``M x (=, <=) rhs`` to unit norm in place (the same constraints)."""
+    norms = np.sqrt(np.einsum("ij,ij->i", M, M))
     inv = 1.0 / np.where(norms > 0, norms, 1.0)
-    return sparse.csc_matrix(sparse.diags(inv) @ M), np.asarray(rhs, dtype=float) * inv
+    M *= inv[:, None]
+    rhs *= inv
 
 
 def _residuals(problem: WindowProblem, ev: Evaluation) -> tuple[FloatArray, FloatArray]:
@@ -280,7 +330,7 @@ def _residuals(problem: WindowProblem, ev: Evaluation) -> tuple[FloatArray, Floa
     sq = np.sqrt(problem.quad_weights)[:, None] * np.sqrt(problem.Q)[None, :]
     res = np.concatenate([(sq * ev.qddd).reshape(-1), ev.penalty])
     J = (sq[:, :, None] * ev.G).reshape(-1, problem.nz)
-    return res, np.vstack([J, problem.penalty_rows.toarray()])
+    return res, np.vstack([J, problem.penalty_dense])
 
 
 def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Model:
@@ -300,11 +350,15 @@ def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Mod
     unit = size / norms
     Js = Jr / norms[None, :]
     # the model ||res + Jr d||^2 divided by ||res||^2: the minimizer is unchanged
-    P = sparse.csc_matrix(2.0 * (Js.T @ Js) + 1e-12 * np.eye(nz))
+    P = 2.0 * (Js.T @ Js)
+    P[np.diag_indices(nz)] += 1e-12
     qv = 2.0 * (Js.T @ res) / size
-    eye = sparse.identity(nz, format="csc")
-    box = sparse.vstack([eye, -eye], format="csc")
-    return _Model(P, qv, unit, box, np.tile(radius / unit, 2), None, np.zeros(0), [])
+    now = float(res @ res)
+
+    def predicted(d: FloatArray) -> float:
+        return now - float(np.sum((res + Jr @ d) ** 2))
+
+    return _Model(P, qv, unit, radius / unit, None, np.zeros(0), [], predicted, max(now, 1e-300))
 
 
 def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Model:
@@ -317,7 +371,8 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     a = sQ[None, :] * ev.qddd  # (B, n)
     M = sQ[None, :, None] * ev.G  # (B, n, nz)
     c = problem.quad_weights
-    current = float(c @ np.linalg.norm(a, axis=1) + ev.penalty @ ev.penalty)
+    p = ev.penalty
+    current = float(c @ np.linalg.norm(a, axis=1) + p @ p)
     # Clarabel sees O(1) data: jerk in units of its largest value, cost in units of the
     # current cost, step in units of its natural size |a| / |M|; the minimizer is unchanged
     sa = max(float(np.max(np.abs(a))), 1e-12)
@@ -326,21 +381,34 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     cs = c * sa / scale
     a_s, M_s = a / sa, M * (sd / sa)
     prox = sd**2 / (t_prox * scale)
-    R = problem.penalty_rows
+    R = problem.penalty_dense
     # the snap penalty ||p + R d||^2 is quadratic in the step
-    quad = prox * sparse.identity(nz, format="csc") + (2.0 * sd**2 / scale) * (R.T @ R)
-    P = sparse.block_diag([quad, sparse.csc_matrix((B, B))], format="csc")
-    qv = np.concatenate([(2.0 * sd / scale) * np.asarray(R.T @ ev.penalty), cs])
+    P = np.zeros((nz + B, nz + B))
+    P[:nz, :nz] = (2.0 * sd**2 / scale) * (R.T @ R)
+    P[np.arange(nz), np.arange(nz)] += prox
+    qv = np.concatenate([(2.0 * sd / scale) * (R.T @ p), cs])
     # each cone: slack (s_b, a_b + M_b d) = b - A x, so its rows are (-e_b, 0) and (0, -M_b)
-    blocks = []
-    for k in range(B):
-        top = sparse.csc_matrix(([-1.0], ([0], [nz + k])), shape=(1, nz + B))
-        body = sparse.hstack([sparse.csc_matrix(-M_s[k]), sparse.csc_matrix((n, B))])
-        blocks += [top, body]
-    rows = sparse.vstack(blocks, format="csc")
-    rhs = np.concatenate([np.concatenate([[0.0], a_s[k]]) for k in range(B)])
+    rows = np.zeros((B, n + 1, nz + B))
+    rows[np.arange(B), 0, nz + np.arange(B)] = -1.0
+    rows[:, 1:, :nz] = -M_s
+    rhs = np.concatenate([np.zeros((B, 1)), a_s], axis=1).reshape(-1)
     cones: list[object] = [clarabel.SecondOrderConeT(n + 1)] * B
-    return _Model(P, qv, np.full(nz, sd), None, np.zeros(0), rows, rhs, cones)
+
+    def predicted(d: FloatArray) -> float:
+        p_new = p + problem.penalty_rows @ d
+        return current - float(c @ np.linalg.norm(a + M @ d, axis=1) + p_new @ p_new)
+
+    return _Model(
+        P,
+        qv,
+        np.full(nz, sd),
+        None,
+        rows.reshape(B * (n + 1), nz + B),
+        rhs,
+        cones,
+        predicted,
+        scale,
+    )
 
 
 def _step(
@@ -361,31 +429,16 @@ def _step(
     rows = problem.limit_rows(ev) if weight is not None else None
     extra = list(inequalities)
     if rows is not None:
-        extra.append(StepRows(sparse.csc_matrix(rows[0]), rows[1]))
-    if ev.G is None:  # pragma: no cover - build_subproblem refuses it
-        raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
-    if problem.objective == "squared":
-        res, Jr = _residuals(problem, ev)
-        unit = max(float(np.sum(res**2)), 1e-300)  # the QP's objective is in these units
-    else:
-        sQ, c = np.sqrt(problem.Q), problem.quad_weights
-        a, M = sQ[None, :] * ev.qddd, sQ[None, :, None] * ev.G
-        p = ev.penalty
-        unit = max(float(c @ np.linalg.norm(a, axis=1) + p @ p), 1e-300)
-    elastic = weight / unit if weight is not None and rows is not None else None
-    sub = build_subproblem(
-        problem, ev, z, radius=radius, t_prox=t_prox, inequalities=extra, elastic=elastic
-    )
+        extra.append(StepRows(rows[0], rows[1]))
+    model = _model(problem, ev, radius, t_prox)
+    elastic = weight / model.unit if weight is not None and rows is not None else None
+    sub = _assemble(problem, model, z, extra, elastic)
     x = _solve_conic(sub)
     d = sub.step(x)
     violated = 0.0
     if elastic is not None and rows is not None and weight is not None:
         violated = weight * (float(np.sum(np.maximum(-rows[1], 0.0))) - float(sub.slacks(x).sum()))
-    if problem.objective == "squared":
-        return d, float(np.sum(res**2)) - float(np.sum((res + Jr @ d) ** 2)) + violated
-    p_new = ev.penalty + problem.penalty_rows @ d
-    now = float(c @ np.linalg.norm(a, axis=1) + p @ p)
-    return d, now - float(c @ np.linalg.norm(a + M @ d, axis=1) + p_new @ p_new) + violated
+    return d, model.predicted(d) + violated
 
 
 def solve(

@@ -249,7 +249,8 @@ def _assemble(
     squared = problem.objective == "squared"
     scale = model.step_scale
     G = [
-        (r.G.toarray() if sparse.issparse(r.G) else np.asarray(r.G, dtype=float)) * scale[None, :]
+        (r.G.toarray() if isinstance(r.G, sparse.spmatrix) else np.asarray(r.G, dtype=float))
+        * scale[None, :]
         for r in inequalities
     ]
     h = [np.asarray(r.h, dtype=float) for r in inequalities]

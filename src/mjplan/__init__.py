@@ -1,8 +1,9 @@
 """mjplan: minimum-jerk joint motion for redundant robots on a prescribed tool trajectory.
 
 The package follows P. Freeman's 2012 dissertation; each module holds one concept of it
-(see the README's module map). Importing :mod:`mjplan` loads the core only: the optional
-viewers and plotting libraries, and the compiled kernels, load when first used.
+(see the README's module map). Importing :mod:`mjplan` loads nothing but its error
+types: each public name loads its module when first used, and the optional viewers and
+plotting libraries, and the compiled kernels, when first called.
 
 The public API, in the order of a run::
 
@@ -21,21 +22,73 @@ or, without a config file, :meth:`Problem.create` from a :class:`Robot`, a
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from mjplan.batch import BatchResult, run_batch
-from mjplan.config import RunConfig, from_dict, load_config
 from mjplan.exceptions import MjplanError
-from mjplan.io import RunData, load_run, write_run
-from mjplan.kinematics import TaskKinematics, task_kinematics
-from mjplan.limits import JointLimits, LimitError
-from mjplan.mounting import Stage, mounted
-from mjplan.planner import PlanResult, Problem, UnreachableError, build, plan
-from mjplan.projection import Projection, project_to_task, weighted_pinv
-from mjplan.random_paths import random_path
-from mjplan.robot import Robot, example_robot_names
-from mjplan.tasks import TaskSpace, task_space
-from mjplan.trajectory import TaskTrajectory
+
+if TYPE_CHECKING:
+    from mjplan.batch import BatchResult, run_batch
+    from mjplan.config import RunConfig, from_dict, load_config
+    from mjplan.io import RunData, load_run, write_run
+    from mjplan.kinematics import TaskKinematics, task_kinematics
+    from mjplan.limits import JointLimits, LimitError
+    from mjplan.mounting import Stage, mounted
+    from mjplan.planner import PlanResult, Problem, UnreachableError, build, plan
+    from mjplan.projection import Projection, project_to_task, weighted_pinv
+    from mjplan.random_paths import random_path
+    from mjplan.robot import Robot, example_robot_names
+    from mjplan.tasks import TaskSpace, task_space
+    from mjplan.trajectory import TaskTrajectory
+
+# Each public name and the module that defines it, imported on first use (PEP 562): a
+# command that only reads a config, or prints an error, does not pay for Pinocchio, SciPy
+# and the optimizer, and ``import mjplan`` stays a few milliseconds.
+_LAZY = {
+    "BatchResult": "batch",
+    "run_batch": "batch",
+    "RunConfig": "config",
+    "from_dict": "config",
+    "load_config": "config",
+    "RunData": "io",
+    "load_run": "io",
+    "write_run": "io",
+    "TaskKinematics": "kinematics",
+    "task_kinematics": "kinematics",
+    "JointLimits": "limits",
+    "LimitError": "limits",
+    "Stage": "mounting",
+    "mounted": "mounting",
+    "PlanResult": "planner",
+    "Problem": "planner",
+    "UnreachableError": "planner",
+    "build": "planner",
+    "plan": "planner",
+    "Projection": "projection",
+    "project_to_task": "projection",
+    "weighted_pinv": "projection",
+    "random_path": "random_paths",
+    "Robot": "robot",
+    "example_robot_names": "robot",
+    "TaskSpace": "tasks",
+    "task_space": "tasks",
+    "TaskTrajectory": "trajectory",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mjplan' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mjplan.{module}"), name)
+    globals()[name] = value  # the next lookup is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "BatchResult",
@@ -94,6 +147,8 @@ def write_figures(run: RunData | str | Path, out_dir: str | Path | None = None) 
         raise MjplanError(
             f"the figures need matplotlib ({e.name} is missing): pip install 'mjplan[viz]'"
         ) from e
+    from mjplan.io import RunData, load_run
+
     return draw(run if isinstance(run, RunData) else load_run(run), out_dir)
 
 
@@ -121,5 +176,7 @@ def write_replay(
         raise MjplanError(
             f"the replay needs meshcat ({e.name} is missing): pip install 'mjplan[viz]'"
         ) from e
+    from mjplan.io import RunData, load_run
+
     data = run if isinstance(run, RunData) else load_run(run)
     return write_html(data, path, show_nominal=show_nominal, fps=fps)

@@ -421,54 +421,29 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     """
     s = ctx.settings
     mesh = ctx.first_mesh(s.line_order)
-    plain = ctx.first_mesh(s.line_order, continuity=3)
-    # an extra start whose own mesh is the first one's has nothing to start differently
-    orders = [s.line_order] + [
-        k
-        for k in dict.fromkeys(s.extra_starts)
-        if k != s.line_order and ctx.first_mesh(k, continuity=3) != plain
-    ]
-    # Several starts race: each is solved to start_tol on the first mesh and measured, and
-    # only the lowest is solved on to sqp_tol. Most starts end in the same basin, where
-    # solving each to sqp_tol repeats the same tail of small steps.
-    race = s.start_tol if len(orders) > 1 else None
     candidates: list[_Pass] = []
     errors: list[str] = []
-    for order in orders:
+    for order in dict.fromkeys((s.line_order, *s.extra_starts)):
         if order != s.line_order and candidates and ctx.out_of_time():
             ctx.result.notes.append(f"the start from line order {order} skipped: out of time")
             continue
         t = time.perf_counter()
         try:
             if order == s.line_order:
-                p = _solve_pass(ctx, mesh, par, tol=race)
+                p = _solve_pass(ctx, mesh, par)
             else:
                 own = ctx.first_mesh(order, continuity=3)
+                if own == ctx.first_mesh(s.line_order, continuity=3):
+                    continue  # nothing on this window to start differently
                 pre = _solve_pass(ctx, own, par, measure=False, continuity=3)
                 carried = interpolate(pre.problem, pre.z, mesh)
-                p = _solve_pass(ctx, mesh, par, carried, warm=pre.problem.latest_closure, tol=race)
+                p = _solve_pass(ctx, mesh, par, carried, warm=pre.problem.latest_closure)
         except ClosureError as e:
             ctx.result.starts.append(StartOutcome(order, np.inf, time.perf_counter() - t, str(e)))
             errors.append(str(e))
             continue
         ctx.result.starts.append(StartOutcome(order, p.objective, time.perf_counter() - t))
         candidates.append(p)
-    if race is not None and candidates:
-        lowest = min(candidates, key=lambda p: p.objective)
-        candidates = [lowest]
-        if not ctx.out_of_time():
-            try:
-                candidates = [
-                    _solve_pass(
-                        ctx,
-                        lowest.problem.mesh,
-                        lowest.problem.par,
-                        lowest.z,
-                        warm=lowest.problem.latest_closure,
-                    )
-                ]
-            except ClosureError as e:  # the race's pass stands
-                ctx.result.notes.append(f"the lowest start not solved on to sqp_tol: {e}")
     if not candidates:
         short = split_ends(mesh, s.end_length)
         if short != mesh:
@@ -566,7 +541,6 @@ def _solve_pass(
     warm: tuple[FloatArray, FloatArray] | None = None,
     measure: bool = True,
     continuity: int | None = None,
-    tol: float | None = None,
 ) -> _Pass:
     """Transcribe one mesh, solve it, and (``measure``) test it and sample its splice.
 
@@ -583,7 +557,6 @@ def _solve_pass(
         warm: Times [s] and positions to start the closure from (None: the reference).
         measure: Also run the convergence test and sample and measure the splice.
         continuity: The boundary conditions (default: the splice's).
-        tol: The SQP's tolerance (default: ``sqp_tol``, or ``start_tol`` unmeasured).
 
     Raises:
         ClosureError: The closure failed: no feasible start, or at the solution's test
@@ -591,7 +564,7 @@ def _solve_pass(
     """
     for _ in range(_GAP_SPLITS):
         try:
-            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
+            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
         except _GapError as gap:
             split = split_at(mesh, gap.times)
             if len(split) == len(mesh):
@@ -603,7 +576,7 @@ def _solve_pass(
             z_start = interpolate(gap.problem, gap.z, split)
             warm = gap.problem.latest_closure
             mesh = split
-    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
+    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
 
 
 class _GapError(ClosureError):
@@ -627,7 +600,6 @@ def _solve_once(
     warm: tuple[FloatArray, FloatArray] | None,
     measure: bool,
     continuity: int | None,
-    tol: float | None = None,
 ) -> _Pass:
     """One transcription of ``mesh`` solved (see :func:`_solve_pass`)."""
     s, w = ctx.settings, ctx.window
@@ -654,8 +626,7 @@ def _solve_once(
     try:
         z0 = _feasible_start(problem, z_start)
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
-        if tol is None:
-            tol = s.sqp_tol if measure else s.start_tol
+        tol = s.sqp_tol if measure else s.start_tol
         budget = {"deadline": ctx.deadline - ctx.measure_s} if ctx.deadline is not None else {}
         sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **budget)
         qp_solves = sol.qp_solves

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -12,6 +13,12 @@ from mjplan.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "urdf"
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _own_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
+    # the suite keeps mjplan's cache (URDF verdicts) in a folder of its own, not the user's
+    os.environ["MJPLAN_CACHE_DIR"] = str(tmp_path_factory.mktemp("mjplan-cache"))
 
 
 @pytest.fixture(scope="session")

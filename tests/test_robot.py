@@ -316,6 +316,39 @@ def test_yourdfpy_is_asked_about_the_chain_only(tmp_path):
     assert yourdfpy_errors(path, joints=[f"joint{i}" for i in range(1, 6)]) == []
 
 
+def test_yourdfpy_verdicts_are_kept_per_file_bytes_and_chain(tmp_path, monkeypatch):
+    monkeypatch.setenv("MJPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    path = _write(tmp_path, _with_branch("revolute", limit='<limit effort="1" velocity="0"/>'))
+    chain = [f"joint{i}" for i in range(1, 6)]
+    full, mine = yourdfpy_errors(path), yourdfpy_errors(path, joints=chain)
+    assert full and mine == []
+    assert len(list((tmp_path / "cache" / "urdf-verdicts").glob("*.json"))) == 2
+
+    # read back, yourdfpy is not asked again: the same verdicts with its loader broken
+    import yourdfpy
+
+    def broken(*args, **kwargs):
+        raise AssertionError("yourdfpy was asked again")
+
+    monkeypatch.setattr(yourdfpy.URDF, "load", broken)
+    assert yourdfpy_errors(path) == full
+    assert yourdfpy_errors(path, joints=chain) == []
+    # an edited file is validated afresh (here by the broken loader, which says so)
+    path.write_text(path.read_text().replace('velocity="0"', 'velocity="1"'))
+    assert yourdfpy_errors(path) == ["yourdfpy cannot read it: yourdfpy was asked again"]
+    monkeypatch.undo()
+
+    # a cache that cannot be written costs time only: the verdict is the same
+    monkeypatch.setenv("MJPLAN_CACHE_DIR", str(path))  # a file, not a folder
+    assert yourdfpy_errors(path) == _validate_fresh(path)
+
+
+def _validate_fresh(path):
+    from mjplan.urdf_checks import _validate_with_yourdfpy
+
+    return _validate_with_yourdfpy(path, None)
+
+
 def test_planar_joint_on_the_chain_is_refused_with_a_true_message(tmp_path):
     path = _write(tmp_path, _with_branch("planar"))
     with pytest.raises(UnsupportedJointError, match=r"'wheel_joint' is a planar joint") as e:

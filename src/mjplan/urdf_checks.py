@@ -15,7 +15,13 @@ arm) may be continuous, unlimited or lack its limits: it is locked, so they neve
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import importlib.metadata
+import json
 import math
+import os
+import tempfile
 import xml.etree.ElementTree as ET
 from collections import Counter
 from collections.abc import Collection
@@ -331,6 +337,11 @@ def _check_limits(joint: UrdfJointInfo, where: str) -> None:
 def yourdfpy_errors(path: Path, joints: Collection[str] | None = None) -> list[str]:
     """Return the problems yourdfpy's strict validation finds in a URDF file.
 
+    yourdfpy imports trimesh and networkx, 0.3 s that a planning run spends on nothing
+    else. Its verdict depends on the file's bytes, the joints and yourdfpy's version only,
+    so it is kept on disk (:func:`cache_dir`) under a digest of the three and read back
+    from there: an edited file, another chain or another yourdfpy is validated afresh.
+
     Args:
         path: Path to a URDF file that :func:`check_urdf` accepted.
         joints: Validate only these joints (and every link); default: every joint.
@@ -340,6 +351,17 @@ def yourdfpy_errors(path: Path, joints: Collection[str] | None = None) -> list[s
     Returns:
         One message per problem; empty when yourdfpy finds none.
     """
+    key = _verdict_key(path, joints)
+    cached = _read_verdict(key) if key is not None else None
+    if cached is not None:
+        return cached
+    problems = _validate_with_yourdfpy(path, joints)
+    if key is not None:
+        _write_verdict(key, problems)
+    return problems
+
+
+def _validate_with_yourdfpy(path: Path, joints: Collection[str] | None) -> list[str]:
     import yourdfpy  # imported here: only this check needs it
 
     try:
@@ -353,3 +375,59 @@ def yourdfpy_errors(path: Path, joints: Collection[str] | None = None) -> list[s
         urdf.robot.joints = [j for j in urdf.robot.joints if j.name in keep]
     urdf.validate()
     return [str(err) for err in urdf.errors]
+
+
+def cache_dir() -> Path:
+    """Return where mjplan keeps what it can recompute.
+
+    ``MJPLAN_CACHE_DIR`` when set, else ``mjplan`` in the user's cache folder
+    (``XDG_CACHE_HOME``, default ``~/.cache``).
+    """
+    own = os.environ.get("MJPLAN_CACHE_DIR")
+    if own:
+        return Path(own)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "mjplan"
+
+
+def _verdict_key(path: Path, joints: Collection[str] | None) -> str | None:
+    try:
+        version = importlib.metadata.version("yourdfpy")
+        data = Path(path).read_bytes()
+    except (OSError, importlib.metadata.PackageNotFoundError):
+        return None  # no verdict to keep: validate (and report) as it comes
+    h = hashlib.sha256(f"yourdfpy {version}\0".encode())
+    h.update(("*" if joints is None else "\0".join(sorted(joints))).encode() + b"\0")
+    h.update(data)
+    return h.hexdigest()
+
+
+def _verdict_file(key: str) -> Path:
+    return cache_dir() / "urdf-verdicts" / f"{key}.json"
+
+
+def _read_verdict(key: str) -> list[str] | None:
+    try:
+        value = json.loads(_verdict_file(key).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return value
+    return None  # not a verdict mjplan wrote: validate afresh (and write over it)
+
+
+def _write_verdict(key: str, problems: list[str]) -> None:
+    # written whole and moved into place, so a reader never sees half a verdict; a cache
+    # that cannot be written (read-only home, full disk) only costs the next run 0.3 s
+    target = _verdict_file(key)
+    tmp: str | None = None
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".tmp-", suffix=".json")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(problems, f)
+        os.replace(tmp, target)
+    except OSError:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)

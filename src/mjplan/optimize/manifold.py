@@ -339,15 +339,18 @@ def close(
     Jz: FloatArray = J[:, :, zi]
     Jm: FloatArray = J[:, :, mi]
 
+    # J_m is inverted once per node: the closure then solves with it seven times
+    try:
+        Jm_inv = np.linalg.inv(Jm)
+    except np.linalg.LinAlgError as e:
+        # Newton converged where J_m is singular: the chart z breaks down there
+        raise ClosureError(
+            "closure of q_m: J_m is singular at a node (the chosen z joints do not "
+            "parametrize the self-motion there)"
+        ) from e
+
     def solve(rhs: FloatArray) -> FloatArray:
-        try:
-            return cast(FloatArray, np.linalg.solve(Jm, rhs))
-        except np.linalg.LinAlgError as e:
-            # Newton converged where J_m is singular: the chart z breaks down there
-            raise ClosureError(
-                "closure of q_m: J_m is singular at a node (the chosen z joints do not "
-                "parametrize the self-motion there)"
-            ) from e
+        return cast(FloatArray, Jm_inv @ rhs)
 
     def solve_v(rhs: FloatArray) -> FloatArray:
         return solve(rhs[..., None])[..., 0]
@@ -378,9 +381,9 @@ def close(
     dq = np.zeros((4, B, n, 4 * r))  # d q^(k) / d (z^(0..3))
     for k in range(4):
         dq[k][:, zi, k * r : (k + 1) * r] = np.eye(r)
-        rhs = np.einsum("bmz,bzc->bmc", Jz, dq[k][:, zi])
+        rhs = Jz @ dq[k][:, zi]
         for j in range(k):
-            rhs += np.einsum("bmn,bnc->bmc", P[k - 1, j], dq[j])
+            rhs += P[k - 1, j] @ dq[j]
         dq[k][:, mi] = -solve(rhs)
     return Closure(q=q, J=J, dq=dq.reshape(4, B, n, 4, r))
 

@@ -261,8 +261,8 @@ def _assemble(
     n_eq = problem.A.shape[0]
     n_box = 2 * nz if model.box is not None else 0
     n_cone = model.cone_rows.shape[0] if model.cone_rows is not None else 0
-    n_slack_rows = n_slack  # s >= 0
-    A = np.zeros((n_eq + n_box + n_ineq + n_slack_rows + n_cone, width))
+    # rows: equalities, the trust box, the inequalities, s >= 0 (elastic), the cones
+    A = np.zeros((n_eq + n_box + n_ineq + n_slack + n_cone, width))
     b = np.zeros(A.shape[0])
     # the equalities A d = F - A z
     A[:n_eq, :nz] = problem.A_dense * scale[None, :]
@@ -287,7 +287,7 @@ def _assemble(
             idx = np.arange(n_slack)
             A[row + idx, model_width + idx] = -1.0
             A[row + n_ineq + idx, model_width + idx] = -1.0
-        row += n_ineq + n_slack_rows
+        row += n_ineq + n_slack
     if model.cone_rows is not None:
         A[row:, :model_width] = model.cone_rows
         b[row:] = model.cone_rhs
@@ -297,8 +297,8 @@ def _assemble(
         P[:model_width, :model_width] = model.P
         qv = np.concatenate([model.q, np.full(n_slack, elastic)])
     cones: list[object] = [clarabel.ZeroConeT(n_eq)]
-    if n_box + n_ineq + n_slack_rows:
-        cones.append(clarabel.NonnegativeConeT(n_box + n_ineq + n_slack_rows))
+    if n_box + n_ineq + n_slack:
+        cones.append(clarabel.NonnegativeConeT(n_box + n_ineq + n_slack))
     return ConicSubproblem(
         sparse.csc_matrix(np.triu(P)),
         qv,

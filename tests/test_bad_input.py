@@ -12,6 +12,8 @@ from __future__ import annotations
 import itertools
 import json
 import shutil
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -473,3 +475,28 @@ def test_the_corpus_covers_every_class() -> None:
     }
     for word, least in kinds.items():
         assert sum(word in name for name in CASES) >= least, word
+
+
+def test_a_config_error_is_reported_before_the_planner_is_imported(tmp_path: Path) -> None:
+    # a fresh process: `import mjplan`, `mjplan keys` and a bad config load neither the
+    # numerical stack nor the planner (they are imported by the command that plans)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trajectory: {}\n")
+    code = (
+        "import contextlib, io, sys\n"
+        "import mjplan\n"
+        "from mjplan.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    assert main(['keys']) == 0\n"
+        "err = io.StringIO()\n"
+        "with contextlib.redirect_stderr(err):\n"
+        f"    assert main(['run', {str(bad)!r}, '--out', {str(tmp_path / 'out')!r}]) == 2\n"
+        "assert \"missing key 'robot'\" in err.getvalue(), err.getvalue()\n"
+        "heavy = ('numpy', 'scipy', 'pinocchio', 'numba', 'mjplan.planner', 'mjplan.io')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+    assert not (tmp_path / "out").exists()

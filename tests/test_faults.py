@@ -297,7 +297,9 @@ def test_an_interrupt_says_what_was_written(
     assert run_main(["run", str(cfg), "--out", str(out), "--nominal-only", "--plots"]) == 130
     err = capsys.readouterr().err
     assert err == f"mjplan: error: interrupted; wrote the run in {str(out)!r}, nothing after\n"
-    monkeypatch.setattr(cli, "plan", interrupt)
+    import mjplan.planner
+
+    monkeypatch.setattr(mjplan.planner, "plan", interrupt)  # what `mjplan run` imports
     before = _snapshot(run)
     assert run_main(["run", str(cfg), "--out", str(run), "--quiet"]) == 130
     assert capsys.readouterr().err == "mjplan: error: interrupted; nothing was written\n"

@@ -25,23 +25,17 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mjplan.config import json_schema, load_config, reference_table
 from mjplan.exceptions import MjplanError
-from mjplan.io import (
-    RunFolderError,
-    check_replaceable,
-    check_run_target,
-    load_run,
-    model_digest,
-    read_run,
-    write_compensation,
-    write_run,
-)
-from mjplan.metrics import JerkCost
-from mjplan.planner import PlanResult, Problem, build, plan, sample_count
-from mjplan.study import StudyResult, compensation_study
+
+# Each command imports what it runs (the planner, the run folders, the study) when it
+# runs: `mjplan --version`, `mjplan keys` and a config's error need none of them.
+if TYPE_CHECKING:
+    from mjplan.metrics import JerkCost
+    from mjplan.planner import PlanResult, Problem
+    from mjplan.study import StudyResult
 
 
 def _path_line(p: Problem) -> list[str]:
@@ -186,7 +180,10 @@ def _check_viz(module: str, what: str) -> None:
 
 
 def _run(args: argparse.Namespace, written: list[str]) -> int:
-    cfg = load_config(args.config)
+    cfg = load_config(args.config)  # a config's error comes before the planner is imported
+    from mjplan.io import check_run_target, write_run
+    from mjplan.planner import build, plan
+
     problem = build(cfg)
     target = check_run_target(args.out, args.config, force=args.force)
     if args.plots:
@@ -206,6 +203,8 @@ def _run(args: argparse.Namespace, written: list[str]) -> int:
 
 
 def _plot_folder(folder: Path, config: str | None, quiet: bool, written: list[str]) -> None:
+    from mjplan.io import check_replaceable, load_run
+
     _check_viz("matplotlib", "mjplan plot")
     run = load_run(folder, config)
     for warning in run.warnings:
@@ -226,6 +225,7 @@ def _plot(args: argparse.Namespace, written: list[str]) -> int:
 
 def _replay(args: argparse.Namespace, written: list[str]) -> int:
     _check_viz("meshcat", "mjplan replay")
+    from mjplan.io import load_run
     from mjplan.viz import replay  # meshcat: only when asked for
 
     html = replay.check_html_target(args.html, force=args.force) if args.html else None
@@ -279,7 +279,19 @@ def compensation_summary(study: StudyResult) -> str:
 
 
 def _compensate(args: argparse.Namespace, written: list[str]) -> int:
-    cfg = load_config(args.config)
+    cfg = load_config(args.config)  # a config's error comes before the planner is imported
+    from mjplan.io import (
+        RunFolderError,
+        check_replaceable,
+        check_run_target,
+        model_digest,
+        read_run,
+        write_compensation,
+        write_run,
+    )
+    from mjplan.planner import build, plan, sample_count
+    from mjplan.study import compensation_study
+
     problem = build(cfg)
     if problem.compensation is None:  # build always sets it; a Problem made in code may not
         raise MjplanError("the problem has no compensator settings")

@@ -190,3 +190,33 @@ def test_shape_errors(robots):
         task_kinematics(robot, TaskSpace("planar"), np.zeros(4), z, z, z)
     with pytest.raises(ShapeError, match="non-finite"):
         task_kinematics(robot, TaskSpace("planar"), z, z, z, np.full(5, np.nan))
+
+
+def test_pose_values_and_errors_agree_with_pinocchio_at_every_angle():
+    # the vectorized quaternion and rotation log the closure runs on, against Pinocchio's
+    # conversion and the rotation vector that made each pair: near 0, 90 degrees, near pi,
+    # and the diagonal rotations of pi a tool pointing down has (trace -1, no w branch)
+    import pinocchio as pin
+
+    from mjplan.tasks import quaternion_coeffs, rotation_log
+
+    rng = np.random.default_rng(11)
+    base = [pin.exp3(rng.standard_normal(3)) for _ in range(300)]
+    base += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    Ra = np.array(base)
+    ours = quaternion_coeffs(Ra)
+    np.testing.assert_allclose(ours, [pin.Quaternion(R).coeffs() for R in Ra], atol=1e-15)
+    for angle in (1e-10, 1e-5, 0.3, np.pi / 2, 3.1, np.pi - 1e-7):
+        W = rng.standard_normal((len(Ra), 3))
+        W *= (angle / np.linalg.norm(W, axis=1))[:, None]
+        Rb = np.array([pin.exp3(w) @ R for w, R in zip(W, Ra, strict=True)])
+        got = rotation_log(ours, quaternion_coeffs(Rb))
+        np.testing.assert_allclose(got, W, rtol=0, atol=1e-13)
+        # and the task's error is this rotation vector, from unnormalized quaternions too
+        task = _TaskSpace("pose")
+        xa = np.concatenate([np.zeros((len(Ra), 3)), 2.0 * ours], axis=1)
+        xb = np.concatenate([np.ones((len(Ra), 3)), quaternion_coeffs(Rb)], axis=1)
+        e = task.error_batch(xa, xb)
+        np.testing.assert_allclose(e[:, :3], 1.0)
+        np.testing.assert_allclose(e[:, 3:], W, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(task.error(xa[7], xb[7]), e[7], rtol=0, atol=1e-15)

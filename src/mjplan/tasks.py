@@ -33,7 +33,7 @@ coordinates are functions of q, so the axis task is integrable like planar and p
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 import pinocchio as pin
@@ -197,9 +197,7 @@ class TaskSpace:
             e = b - a
             e[2] = np.arctan2(np.sin(e[2]), np.cos(e[2]))
             return e
-        Ra = pin.Quaternion(a[6], a[3], a[4], a[5]).normalized().toRotationMatrix()
-        Rb = pin.Quaternion(b[6], b[3], b[4], b[5]).normalized().toRotationMatrix()
-        return np.concatenate([b[:3] - a[:3], pin.log3(Rb @ Ra.T)])
+        return self.error_batch(a[None], b[None])[0]
 
     def error_batch(self, x: FloatArray, x_desired: FloatArray) -> FloatArray:
         """Return :meth:`error` for a batch of values, shape (B, m)."""
@@ -213,7 +211,11 @@ class TaskSpace:
             B = self.chart
             du = stereographic(x_desired[:, 3:6], B) - stereographic(x[:, 3:6], B)
             return np.concatenate([x_desired[:, :3] - x[:, :3], du], axis=1)
-        return np.stack([self.error(a, b) for a, b in zip(x, x_desired, strict=True)])
+        # a pose: the rotation vector of R_d R^T, from the quaternions (the closure calls
+        # this at every Newton step, on every node: a loop over Pinocchio's log3 took 11 us
+        # a row)
+        rotation = rotation_log(x[:, 3:7], x_desired[:, 3:7])
+        return np.concatenate([x_desired[:, :3] - x[:, :3], rotation], axis=1)
 
     def deviation(self, x: FloatArray, x_desired: FloatArray) -> FloatArray:
         """How far each value is from the desired one, for the tracking tolerance.
@@ -236,8 +238,7 @@ class TaskSpace:
             return np.stack([p[:, 0], p[:, 1], np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
         if self.name == "axis":
             return np.concatenate([p, R @ np.asarray(self.tool_axis)], axis=1)
-        quats = np.stack([pin.Quaternion(r).coeffs() for r in R])
-        return np.concatenate([p, quats], axis=1)
+        return np.concatenate([p, quaternion_coeffs(R)], axis=1)
 
     # ------------------------------------------------------------------ Jacobians
     def jacobian(self, J6: FloatArray, rotation: FloatArray) -> FloatArray:
@@ -343,3 +344,66 @@ def task_space(name: str) -> TaskSpace:
     if name not in TASK_SPACES:
         raise TaskSpaceError(f"unknown task space {name!r}; valid task spaces are {TASK_SPACES}")
     return TaskSpace(name)
+
+
+def quaternion_coeffs(R: FloatArray) -> FloatArray:
+    """Return the unit quaternions ``(x, y, z, w)`` of rotation matrices, shape (B, 4).
+
+    Eigen's conversion (what ``pin.Quaternion(R).coeffs()`` returns, signs included: w >= 0
+    when the trace is positive, else the largest diagonal's component is positive), with
+    every branch computed for every row and the right one picked.
+
+    Args:
+        R: Rotation matrices, shape (B, 3, 3).
+    """
+    R = np.asarray(R, dtype=float)
+    m00, m01, m02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
+    m10, m11, m12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
+    m20, m21, m22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    tr = m00 + m11 + m22
+    with np.errstate(invalid="ignore", divide="ignore"):  # the branches not taken
+        t = np.sqrt(tr + 1.0)
+        h = 0.5 / t
+        by_w = np.stack([(m21 - m12) * h, (m02 - m20) * h, (m10 - m01) * h, 0.5 * t], axis=1)
+        t = np.sqrt(m00 - m11 - m22 + 1.0)
+        h = 0.5 / t
+        by_x = np.stack([0.5 * t, (m10 + m01) * h, (m20 + m02) * h, (m21 - m12) * h], axis=1)
+        t = np.sqrt(m11 - m22 - m00 + 1.0)
+        h = 0.5 / t
+        by_y = np.stack([(m01 + m10) * h, 0.5 * t, (m21 + m12) * h, (m02 - m20) * h], axis=1)
+        t = np.sqrt(m22 - m00 - m11 + 1.0)
+        h = 0.5 / t
+        by_z = np.stack([(m02 + m20) * h, (m12 + m21) * h, 0.5 * t, (m10 - m01) * h], axis=1)
+    y_over_x = m11 > m00
+    z_largest = m22 > np.where(y_over_x, m11, m00)
+    pivot = np.where(z_largest[:, None], by_z, np.where(y_over_x[:, None], by_y, by_x))
+    return cast(FloatArray, np.where((tr > 0)[:, None], by_w, pivot))
+
+
+def rotation_log(q: FloatArray, q_desired: FloatArray) -> FloatArray:
+    """Return ``log3(R_d R^T)`` of quaternion pairs ``(x, y, z, w)``, shape (B, 3) [rad].
+
+    The rotation vector of ``q_d * conj(q)`` (both normalized first), taken with w >= 0 so
+    that its angle ``2 atan2(|v|, w)`` is in [0, pi]: Pinocchio's ``log3`` of the matrices,
+    to round-off (atan2 keeps full precision at every angle, where an arccos of the trace
+    loses half the digits near 0 and pi).
+    """
+    a = q / np.linalg.norm(q, axis=1, keepdims=True)
+    b = q_desired / np.linalg.norm(q_desired, axis=1, keepdims=True)
+    ax, ay, az, aw = -a[:, 0], -a[:, 1], -a[:, 2], a[:, 3]  # conj(q)
+    bx, by, bz, bw = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
+    w = bw * aw - bx * ax - by * ay - bz * az
+    v = np.stack(
+        [
+            bw * ax + bx * aw + by * az - bz * ay,
+            bw * ay - bx * az + by * aw + bz * ax,
+            bw * az + bx * ay - by * ax + bz * aw,
+        ],
+        axis=1,
+    )
+    sign = np.where(w < 0.0, -1.0, 1.0)
+    v, w = v * sign[:, None], w * sign
+    s = np.linalg.norm(v, axis=1)
+    # angle / |v|, and its limit 2 / w as |v| -> 0 (w is then 1)
+    scale = np.where(s > 0.0, 2.0 * np.arctan2(s, w) / np.where(s > 0.0, s, 1.0), 2.0)
+    return cast(FloatArray, v * scale[:, None])

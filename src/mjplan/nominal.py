@@ -386,7 +386,7 @@ def plan_nominal(
         np.array([tm[2] for tm in terms], dtype=float),
         np.array([-K * tm[3] for tm in terms], dtype=float),
         settings.ramp / T,
-        task.chart,
+        task.chart.copy(),  # writable: the kernel was compiled for (and cached with) those
         np.asarray(task.tool_axis, dtype=float),
         kernel_constants(robot),
         qs,

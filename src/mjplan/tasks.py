@@ -32,6 +32,7 @@ coordinates are functions of q, so the axis task is integrable like planar and p
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal, cast
 
@@ -55,6 +56,14 @@ def chart_frame(pole: ArrayLike) -> FloatArray:
     x = np.cross(helper, c)
     x /= np.linalg.norm(x)
     return np.stack([x, np.cross(c, x), c], axis=1)
+
+
+@functools.lru_cache(maxsize=64)
+def _chart_of(pole: tuple[float, float, float]) -> FloatArray:
+    # every chart evaluation asks for the frame (thousands of times a plan): made once
+    B = chart_frame(pole)
+    B.setflags(write=False)
+    return B
 
 
 def stereographic(n: FloatArray, B: FloatArray) -> FloatArray:
@@ -105,8 +114,8 @@ class TaskSpace:
 
     @property
     def chart(self) -> FloatArray:
-        """The axis chart's frame B (its z axis is the pole)."""
-        return chart_frame(self.pole)
+        """The axis chart's frame B (its z axis is the pole), read-only."""
+        return _chart_of(self.pole)
 
     @property
     def value_names(self) -> tuple[str, ...]:

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mjplan import jets
 from mjplan.exceptions import MjplanError
-from mjplan.tasks import TaskSpace
+from mjplan.tasks import TaskSpace, quaternion_coeffs
 
 FloatArray = NDArray[np.float64]
 
@@ -176,7 +176,14 @@ class TaskTrajectory:
         self.speeds = speeds
         self.fit: PathFit | None = None  # set by from_points
         self._t0 = np.array([p.t0 for p in primitives])
-        self._derivatives = [[P.polyder(p.coef, k, axis=0) for k in range(4)] for p in primitives]
+        # the coefficients of each primitive's chart and its 3 derivatives, padded to one
+        # length with zeros above the degree, so that any times are evaluated at once
+        width = max(p.coef.shape[0] for p in primitives)
+        self._coef = np.zeros((4, len(primitives), width, primitives[0].coef.shape[1]))
+        for i, p in enumerate(primitives):
+            for k in range(4):
+                c = P.polyder(p.coef, k, axis=0)
+                self._coef[k, i, : c.shape[0]] = c
 
     @property
     def duration(self) -> float:
@@ -431,13 +438,12 @@ class TaskTrajectory:
         """Chart position and its 3 derivatives at times t; the primitive index per time."""
         idx = np.searchsorted(self._t0, t, side="right") - 1
         idx = np.clip(idx, 0, len(self.primitives) - 1)
-        out = np.zeros((4, t.size, self.primitives[0].coef.shape[1]))
-        for i in np.unique(idx):
-            sel = idx == i
-            tau = t[sel] - self.primitives[i].t0
-            for k, c in enumerate(self._derivatives[i]):
-                if c.shape[0]:
-                    out[k, sel] = P.polyval(tau, c).T
+        tau = (t - self._t0[idx])[None, :, None]
+        coef = self._coef[:, idx]  # (4, len(t), width, dims)
+        # Horner's rule, as numpy's polyval runs it (the zero padding adds exact zeros)
+        out = coef[:, :, -1].copy()
+        for j in range(coef.shape[2] - 2, -1, -1):
+            out = coef[:, :, j] + out * tau
         return out, idx
 
     def kind_at(self, t: float) -> str:
@@ -486,7 +492,7 @@ class TaskTrajectory:
                 xd[:, sel, 3:] = self.task.chart_jet(n_jet)[1:]
             else:
                 xd[:, sel, 3:] = jets.angular_velocity(R)
-                value[sel, 3:] = [pin.Quaternion(r).coeffs() for r in R[0]]
+                value[sel, 3:] = quaternion_coeffs(R[0])
         return TaskSample(t=times, value=value, xd=xd)
 
     def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -243,67 +243,87 @@ def _assemble(
 ) -> ConicSubproblem:
     """Stack a model, the equalities and the inequality rows into one subproblem.
 
-    Every block is written into one dense matrix, converted to CSC once.
+    The subproblems are small but their rows are not dense (the trust box and the slacks
+    are identities): the dense blocks and the identities are written as coordinates and
+    converted to CSC in one call, not stacked block by block.
     """
     nz = problem.nz
     squared = problem.objective == "squared"
     scale = model.step_scale
-    G = [
-        (r.G.toarray() if isinstance(r.G, sparse.spmatrix) else np.asarray(r.G, dtype=float))
-        * scale[None, :]
-        for r in inequalities
-    ]
-    h = [np.asarray(r.h, dtype=float) for r in inequalities]
-    n_ineq = sum(g.shape[0] for g in G)
     model_width = model.P.shape[0]
+    G = np.vstack(
+        [np.zeros((0, nz))]
+        + [
+            (r.G.toarray() if isinstance(r.G, sparse.spmatrix) else np.asarray(r.G, dtype=float))
+            * scale[None, :]
+            for r in inequalities
+        ]
+    )
+    h = np.concatenate([np.zeros(0)] + [np.asarray(r.h, dtype=float) for r in inequalities])
+    n_ineq = G.shape[0]
     n_slack = n_ineq if elastic is not None else 0
     width = model_width + n_slack
-    n_eq = problem.A.shape[0]
-    n_box = 2 * nz if model.box is not None else 0
-    n_cone = model.cone_rows.shape[0] if model.cone_rows is not None else 0
-    # rows: equalities, the trust box, the inequalities, s >= 0 (elastic), the cones
-    A = np.zeros((n_eq + n_box + n_ineq + n_slack + n_cone, width))
-    b = np.zeros(A.shape[0])
+    rows: list[NDArray[np.intp]] = []
+    cols: list[NDArray[np.intp]] = []
+    vals: list[FloatArray] = []
+
+    def dense(block: FloatArray, row0: int, col0: int = 0) -> None:
+        r, c = np.nonzero(block)
+        rows.append(r + row0)
+        cols.append(c + col0)
+        vals.append(block[r, c])
+
+    def diagonal(n: int, row0: int, col0: int, value: float) -> None:
+        i = np.arange(n)
+        rows.append(i + row0)
+        cols.append(i + col0)
+        vals.append(np.full(n, value))
+
     # the equalities A d = F - A z
-    A[:n_eq, :nz] = problem.A_dense * scale[None, :]
-    b[:n_eq] = problem.F - problem.A @ z
+    n_eq = problem.A.shape[0]
+    Aeq = problem.A_dense * scale[None, :]
+    beq = problem.F - problem.A @ z
     if squared:  # in the Jacobi-scaled units an equality row can be 1e-10 small
-        _unit_rows(A[:n_eq], b[:n_eq])
+        _unit_rows(Aeq, beq)
+    dense(Aeq, 0)
+    b = [beq]
     row = n_eq
     if model.box is not None:  # the trust region |x| <= box
-        idx = np.arange(nz)
-        A[row + idx, idx] = 1.0
-        A[row + nz + idx, idx] = -1.0
-        b[row : row + n_box] = np.tile(model.box, 2)
-        row += n_box
+        diagonal(nz, row, 0, 1.0)
+        diagonal(nz, row + nz, 0, -1.0)
+        b.append(np.tile(model.box, 2))
+        row += 2 * nz
     if n_ineq:
-        A[row : row + n_ineq, :nz] = np.vstack(G)
-        b[row : row + n_ineq] = np.concatenate(h)
         if elastic is None:
-            _unit_rows(A[row : row + n_ineq], b[row : row + n_ineq])
-        else:
+            _unit_rows(G, h)
+        dense(G, row)
+        b.append(h)
+        if elastic is not None:
             # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``:
             # always feasible, so a start outside a limit is brought inside by the steps
-            idx = np.arange(n_slack)
-            A[row + idx, model_width + idx] = -1.0
-            A[row + n_ineq + idx, model_width + idx] = -1.0
+            diagonal(n_slack, row, model_width, -1.0)
+            diagonal(n_slack, row + n_ineq, model_width, -1.0)
+            b.append(np.zeros(n_slack))
         row += n_ineq + n_slack
+    n_nonneg = row - n_eq
     if model.cone_rows is not None:
-        A[row:, :model_width] = model.cone_rows
-        b[row:] = model.cone_rhs
-    P, qv = model.P, model.q
-    if n_slack:
-        P = np.zeros((width, width))
-        P[:model_width, :model_width] = model.P
-        qv = np.concatenate([model.q, np.full(n_slack, elastic)])
+        dense(model.cone_rows, row)
+        b.append(model.cone_rhs)
+        row += model.cone_rows.shape[0]
+    A = sparse.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, width)
+    )
+    Pr, Pc = np.nonzero(np.triu(model.P))
+    P = sparse.csc_matrix((model.P[Pr, Pc], (Pr, Pc)), shape=(width, width))
+    qv = np.concatenate([model.q, np.full(n_slack, elastic if elastic is not None else 0.0)])
     cones: list[object] = [clarabel.ZeroConeT(n_eq)]
-    if n_box + n_ineq + n_slack:
-        cones.append(clarabel.NonnegativeConeT(n_box + n_ineq + n_slack))
+    if n_nonneg:
+        cones.append(clarabel.NonnegativeConeT(n_nonneg))
     return ConicSubproblem(
-        sparse.csc_matrix(np.triu(P)),
+        P,
         qv,
-        sparse.csc_matrix(A),
-        b,
+        A,
+        np.concatenate(b),
         cones + model.cones,
         nz,
         scale,

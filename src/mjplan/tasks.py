@@ -33,6 +33,7 @@ coordinates are functions of q, so the axis task is integrable like planar and p
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Literal, cast
 
@@ -206,7 +207,9 @@ class TaskSpace:
             e = b - a
             e[2] = np.arctan2(np.sin(e[2]), np.cos(e[2]))
             return e
-        return self.error_batch(a[None], b[None])[0]
+        # one row, as the compensator asks every period: rotation_log's arithmetic on floats
+        # (numpy's per-call overhead on one row is ten times the work)
+        return np.concatenate([b[:3] - a[:3], _rotation_log_one(a[3:7], b[3:7])])
 
     def error_batch(self, x: FloatArray, x_desired: FloatArray) -> FloatArray:
         """Return :meth:`error` for a batch of values, shape (B, m)."""
@@ -387,6 +390,25 @@ def quaternion_coeffs(R: FloatArray) -> FloatArray:
     z_largest = m22 > np.where(y_over_x, m11, m00)
     pivot = np.where(z_largest[:, None], by_z, np.where(y_over_x[:, None], by_y, by_x))
     return cast(FloatArray, np.where((tr > 0)[:, None], by_w, pivot))
+
+
+def _rotation_log_one(q: FloatArray, q_desired: FloatArray) -> FloatArray:
+    """:func:`rotation_log` of one pair, on Python floats (the same formula)."""
+    x0, y0, z0, w0 = (float(c) for c in q)
+    x1, y1, z1, w1 = (float(c) for c in q_desired)
+    n0 = math.sqrt(x0 * x0 + y0 * y0 + z0 * z0 + w0 * w0)
+    n1 = math.sqrt(x1 * x1 + y1 * y1 + z1 * z1 + w1 * w1)
+    ax, ay, az, aw = -x0 / n0, -y0 / n0, -z0 / n0, w0 / n0
+    bx, by, bz, bw = x1 / n1, y1 / n1, z1 / n1, w1 / n1
+    w = bw * aw - bx * ax - by * ay - bz * az
+    vx = bw * ax + bx * aw + by * az - bz * ay
+    vy = bw * ay - bx * az + by * aw + bz * ax
+    vz = bw * az + bx * ay - by * ax + bz * aw
+    if w < 0.0:
+        vx, vy, vz, w = -vx, -vy, -vz, -w
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    scale = 2.0 * math.atan2(s, w) / s if s > 0.0 else 2.0
+    return np.array([vx * scale, vy * scale, vz * scale])
 
 
 def rotation_log(q: FloatArray, q_desired: FloatArray) -> FloatArray:

@@ -176,6 +176,9 @@ class TaskTrajectory:
         self.speeds = speeds
         self.fit: PathFit | None = None  # set by from_points
         self._t0 = np.array([p.t0 for p in primitives])
+        self._bases = np.array(
+            [np.eye(3) if p.base is None else np.asarray(p.base, dtype=float) for p in primitives]
+        )
         # the coefficients of each primitive's chart and its 3 derivatives, padded to one
         # length with zeros above the degree, so that any times are evaluated at once
         width = max(p.coef.shape[0] for p in primitives)
@@ -482,17 +485,15 @@ class TaskTrajectory:
         xd = np.zeros((3, n, self.task.m))
         value[:, :3] = y[0, :, :3]
         xd[:, :, :3] = y[1:, :, :3]
-        for i in np.unique(idx):
-            sel = idx == i
-            base = self.primitives[i].base
-            R = np.asarray(base) @ jets.exp_so3(y[:, sel, 3:6])
-            if axis:  # the tool axis turned by R, in the task's chart of the sphere
-                n_jet = R @ np.asarray(self.task.tool_axis)
-                value[sel, 3:] = n_jet[0]
-                xd[:, sel, 3:] = self.task.chart_jet(n_jet)[1:]
-            else:
-                xd[:, sel, 3:] = jets.angular_velocity(R)
-                value[sel, 3:] = quaternion_coeffs(R[0])
+        # every time at once, each about its primitive's base rotation
+        R = self._bases[idx] @ jets.exp_so3(y[:, :, 3:6])
+        if axis:  # the tool axis turned by R, in the task's chart of the sphere
+            n_jet = R @ np.asarray(self.task.tool_axis)
+            value[:, 3:] = n_jet[0]
+            xd[:, :, 3:] = self.task.chart_jet(n_jet)[1:]
+        else:
+            xd[:, :, 3:] = jets.angular_velocity(R)
+            value[:, 3:] = quaternion_coeffs(R[0])
         return TaskSample(t=times, value=value, xd=xd)
 
     def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -211,9 +211,8 @@ def build_subproblem(
         radius: Trust-region radius (``squared``).
         t_prox: Prox parameter (``norm``).
         inequalities: Rows ``G d <= h`` to stack.
-        elastic: When given, the rows that ``z`` violates (``h < 0``) are elastic
-            (``G d - s <= h``, ``s >= 0``) and each unit of slack costs this much in the
-            subproblem's objective units; the others are kept as they are.
+        elastic: When given, the rows are elastic (``G d - s <= h``, ``s >= 0``) and each
+            unit of slack costs this much in the subproblem's objective units.
 
     Raises:
         SolverError: The evaluation has no Jacobian, or the step's parameter is missing.
@@ -261,11 +260,13 @@ def _assemble(
         ]
     )
     h = np.concatenate([np.zeros(0)] + [np.asarray(r.h, dtype=float) for r in inequalities])
+    if model.box is not None and G.shape[0]:
+        # a row the trust region cannot reach (the largest G x over the box is below h)
+        # never binds and its slack stays 0: left out, the subproblem's optimum is the same
+        keep = np.abs(G) @ model.box > h
+        G, h = G[keep], h[keep]
     n_ineq = G.shape[0]
-    # elastic: a slack on each row the iterate violates (h < 0), so that d = 0 is always
-    # feasible; a row it keeps stays a plain row, which the step may not cross either
-    soft = np.flatnonzero(h < 0.0) if elastic is not None else np.zeros(0, dtype=np.intp)
-    n_slack = soft.size
+    n_slack = n_ineq if elastic is not None else 0
     width = model_width + n_slack
     rows: list[NDArray[np.intp]] = []
     cols: list[NDArray[np.intp]] = []
@@ -302,12 +303,10 @@ def _assemble(
             _unit_rows(G, h)
         dense(G, row)
         b.append(h)
-        if n_slack:
+        if elastic is not None:
             # elastic rows G d - s <= h with s >= 0, each unit of s priced ``elastic``:
             # always feasible, so a start outside a limit is brought inside by the steps
-            rows.append(soft + row)
-            cols.append(np.arange(n_slack) + model_width)
-            vals.append(np.full(n_slack, -1.0))
+            diagonal(n_slack, row, model_width, -1.0)
             diagonal(n_slack, row + n_ineq, model_width, -1.0)
             b.append(np.zeros(n_slack))
         row += n_ineq + n_slack

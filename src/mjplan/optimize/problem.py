@@ -529,7 +529,7 @@ class WindowProblem:
 
     def project_onto_constraints(self, z: FloatArray) -> FloatArray:
         """Return the point of ``A z = F`` nearest to ``z``."""
-        A = self.A.toarray()
+        A = self.A_dense
         res = A @ z - self.F
         return z - A.T @ np.linalg.lstsq(A @ A.T, res, rcond=None)[0]
 

@@ -156,7 +156,7 @@ class WindowProblem:
         self._q_nodes = self._reference_q(self.gauss_times)
         self.A, self.F = self._constraints()
         self.penalty_rows = self._snap_rows(turn)
-        # dense copies for the SQP's subproblems, assembled dense (they are small)
+        # dense copies, made once: the SQP's subproblems and the projection use them every step
         self.A_dense = self.A.toarray()
         self.penalty_dense = self.penalty_rows.toarray()
 

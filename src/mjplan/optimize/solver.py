@@ -131,10 +131,9 @@ class ConicSubproblem:
 
 @dataclass(frozen=True)
 class _Model:
-    """The objective's part of a subproblem, dense.
+    """The objective's part of a subproblem, as dense blocks.
 
-    The subproblems are small (tens to a few hundred variables), where one dense assembly
-    converted to CSC once costs a fraction of stacking sparse blocks.
+    :func:`_assemble` takes their nonzeros as coordinates.
 
     Attributes:
         P: Hessian of the model, shape (w, w): the step's variables, then the model's own

@@ -397,3 +397,25 @@ def test_refinement_never_makes_an_element_shorter_than_the_minimum():
     tiny = Element(1.0, 1.0 + 1.5 * MIN_LENGTH, 8)
     times = 1.0 + np.array([0.2, 0.5, 0.8, 1.0]) * tiny.h
     assert refine(tiny, errors, times, 3.0, 2, 8) == [tiny]
+
+
+def test_a_pass_riding_a_limit_in_round_off_counts_as_inside_it():
+    """The pass kept is the lowest inside the limits; round-off above one is not outside."""
+    from types import SimpleNamespace
+
+    from mjplan.limits import JointLimits
+    from mjplan.optimize.window import _limit_excess
+
+    inf = np.full(2, np.inf)
+    lim = JointLimits(
+        ("a", "b"), -np.ones(2), np.ones(2), np.full(2, 10.0), inf, inf, (False, False)
+    )
+    t = np.arange(50) * 1e-3
+    q = np.zeros((50, 2))
+    q[:, 0] = 1.0  # joint a rides its upper limit, as a nominal held there does
+    window = SimpleNamespace(i0=10, i_f=39)
+    samples = q[10:40].copy()
+    samples[5, 0] = 1.0 + 1e-13
+    assert _limit_excess(samples, window, (t, q), lim) == 0.0
+    samples[5, 0] = 1.0 + 1e-6  # a real excess is measured in full
+    assert _limit_excess(samples, window, (t, q), lim) == pytest.approx(1e-6, rel=1e-6)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.kinematics import task_value_jacobian
-from mjplan.limits import JointLimits, limit_usage
+from mjplan.limits import CHECK_SLACK, JointLimits, limit_usage
 from mjplan.metrics import Window
 from mjplan.optimize.manifold import (
     ClosureError,
@@ -672,7 +672,10 @@ def _limit_excess(
     """How far a pass's samples pass the limits (0 inside them).
 
     The largest fraction of a limit used, above 1; the nominal's samples around the window
-    are included for the differences across its ends.
+    are included for the differences across its ends. Up to ``CHECK_SLACK`` above a limit
+    is inside it, as in every limit check: a nominal riding a limit uses 1 + 1e-13 of it
+    in round-off, and an exact comparison of such excesses kept a pass at three times the
+    best one's cost for 2e-16 less of it.
     """
     ts, qs = reference
     lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
@@ -680,7 +683,7 @@ def _limit_excess(
     local[window.i0 - lo : window.i_f + 1 - lo] = samples
     usage = limit_usage(local, float(ts[1] - ts[0]), limits)
     worst = max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
-    return max(0.0, worst - 1.0)
+    return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
 
 
 def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:

@@ -399,6 +399,34 @@ def test_refinement_never_makes_an_element_shorter_than_the_minimum():
     assert refine(tiny, errors, times, 3.0, 2, 8) == [tiny]
 
 
+@pytest.mark.parametrize("max_order", [6, 7, 8])
+def test_refining_everywhere_holds_every_motion_of_the_old_mesh(max_order):
+    """The confirmation's mesh is a refinement: each old element's polynomial is one on it.
+
+    An element at the top order is halved; a half must be able to carry the parent's
+    polynomial exactly, or the confirmation compares optima over different spaces.
+    """
+    from mjplan.optimize.mesh import Element
+    from mjplan.optimize.operators import operators
+    from mjplan.optimize.remesh import refine_all
+
+    old = [Element(0.0, 0.3, 6, held=True), Element(0.3, 0.8, max_order), Element(0.8, 1.0, 4)]
+    new = refine_all(old, 2, max_order)
+    assert new[0] == old[0]  # a held element (a C3 end) stays as it is
+    rng = np.random.default_rng(max_order)
+    for el in old[1:]:
+        poly = np.polynomial.Polynomial(rng.normal(size=el.order + 1), domain=[el.t0, el.t1])
+        parts = [e for e in new if el.t0 - 1e-15 <= e.t0 and e.t1 <= el.t1 + 1e-15]
+        assert parts and parts[0].t0 == el.t0 and parts[-1].t1 == el.t1
+        for e in parts:
+            ops = operators(e.order)
+            tau = np.linspace(-1.0, 1.0, 9)
+            for d in range(4):  # values and the three derivatives the transcription uses
+                got = ops.evaluation(tau, d) @ poly(e.times(ops.nodes)) * (2.0 / e.h) ** d
+                want = poly.deriv(d)(e.times(tau)) if d else poly(e.times(tau))
+                np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8 * np.abs(want).max())
+
+
 def test_a_pass_riding_a_limit_in_round_off_counts_as_inside_it():
     """The pass kept is the lowest inside the limits; round-off above one is not outside."""
     from types import SimpleNamespace

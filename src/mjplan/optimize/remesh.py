@@ -48,7 +48,16 @@ def ensure_freedom(mesh: list[Element], ends: tuple[int, int], max_order: int) -
 
 
 def refine_all(mesh: list[Element], order_step: int, max_order: int) -> list[Element]:
-    """Raise every free element's order by ``order_step``; split those at ``max_order``."""
+    """Raise every free element's order by ``order_step``; halve those that cannot rise.
+
+    Every new mesh holds every motion the old one held: an element that cannot take
+    ``order_step`` more is split into two halves of its own order (a polynomial of that
+    order is one on each half, and the C2 joins hold it), so the confirmation compares an
+    optimum with one over a larger space. Halves of half the order, which keep the node
+    count, hold less: their optimum rose above the parent's, the confirmation failed on the
+    jump, and the next two meshes only raised the orders back (14 mesh iterations on one
+    RRRTT window, whose optimum moved 0.03% after the sixth).
+    """
     out: list[Element] = []
     for el in mesh:
         if el.held:
@@ -59,8 +68,10 @@ def refine_all(mesh: list[Element], order_step: int, max_order: int) -> list[Ele
             out.append(el)
         else:
             mid = 0.5 * (el.t0 + el.t1)
-            half = max(3, (el.order + 1) // 2)
-            out += [Element(el.t0, mid, half, el.blend), Element(mid, el.t1, half, el.blend)]
+            out += [
+                Element(el.t0, mid, el.order, el.blend),
+                Element(mid, el.t1, el.order, el.blend),
+            ]
     return out
 
 

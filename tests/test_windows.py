@@ -447,3 +447,38 @@ def test_a_pass_riding_a_limit_in_round_off_counts_as_inside_it():
     assert _limit_excess(samples, window, (t, q), lim) == 0.0
     samples[5, 0] = 1.0 + 1e-6  # a real excess is measured in full
     assert _limit_excess(samples, window, (t, q), lim) == pytest.approx(1e-6, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("name", "t0"), [("rrrrr_unconstrained", 6.18), ("rrrrr_constrained", 14.27)]
+)
+def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(name, t0):
+    """The cubic start is solved loosely on the first mesh and continues only if it wins.
+
+    The window at 6.18 s of the unconstrained RRRRR has two minima and the cubic start
+    finds the lower; at 14.27 s of the constrained one both starts find the same basin.
+    """
+    problem, base, w = _window(name, t0)
+    s = problem.optimizer
+    tols: list[float] = []
+
+    def recording(prob, z0, **kw):
+        tols.append(kw["tol"])
+        return solve(prob, z0, **kw)
+
+    r = _optimize(problem, base, w, recording)
+    main, extra = r.starts  # the line order's start, then the cubic one
+    assert (main.line_order, extra.line_order) == (s.line_order, 3)
+    kept = r.iterations[0].measured_objective
+    assert kept == min(main.measured_objective, extra.measured_objective)
+    # first mesh: the main start tight, the cubic start's own mesh and its carried solve
+    # loose, then a tight polish only when the loose solve already measured lower
+    won = extra.measured_objective < main.measured_objective
+    assert tols[:3] == [s.sqp_tol, s.start_tol, s.start_tol]
+    assert (
+        (tols[3] == s.sqp_tol and len(r.iterations) == len(tols) - 3)
+        if won
+        else (len(r.iterations) == len(tols) - 2)
+    )
+    if name == "rrrrr_unconstrained":
+        assert won and extra.measured_objective < 0.97 * main.measured_objective

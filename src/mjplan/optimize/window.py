@@ -437,7 +437,20 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                     continue  # nothing on this window to start differently
                 pre = _solve_pass(ctx, own, par, measure=False, continuity=3)
                 carried = interpolate(pre.problem, pre.z, mesh)
-                p = _solve_pass(ctx, mesh, par, carried, warm=pre.problem.latest_closure)
+                warm = pre.problem.latest_closure
+                # solved loosely first: it continues only if it already beats the best start
+                # (the SQP only lowers its merit, so a tight solve would end lower still);
+                # most starts find the same basin, and the tight tail is then wasted
+                p = _solve_pass(ctx, mesh, par, carried, warm=warm, tol=s.start_tol)
+                best = min(candidates, key=lambda c: (c.excess, c.objective), default=None)
+                if best is None or (p.excess, p.objective) < (best.excess, best.objective):
+                    warm = p.problem.latest_closure
+                    p = _solve_pass(ctx, mesh, par, p.z, warm=warm)
+                else:  # what it measured loosely is recorded; it takes no part further
+                    ctx.result.starts.append(
+                        StartOutcome(order, p.objective, time.perf_counter() - t)
+                    )
+                    continue
         except ClosureError as e:
             ctx.result.starts.append(StartOutcome(order, np.inf, time.perf_counter() - t, str(e)))
             errors.append(str(e))
@@ -541,6 +554,7 @@ def _solve_pass(
     warm: tuple[FloatArray, FloatArray] | None = None,
     measure: bool = True,
     continuity: int | None = None,
+    tol: float | None = None,
 ) -> _Pass:
     """Transcribe one mesh, solve it, and (``measure``) test it and sample its splice.
 
@@ -557,6 +571,7 @@ def _solve_pass(
         warm: Times [s] and positions to start the closure from (None: the reference).
         measure: Also run the convergence test and sample and measure the splice.
         continuity: The boundary conditions (default: the splice's).
+        tol: The SQP's tolerance (default: ``sqp_tol`` when measured, else ``start_tol``).
 
     Raises:
         ClosureError: The closure failed: no feasible start, or at the solution's test
@@ -564,7 +579,7 @@ def _solve_pass(
     """
     for _ in range(_GAP_SPLITS):
         try:
-            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
+            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
         except _GapError as gap:
             split = split_at(mesh, gap.times)
             if len(split) == len(mesh):
@@ -576,7 +591,7 @@ def _solve_pass(
             z_start = interpolate(gap.problem, gap.z, split)
             warm = gap.problem.latest_closure
             mesh = split
-    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity)
+    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
 
 
 class _GapError(ClosureError):
@@ -600,6 +615,7 @@ def _solve_once(
     warm: tuple[FloatArray, FloatArray] | None,
     measure: bool,
     continuity: int | None,
+    tol: float | None = None,
 ) -> _Pass:
     """One transcription of ``mesh`` solved (see :func:`_solve_pass`)."""
     s, w = ctx.settings, ctx.window
@@ -626,7 +642,8 @@ def _solve_once(
     try:
         z0 = _feasible_start(problem, z_start)
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
-        tol = s.sqp_tol if measure else s.start_tol
+        if tol is None:
+            tol = s.sqp_tol if measure else s.start_tol
         budget = {"deadline": ctx.deadline - ctx.measure_s} if ctx.deadline is not None else {}
         sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **budget)
         qp_solves = sol.qp_solves

@@ -482,3 +482,32 @@ def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(n
     )
     if name == "rrrrr_unconstrained":
         assert won and extra.measured_objective < 0.97 * main.measured_objective
+
+
+def test_an_extra_start_whose_first_mesh_was_split_goes_on_from_the_split_mesh():
+    """bench_random's rrrtt path 5: the cubic start's loose solve on the first mesh splits
+    two elements where z leaves the chart between nodes; it wins, and is solved on from
+    the split mesh (its z belongs to that mesh, not to the first)."""
+    import yaml
+
+    from mjplan.config import from_dict
+    from mjplan.random_paths import path_config, random_path
+
+    tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    rng = np.random.default_rng([0, 5])
+    path = random_path(
+        base.robot, base.task, rng, length=(0.3, 1.5), speed=(0.3, 1.5), blend=(0.02, 0.1), turn=0.3
+    )
+    cfg = from_dict(path_config(data, path, "rrrtt_5"), str(tpath))
+    result = plan(build(dataclasses.replace(cfg, path=tpath)))
+    split = [r for r in result.window_results if any(n.startswith("split") for n in r.notes)]
+    assert split, "the path no longer exercises a split first mesh"
+    for r in split:
+        assert r.stop == "converged" and r.samples is not None
+        main, extra = r.starts
+        assert extra.measured_objective < main.measured_objective
+        assert r.iterations[0].measured_objective == extra.measured_objective
+    assert result.plan_tracking_error < 1e-9

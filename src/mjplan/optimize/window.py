@@ -444,8 +444,9 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 p = _solve_pass(ctx, mesh, par, carried, warm=warm, tol=s.start_tol)
                 best = min(candidates, key=lambda c: (c.excess, c.objective), default=None)
                 if best is None or (p.excess, p.objective) < (best.excess, best.objective):
+                    # on its own transcription: a gap may have split the first mesh
                     warm = p.problem.latest_closure
-                    p = _solve_pass(ctx, mesh, par, p.z, warm=warm)
+                    p = _solve_pass(ctx, p.problem.mesh, par, p.z, warm=warm)
                 else:  # what it measured loosely is recorded; it takes no part further
                     ctx.result.starts.append(
                         StartOutcome(order, p.objective, time.perf_counter() - t)

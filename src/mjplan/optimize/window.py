@@ -85,9 +85,10 @@ class OptimizerSettings:
     tight settings find), so the default is 5.
 
     ``extra_starts``: line orders of further starts. Each is solved on its own first mesh,
-    carried onto the first mesh of ``line_order`` and solved there; of all the starts, the
-    one whose spliced samples measure lowest in the objective continues. A cubic start
-    (3) finds the better of two minima on one RRRRR window (see ``bench/bench_optimum.py``).
+    carried onto the first mesh of ``line_order`` and solved there to ``start_tol``; only if
+    its spliced samples then measure lower in the objective than the best start's is it
+    solved on to ``sqp_tol``, and it continues. A cubic start (3) finds the better of two
+    minima on one RRRRR window (see ``bench/bench_optimum.py``).
 
     ``splice``: ``c3`` also matches the jerk at both window ends (no jerk step where the
     window joins the nominal); ``c2`` matches position, velocity and acceleration only.
@@ -103,8 +104,8 @@ class OptimizerSettings:
     order, and the time over which the snap penalty on them lets the jerk turn [s] (see
     :func:`~mjplan.optimize.mesh.hold_ends` and ``WindowProblem._snap_rows``).
 
-    ``start_tol``: SQP tolerance of an extra start on its own mesh (it only picks a basin;
-    it is solved to ``sqp_tol`` on the first mesh).
+    ``start_tol``: SQP tolerance of an extra start on its own mesh and, at first, on the
+    first mesh (it only picks a basin; one that wins is solved to ``sqp_tol`` there).
 
     ``limits``: joint limits every Gauss node keeps (position, velocity, acceleration,
     jerk; the SQP's subproblems take them as elastic rows), and every sample of a kept

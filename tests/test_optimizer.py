@@ -194,6 +194,40 @@ def test_gradient_against_finite_differences(problems, name, objective):
         assert abs(g[i] - fd) <= 1e-6 * max(abs(fd), 1.0), (i, g[i], fd)
 
 
+@pytest.mark.parametrize("name", ["rrrtt", "panda"])
+def test_a_z_evaluated_lately_is_answered_without_closing_again(problems, name, tmp_path):
+    """The same z, asked again, gives what a new closure gives, without one; a new warm
+    start (which may lead a closure to another branch) forgets what was kept."""
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(1)
+    z = prob.initial_guess() + 1e-4 * rng.normal(size=prob.nz)
+    first = prob.evaluate(z, gradient=False)
+    n = prob.n_evaluations
+    assert prob.evaluate(z.copy(), gradient=False) is first and prob.n_evaluations == n
+    # no gradient kept: asked for one, it closes again, and that answer is kept
+    full = prob.evaluate(z)
+    assert prob.n_evaluations == n + 1 and full.G is not None
+    assert prob.evaluate(z, gradient=False) is full and prob.evaluate(z) is full
+    # the kept answer is the one a closure gives: against a problem that never saw z
+    robot, task, via, speeds, seed, Q = _cases(tmp_path)[name]
+    fresh = _window_problem(robot, task, via, speeds, seed, "squared", Q)
+    again = fresh.evaluate(z)
+    assert again.cost == pytest.approx(full.cost, rel=1e-12)
+    np.testing.assert_allclose(again.G, full.G, rtol=1e-9, atol=1e-9 * np.abs(full.G).max())
+    # others evaluated since: the latest RECENT are kept, older ones are closed again
+    others = [z + 1e-6 * (k + 1) for k in range(prob.RECENT)]
+    for other in others:
+        prob.evaluate(other, gradient=False)
+    n = prob.n_evaluations
+    prob.evaluate(others[0], gradient=False)
+    assert prob.n_evaluations == n
+    prob.evaluate(z, gradient=False)
+    assert prob.n_evaluations == n + 1
+    prob.set_warm_start(*prob.latest_closure)
+    prob.evaluate(z, gradient=False)
+    assert prob.n_evaluations == n + 2
+
+
 @pytest.mark.parametrize("name", ["rrrtt", "panda", "planar6"])
 def test_initial_guess_is_feasible_and_c2(problems, name):
     prob = problems[name, "squared"]

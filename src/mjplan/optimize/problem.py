@@ -128,6 +128,9 @@ class WindowProblem:
         self.r = len(par.z)
         self.n_evaluations = 0
         self.n_gradients = 0
+        # the latest evaluations, newest last: the start check, the SQP's first step and its
+        # accepted iterate are asked for again at the same z (see :meth:`evaluate`)
+        self._recent: list[tuple[FloatArray, Evaluation]] = []
         # per element: node offsets, Gauss times, evaluation matrices scaled to time
         self._offsets = np.cumsum([0] + [e.order + 1 for e in self.mesh])
         self.n_nodes = int(self._offsets[-1])
@@ -195,6 +198,7 @@ class WindowProblem:
         t = self.node_times
         q = self._reference_q(t)
         self._q_nodes = q[self._gauss_rows]
+        self._recent = []  # from another warm start a closure may find another branch
         return self.project_onto_constraints(q[:, list(self.par.z)].reshape(-1))
 
     @property
@@ -208,6 +212,7 @@ class WindowProblem:
         self._q_nodes = np.stack(
             [np.interp(self.gauss_times, t, qq[:, j]) for j in range(qq.shape[1])], axis=1
         )
+        self._recent = []  # from another warm start a closure may find another branch
 
     # ------------------------------------------------------------------ constraints
     def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
@@ -348,8 +353,28 @@ class WindowProblem:
         safe = np.maximum(norm, 1e-12)  # the norm is not differentiable at zero jerk
         return norm, Qq / safe[:, None]
 
+    #: How many of the latest evaluations :meth:`evaluate` keeps to answer again.
+    RECENT = 3
+
     def evaluate(self, z: FloatArray, gradient: bool = True) -> Evaluation:
-        """Evaluate the cost (and its gradient, and d q'''/dz) at ``z``."""
+        """Evaluate the cost (and its gradient, and d q'''/dz) at ``z``.
+
+        A z evaluated lately (one of the last :attr:`RECENT`, with a gradient if one is
+        asked for) is answered from that evaluation, not closed again: the start's check,
+        the SQP's first step and the measuring of its result each ask for a z evaluated
+        shortly before. The closure's warm start is then set from it, as a new closure
+        would set it.
+        """
+        for old_z, ev in reversed(self._recent):
+            if (ev.G is not None or not gradient) and np.array_equal(old_z, z):
+                if ev.q is not None:
+                    self._q_nodes = ev.q[0].copy()
+                return ev
+        ev = self._evaluate(z, gradient)
+        self._recent = [*self._recent[1 - self.RECENT :], (z.copy(), ev)]
+        return ev
+
+    def _evaluate(self, z: FloatArray, gradient: bool) -> Evaluation:
         Z = z.reshape(self.n_nodes, self.r)
         B = self.gauss_times.size
         zjet = np.zeros((4, B, self.r))

@@ -721,7 +721,7 @@ def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> Float
             z_try = problem.initial_guess()
         else:
             z_try = problem.project_onto_constraints(z_start)
-        problem.evaluate(z_try, gradient=False)
+        problem.evaluate(z_try)  # with the gradient: the SQP's first step asks for it
         return z_try
     except ClosureError:
         pass
@@ -731,7 +731,7 @@ def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> Float
         for step in (0.5, 0.25, 0.125):
             z = z_ref + step * (z_try - z_ref)
             try:
-                problem.evaluate(z, gradient=False)
+                problem.evaluate(z)
                 return z
             except ClosureError:
                 continue

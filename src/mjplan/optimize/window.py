@@ -443,8 +443,8 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 # (the SQP only lowers its merit, so a tight solve would end lower still);
                 # most starts find the same basin, and the tight tail is then wasted
                 p = _solve_pass(ctx, mesh, par, carried, warm=warm, tol=s.start_tol)
-                best = min(candidates, key=lambda c: (c.excess, c.objective), default=None)
-                if best is None or (p.excess, p.objective) < (best.excess, best.objective):
+                best = min(candidates, key=_rank, default=None)
+                if best is None or _rank(p) < _rank(best):
                     # on its own transcription: a gap may have split the first mesh
                     warm = p.problem.latest_closure
                     p = _solve_pass(ctx, p.problem.mesh, par, p.z, warm=warm)
@@ -484,7 +484,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             "closure_failed", f"closure failed on the first mesh ({errors[-1]}); nothing to splice"
         )
         return None
-    first = min(candidates, key=lambda p: p.objective)
+    first = min(candidates, key=_rank)
     _record(ctx, first)
     return first
 
@@ -738,6 +738,11 @@ def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> Float
     return z_ref
 
 
+def _rank(p: _Pass) -> tuple[float, float]:
+    """How passes compare: inside the limits first, then by the objective measured."""
+    return p.excess, p.objective
+
+
 def _record(ctx: _Context, p: _Pass) -> None:
     """Append a pass as a mesh iteration; keep it if it measures best so far."""
     w, par = ctx.window, p.problem.par
@@ -764,9 +769,7 @@ def _record(ctx: _Context, p: _Pass) -> None:
     )
     # judged by what is minimized (a squared optimum may measure worse in the norm), after
     # the limits: an iteration inside them beats one outside, whatever their objectives
-    if p.samples is not None and (
-        ctx.best is None or (p.excess, p.objective) < (ctx.best.excess, ctx.best.objective)
-    ):
+    if p.samples is not None and (ctx.best is None or _rank(p) < _rank(ctx.best)):
         ctx.best = p
         ctx.result.kept = len(ctx.result.iterations) - 1
 

@@ -292,3 +292,29 @@ def test_every_config_plans_without_its_seed(config, tmp_path):
     assert np.linalg.norm(task.error(x0, problem.trajectory.via[0])) <= 1e-10
     assert result.plan_tracking_error <= 1e-5
     assert not result.usage_plan.violations
+
+
+def test_csv_numbers_are_python_reprs_and_read_back_exactly(tmp_path):
+    """Every number in a run CSV is repr's text, also where orjson's differs from it."""
+    from mjplan.io import csv_rows
+
+    rng = np.random.default_rng(7)
+    bits = rng.integers(0, 2**63, size=(4000, 5), dtype=np.int64).view(np.float64)
+    bits[~np.isfinite(bits)] = 1.5
+    scaled = rng.normal(size=(4000, 5)) * 10.0 ** rng.integers(-12, 20, size=(4000, 5))
+    special = np.array(
+        [
+            [0.0, -0.0, 1e16, 9999999999999998.0, 1e15],
+            [1e-4, 9.999999999999999e-05, 5e-05, 1e-07, -3.2e-09],
+            [5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, 0.1 + 0.2, 0.003],
+            [np.nan, np.inf, -np.inf, 1.0, -123.0],
+        ]
+    )
+    a = np.vstack([bits, -bits, scaled, special])
+    text = csv_rows(a)
+    expected = "".join(",".join(map(repr, row)) + "\n" for row in a.tolist()).encode()
+    assert text == expected
+    assert csv_rows(a[:, :0][:0]) == b""
+    path = tmp_path / "a.csv"
+    path.write_bytes(b"a,b,c,d,e\n" + csv_rows(a[:-1]))  # loadtxt reads the finite ones back
+    np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), a[:-1])

@@ -12,6 +12,7 @@ through the wrapper.
 from __future__ import annotations
 
 import functools
+import gc
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -32,7 +33,18 @@ class _Lazy:
 
     def __call__(self, *args: Any) -> Any:
         if self.dispatcher is None:
-            _compile_marked()
+            # numba's first load makes about 100,000 objects that live as long as the
+            # process; allocated with the collector on, they start collections of the whole
+            # heap (tens of ms) that free next to nothing
+            enabled = gc.isenabled()
+            gc.disable()
+            try:
+                _compile_marked()
+                if self.dispatcher is not None:
+                    return self.dispatcher(*args)  # the first call loads numba's registries
+            finally:
+                if enabled:
+                    gc.enable()
         dispatcher = self.dispatcher
         if dispatcher is None:  # pragma: no cover - _compile_marked sets every one
             raise RuntimeError(f"{self.py_func.__name__} was not compiled")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib.util
 import json
 import logging
@@ -685,5 +686,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 128 + interrupts.signum
 
 
+def console() -> None:
+    """The ``mjplan`` command: :func:`main`, then exit with its status.
+
+    The objects left at exit are frozen out of the collector first: the interpreter's
+    last collections would walk numba's hundred thousand objects (0.2 s) to free memory
+    the process hands back to the system anyway. Files are closed by then (every output
+    is written and moved into place inside :func:`main`).
+    """
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

@@ -68,11 +68,43 @@ class OutputError(MjplanError):
 def _write_csv(path: Path, header: list[str], columns: NDArray[np.float64]) -> None:
     """Write one CSV file in one write.
 
-    Python's float repr is the shortest string that reads back as the same float64
-    (0.003, not 0.0030000000000000001).
+    Each number is Python's float repr: the shortest string that reads back as the same
+    float64 (0.003, not 0.0030000000000000001), see :func:`csv_rows`.
     """
-    rows = "\n".join(",".join(map(repr, row)) for row in np.asarray(columns).tolist())
-    path.write_text(",".join(header) + "\n" + rows + "\n")
+    path.write_bytes(",".join(header).encode() + b"\n" + csv_rows(columns))
+
+
+def csv_rows(columns: NDArray[np.float64]) -> bytes:
+    """Return a 2-D array's rows as CSV lines (each ending in a newline), numbers as repr.
+
+    orjson writes the shortest round-trip digits (Ryu) ten times faster than repr; its
+    text is repr's except for non-finite numbers (``null``) and magnitudes under 1e-4
+    (``1e-7`` and ``0.00005`` where repr writes ``1e-07`` and ``5e-05``), so the rows
+    holding those are written with repr.
+
+    Args:
+        columns: The rows (n, m); n may be 0.
+
+    Returns:
+        The n lines, UTF-8.
+    """
+    import orjson  # only the commands that write runs need it
+
+    a = np.ascontiguousarray(columns, dtype=np.float64)
+    if a.ndim != 2:
+        raise ValueError(f"CSV rows must be a 2-D array, got shape {a.shape}")
+    if a.shape[0] == 0:
+        return b""
+    text = orjson.dumps(a, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]  # b"[[1.0,2.0],[...]]"
+    with np.errstate(invalid="ignore"):
+        plain = np.isfinite(a) & ((a == 0.0) | (np.abs(a) >= 1e-4))
+    odd = np.flatnonzero(~plain.all(axis=1))
+    if odd.size == 0:
+        return text.replace(b"],[", b"\n") + b"\n"
+    lines = text.split(b"],[")
+    for i in odd.tolist():
+        lines[i] = ",".join(map(repr, a[i].tolist())).encode()
+    return b"\n".join(lines) + b"\n"
 
 
 def file_digest(path: str | Path | None) -> str | None:

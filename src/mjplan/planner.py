@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fnmatch
+import gc
 import multiprocessing as mp
 import os
 import signal
@@ -852,6 +853,9 @@ def _worker_init(parent: int | None) -> None:
     Args:
         parent: The planning process's id, or None when the worker is not its child.
     """
+    # what a forked worker inherits lives as long as it does: out of the collector, the
+    # worker's collections walk only its own objects (and leave the shared pages unwritten)
+    gc.freeze()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a handler inherited by fork
     if hasattr(signal, "pthread_sigmask"):  # forked while the parent held them back

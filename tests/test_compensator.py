@@ -269,6 +269,8 @@ def test_mjplan_compensate_writes_the_study_and_reuses_the_plan(
     assert data["gains"]["K_xp"] == pytest.approx(-1e9)
     report = json.loads((out / "report.json").read_text())
     assert data["undisturbed"]["nominal"]["cost"] == pytest.approx(report["nominal"]["cost"])
+    for key in ("config_sha256", "model_file", "model_sha256"):  # the same config and URDF
+        assert data[key] and data[key] == report[key], key
     header = (out / "compensate" / "run_02_optimized.csv").read_text().splitlines()[0]
     assert header == "t,joint1,joint2,joint3,joint4,joint5,e_x,e_y,e_theta"
     rows = np.loadtxt(out / "compensate" / "run_01_nominal.csv", delimiter=",", skiprows=1)

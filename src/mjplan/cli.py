@@ -346,6 +346,7 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         problem.robot.joint_names,
         problem.task.name,
         config_path=str(Path(args.config)),
+        robot=problem.robot,
     )
     written.append(f"the study in {str(folder)!r}")
     if had_study and reused:  # a replaced run took its old study with it

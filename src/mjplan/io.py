@@ -858,9 +858,9 @@ def _complex_list(values: tuple[complex, ...]) -> list[list[float]]:
 
 
 def compensation_dict(
-    study: StudyResult, config_path: str | None, joints: list[str]
+    study: StudyResult, config_path: str | None, joints: list[str], robot: Robot | None = None
 ) -> dict[str, Any]:
-    """Return ``compensate.json`` as plain data."""
+    """Return ``compensate.json`` as plain data (``robot``: the model it simulated)."""
     s, g = study.settings, study.gains
     nom, opt = study.undisturbed
     runs = []
@@ -881,6 +881,9 @@ def compensation_dict(
         "format_version": FORMAT_VERSION,
         "config": config_path,
         "config_sha256": config_digest(config_path),
+        # the study simulates this model: a changed URDF makes it stale like the plan
+        "model_file": None if robot is None else str(Path(robot.urdf_path).resolve()),
+        "model_sha256": None if robot is None else model_digest(robot),
         "seed": study.seed,
         "settings": {
             "offset_std": list(s.offset_std),
@@ -923,8 +926,11 @@ def write_compensation(
     joints: list[str],
     task_name: str,
     config_path: str | None = None,
+    robot: Robot | None = None,
 ) -> Path:
     """Write ``RUN_DIR/compensate/`` (``compensate.json`` and one CSV per run and plan).
+
+    ``robot``, the model the study simulated, is recorded by its file and digest.
 
     The folder is built beside its final place and moved in when complete; an existing
     ``compensate/`` is replaced only if it holds nothing but mjplan's files.
@@ -942,7 +948,7 @@ def write_compensation(
                 header = ["t", *joints, *error_names(sim.error.shape[1], task_name)]
                 cols = np.hstack([t[:, None], sim.q_command, sim.error])
                 _write_csv(tmp / f"run_{r.index:02d}_{name}.csv", header, cols)
-        data = compensation_dict(study, config_path, joints)
+        data = compensation_dict(study, config_path, joints, robot)
         (tmp / "compensate.json").write_text(json.dumps(data, indent=2) + "\n")
     return out
 

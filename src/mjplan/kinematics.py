@@ -168,7 +168,7 @@ def chain_work(k1: int, n: int) -> tuple[Any, ...]:  # pragma: no cover - compil
 @njit
 def chain_state(
     qjet: FloatArray,
-    b: int,
+    b: int | np.integer[Any],
     revolute: NDArray[np.bool_],
     Rf: FloatArray,
     pf: FloatArray,

@@ -951,6 +951,10 @@ def _filter(
     saturated = 0
     (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
     work = chain_work(1, n)
+    # a plain int64 and bool, not the constants 0 and False: numba compiles a callee once
+    # per argument type, and a constant's type is its value (chain_state and _saturate
+    # would be compiled twice, about 6 s more on a first run)
+    first = np.int64(0)
     for k in range(N):
         if k:
             for j in range(n):
@@ -958,7 +962,7 @@ def _filter(
         for j in range(n):
             qjet[0, 0, j] = q[j]
         chain_state(
-            qjet, 0, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
             tool_parent, binom, work, R, p, Jv, Jw,
         )  # fmt: skip
         J = Js[k]
@@ -1033,7 +1037,7 @@ def _filter(
                 inside = False
         if not inside:
             saturated += 1
-            if not _saturate(J, w_inv, rhs, h, active, lb, ub, qd, corr):
+            if not _saturate(J, w_inv, rhs, h, bool(active), lb, ub, qd, corr):
                 qs[k] = q
                 return 2, k, saturated
         for j in range(n):

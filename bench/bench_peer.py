@@ -1,19 +1,27 @@
 """mjplan's windows against the tool a user would pick instead: CasADi + IPOPT, exact Hessian.
 
 Run: .venv/bin/pip install -e ".[bench]" && .venv/bin/python bench/bench_peer.py
-     [--configs NAME ...] [--tol 1e-8]
+     [--configs NAME ...] [--tol 1e-8] [--ends c3|positions]
 
 For every high-jerk window of each config (default: the four thesis configs), mjplan's plan
 is made with default settings (one worker, so each window's ``solve_s`` is its own time).
 The peer solves the same window on the sample grid, the way a user of CasADi would write
 it: every joint at every sample inside the window is a variable; the tool is on the task
 at every sample (the forward kinematics written in CasADi from the Pinocchio model's joint
-placements, checked against Pinocchio here); the three samples before the window and
-after it are the nominal's, so the window joins the nominal as mjplan's C3 splice does;
-and the objective is the squared measure mjplan reports and minimizes,
+placements, checked against Pinocchio here); the samples before the window and after it
+are the nominal's; and the objective is the squared measure mjplan reports and minimizes,
 ``T sum_k ||q'''_k||_Q^2`` with the five-point jerk, over every sample whose stencil
 reaches into the window. IPOPT (MUMPS) starts from the nominal with CasADi's exact
 Hessian of the Lagrangian.
+
+How the window joins the nominal (``--ends``): ``c3`` (the default, mjplan's default
+splice) also holds the window's first three and last three samples at the nominal's, so
+that the five-point jerk at the junction samples is the nominal's, the sample grid's C3;
+``positions`` holds only the window's two end samples, so the jerk may step where the
+window joins the nominal. Printed beside the costs: each plan's junction jerk step (how far
+its jerk is off the nominal's at the junction samples, the report's measure) and its peak
+jerk norm over the window, since a lower cost can come from a jerk that turns within a
+sample or two next to the ends.
 
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
@@ -33,7 +41,7 @@ import pinocchio as pin
 
 from mjplan.config import load_config
 from mjplan.limits import limit_usage
-from mjplan.metrics import instantaneous_cost
+from mjplan.metrics import instantaneous_cost, junction_steps
 from mjplan.nominal import tracking_errors
 from mjplan.planner import build, plan
 from mjplan.robot import Robot
@@ -41,7 +49,8 @@ from mjplan.robot import Robot
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ["rrrtt_unconstrained", "rrrtt_constrained", "rrrrr_unconstrained", "rrrrr_constrained"]
 STENCIL = 2  # the five-point jerk reaches two samples either side
-HELD = 3  # nominal samples held at each end: position, velocity, acceleration, jerk match
+HELD = 3  # nominal samples outside each end that the measure's stencils reach
+C3_INSIDE = 3  # window samples held next to each end for --ends c3: the jerk there matches
 
 
 def _rotation(ca, axis: np.ndarray, angle):
@@ -108,11 +117,16 @@ def peer_window(
     T: float,
     Q: np.ndarray,
     tol: float,
+    inside: int = C3_INSIDE,
 ) -> tuple[np.ndarray, float, str]:
-    """Solve one window on the sample grid; return the samples, IPOPT's wall time, status."""
+    """Solve one window on the sample grid; return the samples, IPOPT's wall time, status.
+
+    ``inside`` window samples next to each end are held at the nominal's besides the end
+    samples themselves (3: the five-point jerk at the junction samples is the nominal's).
+    """
     import casadi as ca
 
-    a, b = i0 + 1, i_f - 1  # free samples; the rest is the nominal's
+    a, b = i0 + 1 + inside, i_f - 1 - inside  # free samples; the rest is the nominal's
     # at a trajectory's end, fewer nominal samples are there to hold
     lo, hi = max(0, a - HELD - STENCIL), min(len(q_nom) - 1, b + HELD + STENCIL)
     n = q_nom.shape[1]
@@ -159,16 +173,29 @@ def _squared(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float
     return float(T * inst @ inst)
 
 
+def _peak(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
+    """The largest five-point jerk norm over the window and the stencil's reach."""
+    return float(
+        instantaneous_cost(q, T, Q)[max(0, i0 - STENCIL - HELD) : i_f + STENCIL + HELD + 1].max()
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--configs", nargs="+", default=THESIS)
     parser.add_argument("--tol", type=float, default=1e-8)
+    parser.add_argument("--ends", choices=("c3", "positions"), default="c3")
     args = parser.parse_args()
+    inside = C3_INSIDE if args.ends == "c3" else 0
     cost_ratios, time_ratios = [], []
     checks: list[tuple[float, bool]] = []
+    steps: list[tuple[float, float]] = []
+    peaks: list[tuple[float, float]] = []
+    print(f"peer's ends: {args.ends}")
     print(
         f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
-        f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s}  status"
+        f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s} "
+        f"{'step mjplan':>11s} {'step peer':>10s} {'peak mjplan':>11s} {'peak peer':>10s}  status"
     )
     for name in args.configs:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
@@ -179,7 +206,7 @@ def main() -> None:
         for w, wr in zip(result.windows, result.window_results, strict=True):
             ours = _squared(result.q, T, Q, w.i0, w.i_f)
             q_peer, wall, status = peer_window(
-                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol
+                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside
             )
             theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
             # the peer's samples are a motion too: on the path, inside the limits
@@ -188,10 +215,20 @@ def main() -> None:
             checks.append((track, not usage.violations))
             cost_ratios.append(ours / theirs)
             time_ratios.append(wall / wr.solve_s)
+            # how far each moves the jerk off the nominal's where it joins it (the plan's
+            # junction measure): mjplan's C3 splice matches it, the peer's ends only hold
+            # positions
+            step = [
+                max(j.jerk_step for j in junction_steps(q, nominal.q, nominal.t, Q, w.i0, w.i_f))
+                for q in (result.q, q_peer)
+            ]
+            steps.append((step[0], step[1]))
+            peak = [_peak(q, T, Q, w.i0, w.i_f) for q in (result.q, q_peer)]
+            peaks.append((peak[0], peak[1]))
             print(
                 f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
-                f"{ours / theirs:7.4f} {wr.solve_s:10.3f} {wall:9.3f} {wall / wr.solve_s:11.1f}"
-                f"  {status}",
+                f"{ours / theirs:7.4f} {wr.solve_s:10.3f} {wall:9.3f} {wall / wr.solve_s:11.1f} "
+                f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g}  {status}",
                 flush=True,
             )
     within = sum(r <= 1.01 for r in cost_ratios)
@@ -204,6 +241,18 @@ def main() -> None:
     print(
         f"peer's samples: worst tracking error {max(c[0] for c in checks):.1e} [m or rad], "
         f"inside the limits in {sum(c[1] for c in checks)} of {len(checks)} windows"
+    )
+    worse = sum(b > a for a, b in steps)
+    print(
+        f"junction jerk step (largest of the two ends, Q-norm off the nominal's jerk): the "
+        f"peer's is larger on {worse} of {len(steps)} windows; median peer/mjplan "
+        f"{statistics.median(b / max(a, 1e-300) for a, b in steps):.2f}"
+    )
+    print(
+        f"peak jerk norm over the window: the peer's is higher on "
+        f"{sum(b > a for a, b in peaks)} of {len(peaks)} windows; median peer/mjplan "
+        f"{statistics.median(b / a for a, b in peaks):.3f}, "
+        f"largest {max(b / a for a, b in peaks):.3f}"
     )
     print(
         f"median time ratio peer/mjplan {statistics.median(time_ratios):.1f} "

@@ -952,8 +952,8 @@ def _filter(
     (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
     work = chain_work(1, n)
     # a plain int64 and bool, not the constants 0 and False: numba compiles a callee once
-    # per argument type, and a constant's type is its value (chain_state and _saturate
-    # would be compiled twice, about 6 s more on a first run)
+    # per argument type, and a constant's type is its value (chain_state, _saturate and
+    # _solve_free were compiled twice: a first run took 3 s longer)
     first = np.int64(0)
     for k in range(N):
         if k:

@@ -269,11 +269,17 @@ def chain_state(
                     acc += Ri[k, r, m] * axis[i, m]
                 axes[k, i, r] = acc
                 origins[k, i, r] = pi[k, r]
-        if i == tool_parent:
-            Rl[:] = Ri
-            pl[:] = pi
-        Rp[:] = Ri
-        pp[:] = pi
+        # copied element by element: an array assignment compiles numba's shape-mismatch
+        # error path (its message formatting): about 3.4 s of a first run's compile
+        for k in range(k1):
+            for r in range(3):
+                for c in range(3):
+                    Rp[k, r, c] = Ri[k, r, c]
+                pp[k, r] = pi[k, r]
+                if i == tool_parent:
+                    for c in range(3):
+                        Rl[k, r, c] = Ri[k, r, c]
+                    pl[k, r] = pi[k, r]
     for k in range(k1):
         for r in range(3):
             acc = 0.0

@@ -897,6 +897,17 @@ def _saturate(
 
 
 @njit
+def _put_row(a: FloatArray, k: int, v: FloatArray) -> None:  # pragma: no cover - compiled
+    """``a[k] = v`` element by element.
+
+    An array assignment compiles numba's shape-mismatch error path (its message
+    formatting): about 1.7 s of a first run's compile.
+    """
+    for j in range(v.shape[0]):
+        a[k, j] = v[j]
+
+
+@njit
 def _filter(
     kind: int,
     q0: FloatArray,
@@ -983,7 +994,7 @@ def _filter(
                 A[r, c] = acc
                 A[c, r] = acc
         if not _chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
-            qs[k] = q
+            _put_row(qs, k, q)
             return 1, k, saturated
         _chol_apply(L, rhs, Y)
         for j in range(n):
@@ -1021,7 +1032,7 @@ def _filter(
                         A[r, c] = acc
                         A[c, r] = acc
                 if not _chol(A, L):
-                    qs[k] = q
+                    _put_row(qs, k, q)
                     return 1, k, saturated
                 _chol_apply(L, Jh, v)
                 for j in range(n):
@@ -1038,7 +1049,7 @@ def _filter(
         if not inside:
             saturated += 1
             if not _saturate(J, w_inv, rhs, h, bool(active), lb, ub, qd, corr):
-                qs[k] = q
+                _put_row(qs, k, q)
                 return 2, k, saturated
         for j in range(n):
             qs[k, j] = q[j] + corr[j]

@@ -216,8 +216,8 @@ def main() -> None:
             cost_ratios.append(ours / theirs)
             time_ratios.append(wall / wr.solve_s)
             # how far each moves the jerk off the nominal's where it joins it (the plan's
-            # junction measure): mjplan's C3 splice matches it, the peer's ends only hold
-            # positions
+            # junction measure): mjplan's C3 splice matches it at the junction instant, the
+            # peer's c3 ends at the junction samples, its positions ends not at all
             step = [
                 max(j.jerk_step for j in junction_steps(q, nominal.q, nominal.t, Q, w.i0, w.i_f))
                 for q in (result.q, q_peer)

@@ -9,7 +9,9 @@ The peer solves the same window on the sample grid, the way a user of CasADi wou
 it: every joint at every sample inside the window is a variable; the tool is on the task
 at every sample (the forward kinematics written in CasADi from the Pinocchio model's joint
 placements, checked against Pinocchio here); the samples before the window and after it
-are the nominal's; and the objective is the squared measure mjplan reports and minimizes,
+are the nominal's; the samples keep the joint limits mjplan's plan keeps (position,
+and velocity, acceleration and jerk by the finite differences mjplan checks them with);
+and the objective is the squared measure mjplan reports and minimizes,
 ``T sum_k ||q'''_k||_Q^2`` with the five-point jerk, over every sample whose stencil
 reaches into the window. IPOPT (MUMPS) starts from the nominal with CasADi's exact
 Hessian of the Lagrangian.
@@ -40,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from mjplan.config import load_config
-from mjplan.limits import limit_usage
+from mjplan.limits import JointLimits, limit_usage
 from mjplan.metrics import instantaneous_cost, junction_steps
 from mjplan.nominal import tracking_errors
 from mjplan.planner import build, plan
@@ -118,11 +120,15 @@ def peer_window(
     Q: np.ndarray,
     tol: float,
     inside: int = C3_INSIDE,
+    limits: JointLimits | None = None,
 ) -> tuple[np.ndarray, float, str]:
     """Solve one window on the sample grid; return the samples, IPOPT's wall time, status.
 
     ``inside`` window samples next to each end are held at the nominal's besides the end
     samples themselves (3: the five-point jerk at the junction samples is the nominal's).
+    ``limits``: the joint limits mjplan's plan keeps, as constraints on every sample the
+    free samples move, with the finite differences :func:`mjplan.limits.motion_rates` uses
+    (position bounds, central velocity, second difference, five-point jerk).
     """
     import casadi as ca
 
@@ -148,6 +154,34 @@ def peer_window(
             g += [p[0] - xk[0], p[1] - xk[1], p[2] - xk[2]]
         else:
             raise SystemExit(f"bench_peer compares planar and position tasks, not {task}")
+    n_eq = len(g)
+    lbg, ubg = [0.0] * n_eq, [0.0] * n_eq
+    K = b - a + 1
+    lbx, ubx = -np.inf * np.ones(K * n), np.inf * np.ones(K * n)
+    if limits is not None:
+        lbx, ubx = np.repeat(limits.lower, K), np.repeat(limits.upper, K)  # ca.vec: by joint
+        first, last = a - lo, b - lo  # the free rows' places in ``rows``
+        stencils = {  # reach either side, and the rate at row k
+            "velocity": (1, lambda k: (rows[k + 1] - rows[k - 1]) / (2 * T)),
+            "acceleration": (1, lambda k: (rows[k + 1] - 2 * rows[k] + rows[k - 1]) / T**2),
+            "jerk": (
+                STENCIL,
+                lambda k: (
+                    (rows[k + 2] - 2 * rows[k + 1] + 2 * rows[k - 1] - rows[k - 2]) / (2 * T**3)
+                ),
+            ),
+        }
+        for kind, (reach, rate) in stencils.items():
+            bound = limits.of(kind)
+            joints = np.flatnonzero(np.isfinite(bound))
+            if not joints.size:
+                continue
+            for k in range(max(reach, first - reach), min(len(rows) - reach, last + reach + 1)):
+                r = rate(k)
+                for j in joints:
+                    g.append(r[0, int(j)])
+                    lbg.append(-float(bound[j]))
+                    ubg.append(float(bound[j]))
     # in units of the nominal's cost: the raw jerk terms are ~1e14 and IPOPT's steps fail
     c0 = _squared(q_nom, T, Q, i0, i_f)
     nlp = {"x": ca.vec(free), "f": cost / c0, "g": ca.vertcat(*g)}
@@ -160,7 +194,9 @@ def peer_window(
     }
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
     start = time.perf_counter()
-    sol = solver(x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=0, ubg=0)
+    sol = solver(
+        x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=ca.DM(lbg), ubg=ca.DM(ubg), lbx=lbx, ubx=ubx
+    )
     wall = time.perf_counter() - start
     out = q_nom.copy()
     out[a : b + 1] = np.asarray(sol["x"]).reshape(n, b - a + 1).T
@@ -202,16 +238,18 @@ def main() -> None:
         result = plan(dataclasses.replace(problem, workers=1))
         fk = casadi_tool(problem.robot)
         T, Q = problem.settings.period, np.asarray(problem.settings.Q)
+        limits = problem.settings.limits_of(problem.robot)
         nominal = result.nominal
         for w, wr in zip(result.windows, result.window_results, strict=True):
             ours = _squared(result.q, T, Q, w.i0, w.i_f)
             q_peer, wall, status = peer_window(
-                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside
-            )
+                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside,
+                limits,
+            )  # fmt: skip
             theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
             # the peer's samples are a motion too: on the path, inside the limits
             track = float(tracking_errors(problem.robot, problem.task, q_peer, nominal.x).max())
-            usage = limit_usage(q_peer, T, problem.settings.limits_of(problem.robot))
+            usage = limit_usage(q_peer, T, limits)
             checks.append((track, not usage.violations))
             cost_ratios.append(ours / theirs)
             time_ratios.append(wall / wr.solve_s)

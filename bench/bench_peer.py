@@ -203,17 +203,20 @@ def peer_window(
     return out, wall, str(solver.stats()["return_status"])
 
 
+def _window_jerk(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> np.ndarray:
+    """The five-point jerk norm over the window and the stencil's reach."""
+    return instantaneous_cost(q, T, Q)[max(0, i0 - STENCIL - HELD) : i_f + STENCIL + HELD + 1]
+
+
 def _squared(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
     """The squared measure over the window and the stencil's reach (the report's)."""
-    inst = instantaneous_cost(q, T, Q)[max(0, i0 - STENCIL - HELD) : i_f + STENCIL + HELD + 1]
+    inst = _window_jerk(q, T, Q, i0, i_f)
     return float(T * inst @ inst)
 
 
 def _peak(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
     """The largest five-point jerk norm over the window and the stencil's reach."""
-    return float(
-        instantaneous_cost(q, T, Q)[max(0, i0 - STENCIL - HELD) : i_f + STENCIL + HELD + 1].max()
-    )
+    return float(_window_jerk(q, T, Q, i0, i_f).max())
 
 
 def main() -> None:

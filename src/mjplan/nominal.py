@@ -109,10 +109,11 @@ class JointLimitPenalty:
             out.append((i, 0.5 * (lo + hi), 0.5 * s, 4.0 / s**2))
         return tuple(out)
 
-    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _parts(self, q: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
         idx, c, half, slope = (np.array(v) for v in zip(*self.terms(), strict=True))
-        d = q[..., idx.astype(int)] - c
-        return idx.astype(int), d, np.maximum(np.abs(d) - half, 0.0), slope
+        joints = idx.astype(np.intp)
+        d = q[..., joints] - c
+        return joints, d, np.maximum(np.abs(d) - half, 0.0), slope
 
     def value(self, q: ArrayLike) -> FloatArray:
         """Return H(q) (summed over the penalty joints); q may be (n,) or (N, n)."""

@@ -265,6 +265,54 @@ def test_solve_lowers_the_cost_and_keeps_the_constraints(problems, objective):
         assert np.linalg.norm(task.error(task.value(prob.robot.placement(qq)), x)) < 1e-10
 
 
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_the_equality_bound_bounds_every_gauss_newton_step(problems, name):
+    """The KKT relaxation's decrease is at least what Clarabel's step promises, at any
+    trust radius, and at least the model's least-squares minimum; at the optimum it is
+    that minimum to far below the SQP's tolerance."""
+    from scipy.linalg import null_space
+
+    from mjplan.optimize.solver import _equality_bound, _gauss_newton, _residuals, _step
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(2)
+    z = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    N = null_space(prob.A_dense)
+    # away from the optimum, along the SQP's iterates, and at its end
+    for steps in (0, 1, 1, 60):
+        z = solve(prob, z, max_iter=steps).z if steps else z
+        ev = prob.evaluate(z)
+        # independently: the model's largest decrease over A d = F - A z by least squares
+        res, Jr = _residuals(prob, ev)
+        d0 = np.linalg.lstsq(prob.A_dense, prob.F - prob.A @ z, rcond=None)[0]
+        y = np.linalg.lstsq(Jr @ N, -(res + Jr @ d0), rcond=None)[0]
+        most = float(res @ res - np.sum((res + Jr @ (d0 + N @ y)) ** 2))
+        for radius in (1e-4, 1e-2, 1.0):
+            bound = _equality_bound(prob, _gauss_newton(prob, ev, radius), z)
+            _, predicted = _step(prob, ev, z, radius, 1.0)
+            assert predicted <= bound * (1 + 1e-9) + 1e-12 * ev.cost, (radius, predicted, bound)
+            assert most <= bound * (1 + 1e-9) + 1e-12 * ev.cost
+    # converged: what the bound adds to the minimum (the ridge's share) is negligible
+    assert bound <= 1e-5 * ev.cost
+    assert bound - most <= 1e-8 * ev.cost, (bound, most)
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_stopping_on_the_bound_ends_where_clarabel_ends(problems, name, monkeypatch):
+    """The SQP stopped by the bound ends at the z it ends at when every step is solved."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(3)
+    z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    bounded = solve(prob, z0)
+    monkeypatch.setattr(solver, "_equality_bound", lambda *a: np.inf)
+    solved = solve(prob, z0)
+    assert bounded.status == solved.status == "converged"
+    np.testing.assert_array_equal(bounded.z, solved.z)
+    assert bounded.qp_solves == solved.qp_solves - 1  # the last, confirming one
+
+
 # --------------------------------------------------------------------------- whole runs
 @pytest.fixture(scope="module")
 def constrained_run(tmp_path_factory):

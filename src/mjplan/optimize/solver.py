@@ -12,7 +12,10 @@ cone program with the linearized jerk inside the cones.
 
 Both accept a step when the actual decrease is at least a tenth of the model's, and widen
 or narrow the trust region (or prox parameter) by the ratio. They stop when the model
-promises less than ``tol`` relative decrease, or after ``max_iter`` steps.
+promises less than ``tol`` relative decrease, or after ``max_iter`` steps. For
+``squared``, a bound on that promise comes first (:func:`_equality_bound`, the model under
+the equalities alone): when it is below ``tol`` the QP, whose step would be thrown away,
+is not solved.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ FloatArray = NDArray[np.float64]
 #: nodes) costs this many times the window's starting cost in the SQP's merit: the exact
 #: penalty that keeps the optimum inside the limits.
 LIMIT_PRICE = 100.0
+#: Added to the diagonal of the Gauss-Newton QP's Hessian (unit diagonal in its scaled
+#: variables): Clarabel stalls on Hessians with null directions.
+_RIDGE = 1e-12
 
 
 class SolverError(MjplanError):
@@ -376,7 +382,7 @@ def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Mod
     Js = Jr / norms[None, :]
     # the model ||res + Jr d||^2 divided by ||res||^2: the minimizer is unchanged
     P = 2.0 * (Js.T @ Js)
-    P[np.diag_indices(nz)] += 1e-12
+    P[np.diag_indices(nz)] += _RIDGE
     qv = 2.0 * (Js.T @ res) / size
     now = float(res @ res)
 
@@ -436,6 +442,47 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     )
 
 
+def _equality_bound(problem: WindowProblem, model: _Model, z: FloatArray) -> float:
+    """The most the Gauss-Newton subproblem's step can promise, in cost units.
+
+    The model minimized under its equalities alone, without the trust region and the limit
+    rows, is a relaxation: one dense KKT solve, against an interior-point solve. Its
+    decrease bounds the subproblem's up to the ridge (the ``_RIDGE`` the QP's Hessian
+    carries and the predicted decrease does not); the ridge makes the model ridge-strongly
+    convex, and the zero step is feasible, so the subproblem's solution lies within
+    ``sqrt(2 decrease / ridge)`` of the relaxation's and the ridge's share is bounded
+    from there. Call it only where the zero step is feasible (no limit violated, no other
+    rows). Returns inf when the KKT solve is not accurate enough to bound anything.
+    """
+    n = model.P.shape[0]
+    Aeq = problem.A_dense * model.step_scale[None, :]
+    beq = problem.F - problem.A @ z
+    _unit_rows(Aeq, beq)
+    m = Aeq.shape[0]
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = model.P
+    K[:n, n:] = Aeq.T
+    K[n:, :n] = Aeq
+    try:
+        sol = np.linalg.solve(K, np.concatenate([-model.q, beq]))
+    except np.linalg.LinAlgError:  # redundant equalities: Clarabel decides
+        return np.inf
+    x, lam = sol[:n], sol[n:]
+    stationarity = float(np.linalg.norm(model.P @ x + model.q + Aeq.T @ lam))
+    primal = float(np.linalg.norm(Aeq @ x - beq))
+    if not (stationarity <= 1e-9 and primal <= 1e-9):
+        return np.inf
+    # in units of the model's value, 1 + q'x + x'Px/2 (see _gauss_newton); what the solve
+    # leaves open: |s|^2 / (2 ridge) for the stationarity residual s, |lambda| |Aeq x - beq|
+    # to first order for the primal one
+    decrease = -(float(model.q @ x) + 0.5 * float(x @ model.P @ x))
+    decrease += 0.5 * stationarity**2 / _RIDGE + float(np.linalg.norm(lam)) * primal
+    decrease = max(decrease, 0.0)
+    size = float(np.linalg.norm(x))
+    ridge = 0.5 * _RIDGE * size**2 + size * np.sqrt(2.0 * _RIDGE * decrease)
+    return (decrease + ridge) * model.unit
+
+
 def _step(
     problem: WindowProblem,
     ev: Evaluation,
@@ -444,18 +491,29 @@ def _step(
     t_prox: float,
     inequalities: Sequence[StepRows] = (),
     weight: float | None = None,
-) -> tuple[FloatArray, float]:
+    enough: float | None = None,
+) -> tuple[FloatArray | None, float]:
     """Solve one step's subproblem; return the step d and the model's predicted decrease.
 
     With ``weight`` (the price of a unit of limit violation in the merit, see
     :func:`solve`), the joint limits at the nodes enter as elastic rows and the predicted
     decrease is the merit's: the cost's model and the violation the rows say is removed.
+
+    With ``enough`` (``squared``, at an iterate inside the limits): when no step can
+    promise more than ``enough`` (:func:`_equality_bound`), the SQP has converged whatever
+    the subproblem's solution, and ``(None, bound)`` is returned without solving it. Most
+    meshes end on such a step, whose d would be thrown away.
     """
+    model = _model(problem, ev, radius, t_prox)
+    zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
+    if enough is not None and problem.objective == "squared" and zero_feasible:
+        bound = _equality_bound(problem, model, z)
+        if bound <= enough:
+            return None, bound
     rows = problem.limit_rows(ev) if weight is not None else None
     extra = list(inequalities)
     if rows is not None:
         extra.append(StepRows(rows[0], rows[1]))
-    model = _model(problem, ev, radius, t_prox)
     elastic = weight / model.unit if weight is not None and rows is not None else None
     sub = _assemble(problem, model, z, extra, elastic)
     x = _solve_conic(sub)
@@ -513,8 +571,9 @@ def solve(
             break
         t_step = time.perf_counter()
         result.iterations += 1
+        enough = tol * max(current, 1e-12)
         try:
-            d, predicted = _step(problem, ev, z, radius, t_prox, weight=weight)
+            d, predicted = _step(problem, ev, z, radius, t_prox, weight=weight, enough=enough)
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
             result.qp_solves += 1
@@ -524,10 +583,11 @@ def solve(
                 result.status = f"stopped: {e}"
                 break
             continue
-        result.qp_solves += 1
-        if predicted <= tol * max(current, 1e-12):
+        if d is None or predicted <= enough:
+            result.qp_solves += d is not None
             result.status = "converged"
             break
+        result.qp_solves += 1
         try:
             trial = problem.evaluate(z + d)
             trial_merit = merit(trial)

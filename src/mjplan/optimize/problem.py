@@ -34,7 +34,7 @@ from mjplan.optimize.mesh import Element
 from mjplan.optimize.operators import operators
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
-from mjplan.trajectory import TaskTrajectory
+from mjplan.trajectory import TaskSample, TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 Objective = Literal["squared", "norm"]
@@ -321,15 +321,21 @@ class WindowProblem:
         return out
 
     def joint_motion(
-        self, z: FloatArray, t: FloatArray, q_guess: FloatArray | None = None
+        self,
+        z: FloatArray,
+        t: FloatArray,
+        q_guess: FloatArray | None = None,
+        target: TaskSample | None = None,
     ) -> FloatArray:
         """Return the joint jets (q, q', q'', q''') at times ``t`` on the manifold, (4, N, n).
 
         ``q_guess`` (N, n) warm-starts the closure; default: :meth:`warm_start`.
+        ``target``: the task at ``t`` when the caller has it (default: sampled here).
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         zj = self.z_at(z, tt)
-        target = self.trajectory.sample(tt)
+        if target is None:
+            target = self.trajectory.sample(tt)
         ref = self.warm_start(tt) if q_guess is None else q_guess
         guess = ref[:, list(self.par.m)]
         cl = close(

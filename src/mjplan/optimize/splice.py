@@ -87,12 +87,14 @@ def splice_samples(
     window: Window,
     reference: tuple[FloatArray, FloatArray],
     fade: Fade,
+    target: TaskSample | None = None,
 ) -> FloatArray:
     """Sample the optimized window's positions at the nominal's sample times, to splice.
 
     Positions only: the five-point measure and the splice need no more. The closure starts
     from the problem's latest closure (:meth:`WindowProblem.warm_start`), and the nominal's
-    offset (:func:`nominal_offset`) is faded in at the ends.
+    offset (:func:`nominal_offset`) is faded in at the ends. ``target`` is the task at
+    those times when the caller keeps it (every pass of a window samples the same times).
 
     Raises:
         ClosureError: The closure failed at some sample.
@@ -100,7 +102,9 @@ def splice_samples(
     ts = reference[0]
     t = ts[window.i0 : window.i_f + 1]
     z_t = problem.z_at(z, t)[0]
-    out = _close_positions(problem, z_t, problem.trajectory.sample(t), problem.warm_start(t))
+    if target is None:
+        target = problem.trajectory.sample(t)
+    out = _close_positions(problem, z_t, target, problem.warm_start(t))
     out[fade.near] += fade.weight[:, None] * fade.offset
     return out
 

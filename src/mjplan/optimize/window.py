@@ -57,7 +57,7 @@ from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.splice import Fade, measured_cost, nominal_offset, splice_samples
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
-from mjplan.trajectory import TaskTrajectory
+from mjplan.trajectory import TaskSample, TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -311,9 +311,20 @@ class _Context:
     best: _Pass | None = None
     deadline: float | None = None  # wall time (time.time()) the window must end by
     measure_s: float = 0.0  # how long measuring the last pass took (kept free of the SQP)
+    _target: TaskSample | None = None
 
     def out_of_time(self) -> bool:
         return self.deadline is not None and time.time() >= self.deadline
+
+    def sample_times(self) -> FloatArray:
+        """The nominal's sample times inside the window [s] (where a pass is spliced)."""
+        return self.reference[0][self.window.i0 : self.window.i_f + 1]
+
+    def target(self) -> TaskSample:
+        """The task at :meth:`sample_times`, sampled once: every pass is measured there."""
+        if self._target is None:
+            self._target = self.trajectory.sample(self.sample_times())
+        return self._target
 
     def names(self, par: Parametrization) -> list[str]:
         return [self.robot.joint_names[i] for i in par.z]
@@ -667,9 +678,11 @@ def _solve_once(
         if par.z not in ctx.fades:
             ctx.fades[par.z] = nominal_offset(problem, w, ctx.reference)
         try:
-            p.samples = splice_samples(problem, p.z, w, ctx.reference, ctx.fades[par.z])
+            p.samples = splice_samples(
+                problem, p.z, w, ctx.reference, ctx.fades[par.z], ctx.target()
+            )
         except ClosureError as e:
-            times = ctx.reference[0][w.i0 : w.i_f + 1][e.failed]
+            times = ctx.sample_times()[e.failed]
             raise _GapError(e, times, problem, p.z) from e
         p.actual, p.objective = measured_cost(p.samples, w, ctx.reference, ctx.Q, s.objective)
         if s.limits is not None:
@@ -842,8 +855,7 @@ def _along(
 
 def _switch(ctx: _Context, mesh: list[Element], par: Parametrization, source: _Pass) -> _Pass:
     """Solve ``mesh`` with new z joints, started from the motion of ``source``."""
-    w = ctx.window
-    t = ctx.reference[0][w.i0 : w.i_f + 1]
+    t = ctx.sample_times()
     q = source.samples
     if q is None:  # pragma: no cover - only passes with samples are switched from
         raise ClosureError("no samples to re-parametrize from")
@@ -856,10 +868,8 @@ def _exact_peak(ctx: _Context, p: _Pass) -> float:
     """Largest jerk norm of the kept motion at the samples, from the interpolant."""
     if p.samples is None:  # pragma: no cover - only passes with samples are kept
         return float("nan")
-    w = ctx.window
-    t = ctx.reference[0][w.i0 : w.i_f + 1]
     try:
-        qddd = p.problem.joint_motion(p.z, t, p.samples)[3]
+        qddd = p.problem.joint_motion(p.z, ctx.sample_times(), p.samples, ctx.target())[3]
     except ClosureError:  # pragma: no cover - these samples closed a moment ago
         return float("nan")
     return float(np.sqrt(np.einsum("bn,n,bn->b", qddd, p.problem.Q, qddd)).max())

@@ -51,6 +51,10 @@ class Operators:
         V = leg.legvander(np.atleast_1d(tau), self.n)
         return [V @ (_derivative_of_coefficients(self.n, d) @ self.Linv) for d in range(count)]
 
+    def at_gauss(self) -> tuple[FloatArray, ...]:
+        """:meth:`evaluations` at the Gauss points (cached: every transcription asks)."""
+        return _at_gauss(self.n)
+
     def end_row(self, tau: float, derivative: int) -> FloatArray:
         """Row of :meth:`evaluation` at a single point (cached: the element ends recur)."""
         return _end_row(self.n, float(tau), derivative)
@@ -59,6 +63,15 @@ class Operators:
 @cache
 def _end_row(n: int, tau: float, d: int) -> FloatArray:
     return operators(n).evaluation(np.array([tau]), d)[0]
+
+
+@cache
+def _at_gauss(n: int) -> tuple[FloatArray, ...]:
+    ops = operators(n)
+    out = tuple(ops.evaluations(ops.nodes[1:]))
+    for E in out:
+        E.setflags(write=False)  # shared by every caller
+    return out
 
 
 @cache

@@ -136,13 +136,13 @@ class WindowProblem:
         self.n_nodes = int(self._offsets[-1])
         self.nz = self.n_nodes * self.r
         self._E: list[list[FloatArray]] = []
+        self._E_stack: list[FloatArray] = []
         weights, times, owner = [], [], []
         for i, el in enumerate(self.mesh):
             ops = operators(el.order)
             gauss = ops.nodes[1:]
-            self._E.append(
-                [E_d * (2.0 / el.h) ** d for d, E_d in enumerate(ops.evaluations(gauss))]
-            )
+            self._E.append([E_d * (2.0 / el.h) ** d for d, E_d in enumerate(ops.at_gauss())])
+            self._E_stack.append(np.stack(self._E[-1]))  # (4, order, order+1), for _assemble
             weights.append(0.5 * el.h * ops.weights)
             times.append(el.times(gauss))
             owner.append(np.full(el.order, i))
@@ -162,6 +162,7 @@ class WindowProblem:
         # dense copies, made once: the SQP's subproblems and the projection use them every step
         self.A_dense = self.A.toarray()
         self.penalty_dense = self.penalty_rows.toarray()
+        self._penalty_T = self.penalty_rows.T  # for the gradient, transposed once
 
     # ------------------------------------------------------------------ layout
     @property
@@ -414,7 +415,7 @@ class WindowProblem:
         self.n_gradients += 1
         Gz = self._assemble(cl.dq[3])
         grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
-        grad = grad + 2.0 * np.asarray(self.penalty_rows.T @ penalty)
+        grad = grad + 2.0 * np.asarray(self._penalty_T @ penalty)
         return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq, penalty=penalty)
 
     def _assemble(self, S: FloatArray) -> FloatArray:
@@ -424,9 +425,10 @@ class WindowProblem:
         start = 0
         for i, el in enumerate(self.mesh):
             sl = slice(start, start + el.order)
-            E = np.stack(self._E[i])  # (4, order, order+1)
             # dq_b / dZ[j, c] = sum_d S[b, :, d, c] E_d[b, j]
-            G[sl, :, self.element_slice(i), :] = np.einsum("bndc,dbj->bnjc", S[sl], E)
+            G[sl, :, self.element_slice(i), :] = np.einsum(
+                "bndc,dbj->bnjc", S[sl], self._E_stack[i]
+            )
             start += el.order
         return G.reshape(B, n, self.nz)
 

@@ -20,6 +20,7 @@ the cost gradient is its contraction.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -448,11 +449,13 @@ class WindowProblem:
         return self._assemble(ev.dq[k])
 
     # ------------------------------------------------------------------ joint limits
+    @cached_property
     def _limit_kinds(self) -> list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]:
         """Per derivative k with a finite limit: (k, lower, upper, centre, scale), shape (n,).
 
         ``lower`` and ``upper`` are the bounds the nodes keep (the limit, a margin inside);
         ``scale`` is the half-stroke or the limit, the unit a violation is counted in.
+        Made once: every step's rows and every merit ask for them.
         """
         lim = self.limits
         if lim is None:
@@ -481,7 +484,7 @@ class WindowProblem:
         if ev.q is None:
             raise ShapeError("the evaluation holds no joint motion: evaluate it first")
         G_parts, h_parts = [], []
-        for k, lo, hi, centre, scale in self._limit_kinds():
+        for k, lo, hi, centre, scale in self._limit_kinds:
             v = ev.q[k]  # (B, n)
             near = np.abs(v - centre) > self.NEAR_FRACTION * scale
             near &= np.isfinite(scale)[None, :]
@@ -505,7 +508,7 @@ class WindowProblem:
         if ev.q is None:
             raise ShapeError("the evaluation holds no joint motion: evaluate it first")
         total = 0.0
-        for k, lo, hi, _, scale in self._limit_kinds():
+        for k, lo, hi, _, scale in self._limit_kinds:
             v = ev.q[k]
             excess = np.maximum(v - hi, 0.0) + np.maximum(lo - v, 0.0)
             ok = np.isfinite(scale)

@@ -233,37 +233,49 @@ class WindowProblem:
         # a derivative row of order d is scaled by (h/2)^d, a time unit of the element: the
         # rows are then O(1) whatever the element's length (a 10 ms element's jerk row is
         # otherwise 1e6 times its position row, and the projection onto A z = F and the QP
-        # lose the constraints to round-off)
-        def put(
-            row: int, el: int, tau: float, d: int, sign: float, coord: int, unit: float
-        ) -> None:
+        # lose the constraints to round-off). The rows of every z joint are alike: written
+        # once for the first, then repeated for the others, their columns shifted by one.
+        def put(row: int, el: int, tau: float, d: int, sign: float, unit: float) -> None:
             e = self.mesh[el]
             w = operators(e.order).end_row(tau, d) * (unit * 2.0 / e.h) ** d
             base = int(self._offsets[el])
             for j, v in enumerate(w):
                 if v != 0.0:
                     rows.append(row)
-                    cols.append((base + j) * r + coord)
+                    cols.append((base + j) * r)
                     vals.append(sign * v)
 
         first, last = self.mesh[0].h / 2, self.mesh[-1].h / 2
         row = 0
+        for d in range(len(zs)):
+            put(row, 0, -1.0, d, 1.0, first)
+            row += 1
+        for b in range(E - 1):
+            unit = 0.25 * (self.mesh[b].h + self.mesh[b + 1].h)
+            for d in range(joins[b]):
+                put(row, b, 1.0, d, 1.0, unit)
+                put(row, b + 1, -1.0, d, -1.0, unit)
+                row += 1
+        for d in range(len(ze)):
+            put(row, E - 1, 1.0, d, 1.0, last)
+            row += 1
+        per = row  # rows per z joint
         for c in range(r):
-            for d in range(len(zs)):
-                put(row, 0, -1.0, d, 1.0, c, first)
-                F[row] = zs[d][c] * first**d
-                row += 1
-            for b in range(E - 1):
-                unit = 0.25 * (self.mesh[b].h + self.mesh[b + 1].h)
-                for d in range(joins[b]):
-                    put(row, b, 1.0, d, 1.0, c, unit)
-                    put(row, b + 1, -1.0, d, -1.0, c, unit)
-                    row += 1
-            for d in range(len(ze)):
-                put(row, E - 1, 1.0, d, 1.0, c, last)
-                F[row] = ze[d][c] * last**d
-                row += 1
-        A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, self.nz))
+            F[c * per : c * per + len(zs)] = [zs[d][c] * first**d for d in range(len(zs))]
+            F[(c + 1) * per - len(ze) : (c + 1) * per] = [
+                ze[d][c] * last**d for d in range(len(ze))
+            ]
+        rr, cc, vv = np.array(rows), np.array(cols), np.array(vals)
+        A = sparse.csc_matrix(
+            (
+                np.tile(vv, r),
+                (
+                    np.concatenate([rr + c * per for c in range(r)]),
+                    np.concatenate([cc + c for c in range(r)]),
+                ),
+            ),
+            shape=(r * per, self.nz),
+        )
         return A, F
 
     def _snap_rows(self, turn: float) -> sparse.csr_matrix:

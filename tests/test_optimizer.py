@@ -272,7 +272,13 @@ def test_the_equality_bound_bounds_every_gauss_newton_step(problems, name):
     that minimum to far below the SQP's tolerance."""
     from scipy.linalg import null_space
 
-    from mjplan.optimize.solver import _equality_bound, _gauss_newton, _residuals, _step
+    from mjplan.optimize.solver import (
+        _equalities,
+        _equality_bound,
+        _gauss_newton,
+        _residuals,
+        _step,
+    )
 
     prob = problems[name, "squared"]
     rng = np.random.default_rng(2)
@@ -288,7 +294,8 @@ def test_the_equality_bound_bounds_every_gauss_newton_step(problems, name):
         y = np.linalg.lstsq(Jr @ N, -(res + Jr @ d0), rcond=None)[0]
         most = float(res @ res - np.sum((res + Jr @ (d0 + N @ y)) ** 2))
         for radius in (1e-4, 1e-2, 1.0):
-            bound = _equality_bound(prob, _gauss_newton(prob, ev, radius), z)
+            model = _gauss_newton(prob, ev, radius)
+            bound = _equality_bound(model, _equalities(prob, model, z))
             _, predicted = _step(prob, ev, z, radius, 1.0)
             assert predicted <= bound * (1 + 1e-9) + 1e-12 * ev.cost, (radius, predicted, bound)
             assert most <= bound * (1 + 1e-9) + 1e-12 * ev.cost

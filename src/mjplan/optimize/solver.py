@@ -245,8 +245,11 @@ def _assemble(
     z: FloatArray,
     inequalities: Sequence[StepRows],
     elastic: float | None,
+    equalities: tuple[FloatArray, FloatArray] | None = None,
 ) -> ConicSubproblem:
     """Stack a model, the equalities and the inequality rows into one subproblem.
+
+    ``equalities``: :func:`_equalities` of this step, when the caller has them.
 
     The subproblems are small but their rows are not dense (the trust box and the slacks
     are identities): the dense blocks and the identities are written as coordinates and
@@ -289,12 +292,8 @@ def _assemble(
         cols.append(i + col0)
         vals.append(np.full(n, value))
 
-    # the equalities A d = F - A z
     n_eq = problem.A.shape[0]
-    Aeq = problem.A_dense * scale[None, :]
-    beq = problem.F - problem.A @ z
-    if squared:  # in the Jacobi-scaled units an equality row can be 1e-10 small
-        _unit_rows(Aeq, beq)
+    Aeq, beq = _equalities(problem, model, z) if equalities is None else equalities
     dense(Aeq, 0)
     b = [beq]
     row = n_eq
@@ -340,6 +339,21 @@ def _assemble(
         not squared,
         slack=(model_width, n_slack),
     )
+
+
+def _equalities(
+    problem: WindowProblem, model: _Model, z: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The equalities of a step, ``A d = F - A z``, in the model's step units.
+
+    For ``squared`` each row has unit norm: in the Jacobi-scaled units an equality row can
+    be 1e-10 small.
+    """
+    Aeq = problem.A_dense * model.step_scale[None, :]
+    beq = problem.F - problem.A @ z
+    if problem.objective == "squared":
+        _unit_rows(Aeq, beq)
+    return Aeq, beq
 
 
 def _unit_rows(M: FloatArray, rhs: FloatArray) -> None:
@@ -442,7 +456,7 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     )
 
 
-def _equality_bound(problem: WindowProblem, model: _Model, z: FloatArray) -> float:
+def _equality_bound(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> float:
     """The most the Gauss-Newton subproblem's step can promise, in cost units.
 
     The model minimized under its equalities alone, without the trust region and the limit
@@ -452,12 +466,11 @@ def _equality_bound(problem: WindowProblem, model: _Model, z: FloatArray) -> flo
     convex, and the zero step is feasible, so the subproblem's solution lies within
     ``sqrt(2 decrease / ridge)`` of the relaxation's and the ridge's share is bounded
     from there. Call it only where the zero step is feasible (no limit violated, no other
-    rows). Returns inf when the KKT solve is not accurate enough to bound anything.
+    rows). ``equalities``: the step's (:func:`_equalities`). Returns inf when the KKT solve
+    is not accurate enough to bound anything.
     """
     n = model.P.shape[0]
-    Aeq = problem.A_dense * model.step_scale[None, :]
-    beq = problem.F - problem.A @ z
-    _unit_rows(Aeq, beq)
+    Aeq, beq = equalities
     m = Aeq.shape[0]
     K = np.zeros((n + m, n + m))
     K[:n, :n] = model.P
@@ -505,9 +518,10 @@ def _step(
     meshes end on such a step, whose d would be thrown away.
     """
     model = _model(problem, ev, radius, t_prox)
+    equalities = _equalities(problem, model, z)
     zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
     if enough is not None and problem.objective == "squared" and zero_feasible:
-        bound = _equality_bound(problem, model, z)
+        bound = _equality_bound(model, equalities)
         if bound <= enough:
             return None, bound
     rows = problem.limit_rows(ev) if weight is not None else None
@@ -515,7 +529,7 @@ def _step(
     if rows is not None:
         extra.append(StepRows(rows[0], rows[1]))
     elastic = weight / model.unit if weight is not None and rows is not None else None
-    sub = _assemble(problem, model, z, extra, elastic)
+    sub = _assemble(problem, model, z, extra, elastic, equalities)
     x = _solve_conic(sub)
     d = sub.step(x)
     violated = 0.0

@@ -32,6 +32,19 @@ class QpError(MjplanError):
         self.status = status
 
 
+def dense_to_csc(M: FloatArray) -> sparse.csc_matrix:
+    """The nonzeros of a dense matrix as a CSC matrix, written directly.
+
+    The nonzeros of the transpose come in CSC order (column by column, rows ascending):
+    for the few-variable QPs of the start-pose search, scipy's conversions (dense to
+    COO to CSC, and ``sparse.triu`` through COO) cost ten times Clarabel's solve.
+    """
+    cols, rows = np.nonzero(M.T)
+    indptr = np.zeros(M.shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=M.shape[1]), out=indptr[1:])
+    return sparse.csc_matrix((M.T[cols, rows], rows, indptr), shape=M.shape)
+
+
 def _settings(tol: float) -> clarabel.DefaultSettings:
     s = clarabel.DefaultSettings()
     s.verbose = False
@@ -95,9 +108,9 @@ def solve_qp(
         rows.append(np.vstack(box_rows))
         rhs.append(np.concatenate(box_rhs))
         cones.append(clarabel.NonnegativeConeT(int(rhs[-1].size)))
-    Ac = sparse.csc_matrix(np.vstack(rows)) if rows else sparse.csc_matrix((0, n))
+    Ac = dense_to_csc(np.vstack(rows) if rows else np.zeros((0, n)))
     bc = np.concatenate(rhs) if rhs else np.zeros(0)
-    Pu = sparse.triu(sparse.csc_matrix(Pm), format="csc")
+    Pu = dense_to_csc(np.triu(Pm))
     cv = np.asarray(c, dtype=float)
     sol = clarabel.DefaultSolver(Pu, cv, Ac, bc, cones, _settings(tol)).solve()
     status = str(sol.status)

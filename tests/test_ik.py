@@ -105,3 +105,31 @@ def test_the_turn_is_chosen_inside_the_limits(rrrrr):
     # the tool does not move
     x = PLANAR.value(rrrrr.placement(q))
     assert _fk_error(rrrrr, PLANAR, out, x) < 1e-12
+
+
+def test_dense_to_csc_is_scipys_csc_and_its_upper_triangle():
+    """The QPs' matrices written directly equal scipy's conversions, array for array."""
+    from scipy import sparse
+
+    from mjplan.qp import dense_to_csc, solve_qp
+
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        m, n = rng.integers(0, 12, size=2)
+        M = rng.normal(size=(m, n)) * (rng.random((m, n)) < 0.4)
+        pairs = [(dense_to_csc(M), sparse.csc_matrix(M))]
+        if m == n:
+            pairs.append(
+                (dense_to_csc(np.triu(M)), sparse.triu(sparse.csc_matrix(M), format="csc"))
+            )
+        for ours, scipys in pairs:
+            assert ours.shape == scipys.shape
+            for a, b in ((ours.indptr, scipys.indptr), (ours.indices, scipys.indices)):
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(ours.data, scipys.data)
+    # and Clarabel solves with them: a box QP whose minimizer is known
+    x = solve_qp(
+        np.diag([2.0, 4.0, 0.0]) + 1e-9, [-2.0, 4.0, 1.0], lower=[-1, -0.5, -1], upper=[2, 1, 3]
+    )
+    assert x is not None
+    np.testing.assert_allclose(x, [1.0, -0.5, -1.0], atol=1e-6)

@@ -597,11 +597,11 @@ def solve(
                 result.status = f"stopped: {e}"
                 break
             continue
+        if d is not None:  # a QP was solved (not only bounded)
+            result.qp_solves += 1
         if d is None or predicted <= enough:
-            result.qp_solves += d is not None
             result.status = "converged"
             break
-        result.qp_solves += 1
         try:
             trial = problem.evaluate(z + d)
             trial_merit = merit(trial)

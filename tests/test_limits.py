@@ -112,8 +112,12 @@ def test_a_position_limit_is_held_at_every_sample(tmp_path):
     for q in (result.nominal.q, result.q):
         assert np.abs(q[:, 3]).max() <= 0.141 and np.abs(q[:, 4]).max() <= 0.12
     # an optimized window that would pass the limit is not spliced, and says so
-    kept = [r.status for r in result.window_results if "position limit" in r.status]
+    kept = [r.status for r in result.window_results if "passes the position limit" in r.status]
     assert all(s.startswith("kept nominal: the optimized window passes") for s in kept)
+    # windows whose samples passed it by a hair were solved again with their nodes kept
+    # further inside, and spliced
+    again = [r for r in result.window_results if "solved again with the nodes kept" in r.status]
+    assert again and all(r.samples is not None for r in again)
 
 
 def test_an_acceleration_limit_the_plan_passes_is_an_error(tmp_path):

@@ -16,7 +16,7 @@ from mjplan.io import read_csv
 from mjplan.kinematics import task_kinematics
 from mjplan.metrics import find_windows, instantaneous_cost, jerk_cost
 from mjplan.nominal import NominalSettings, plan_nominal
-from mjplan.optimize.manifold import choose_z
+from mjplan.optimize.manifold import ClosureError, branch_changes, choose_z
 from mjplan.optimize.mesh import Element, initial_mesh
 from mjplan.optimize.operators import operators
 from mjplan.optimize.problem import WindowProblem
@@ -226,6 +226,42 @@ def test_a_z_evaluated_lately_is_answered_without_closing_again(problems, name, 
     prob.set_warm_start(*prob.latest_closure)
     prob.evaluate(z, gradient=False)
     assert prob.n_evaluations == n + 2
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_a_closure_that_changes_branch_between_nodes_is_refused(problems, name):
+    """A closure on one branch of q_m passes; one whose nodes lie on two branches (a flip
+    between two neighbouring nodes) is found where it is, and the evaluation refuses it."""
+    problem = problems[name, "squared"]
+    z = problem.initial_guess()
+    on_one = problem.evaluate(z, gradient=False)
+    t, q_one = problem.latest_closure
+    assert branch_changes(t, on_one.q).size == 0
+    # the same z closed from far-off warm starts: another branch at every node
+    rng = np.random.default_rng(0)
+    m = list(problem.par.m)
+    other = None
+    for _ in range(20):
+        guess = q_one.copy()
+        guess[:, m] += rng.uniform(-np.pi, np.pi, len(m))
+        problem.set_warm_start(t, guess)
+        try:
+            ev = problem.evaluate(z, gradient=False)
+        except ClosureError:
+            continue
+        if np.abs(ev.q[0] - on_one.q[0]).max(axis=1).min() > 0.3:
+            other, q_other = ev, problem.latest_closure[1]
+            break
+    assert other is not None, "no second branch found to flip to"
+    assert branch_changes(t, other.q).size == 0  # smooth on its own branch too
+    k = t.size // 2
+    mixed = np.concatenate([on_one.q[:, : k + 1], other.q[:, k + 1 :]], axis=1)
+    assert branch_changes(t, mixed).tolist() == [k]
+    # closed from warm starts on the two branches, the evaluation refuses the motion
+    problem.set_warm_start(t, np.concatenate([q_one[: k + 1], q_other[k + 1 :]]))
+    with pytest.raises(ClosureError, match="changed branch between nodes"):
+        problem.evaluate(z, gradient=False)
+    problem.set_warm_start(t, q_one)
 
 
 @pytest.mark.parametrize("name", ["rrrtt", "panda", "planar6"])

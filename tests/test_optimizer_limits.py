@@ -111,3 +111,88 @@ def test_limits_the_optimum_keeps_do_not_hold_the_norm_objective_back(tmp_path):
     assert not limit_usage(free.q, problem.settings.period, real).violations
     held = plan(problem)
     assert held.plan_cost.cost <= 1.05 * free.plan_cost.cost
+
+
+def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
+    """``_overshoot`` (what raises a pass's margins) sees what ``limit_usage`` sees: per
+    derivative the largest excess over the limit, on the side and joint where it is."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from mjplan.limits import JointLimits, limit_usage
+    from mjplan.optimize.window import _overshoot
+
+    rng = np.random.default_rng(3)
+    lim = dataclasses.replace(
+        JointLimits.of_robot(rrrtt),
+        lower=np.array([-0.29, -0.28, -np.inf, -0.1, -0.12]),
+        upper=np.array([0.28, 0.29, np.inf, 0.12, 0.1]),
+        velocity=np.full(5, 2.0),
+        acceleration=np.full(5, 40.0),
+        jerk=np.full(5, 400.0),
+    )
+    t = np.arange(400) * 0.001
+    passed = dict.fromkeys(range(4), 0)
+    for _ in range(20):
+        q = 0.3 * np.sin(rng.uniform(1, 12, 5) * t[:, None] + rng.uniform(0, 6, 5))
+        q[:, 3:] *= rng.uniform(0.3, 0.45)
+        window = SimpleNamespace(i0=20, i_f=379)
+        reference = (t, q + rng.normal(0, 1e-3, q.shape) * (np.arange(400) < 20)[:, None])
+        samples = q[20:380]
+        over = _overshoot(samples, window, reference, lim)
+        local = reference[1][16:384].copy()  # the window and four samples either side
+        local[4:364] = samples
+        usage = limit_usage(local, 0.001, lim)
+        for k, kind in enumerate(("position", "velocity", "acceleration", "jerk")):
+            worst = usage.worst[kind]
+            assert worst is not None
+            expected = max(worst.ratio - 1.0, 0.0)
+            assert over[k].max() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+            if expected > 1e-9:  # on the joint and the side the check names
+                passed[k] += 1
+                below = worst.value < 0 if kind != "position" else worst.limit < 0
+                assert over[k, 0 if below else 1, worst.joint] == pytest.approx(expected, rel=1e-9)
+    assert all(passed.values()), passed  # every kind was passed in some draws
+
+
+def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
+    """bench_random's planar6 path 4: the nominal holds the telescoping joint3 at its lower
+    stroke end (0 m) through the window at 3.1 s. With the nodes kept 2 % of the stroke
+    inside, the optimum cost 2.6 times the nominal and the window kept the nominal; held at
+    the limit itself, its samples pass it by 4e-4 of the stroke and it is solved again with
+    that joint's margin raised, and spliced below the nominal, inside every limit."""
+    import dataclasses
+
+    import yaml
+    from conftest import ROOT
+
+    from mjplan.config import from_dict
+    from mjplan.limits import limit_usage
+    from mjplan.planner import build, plan
+    from mjplan.random_paths import path_config, random_path
+
+    tpath = ROOT / "configs" / "planar6_square.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    rng = np.random.default_rng([0, 4])
+    path = random_path(
+        base.robot, base.task, rng, length=(0.1, 0.5), speed=(0.1, 0.6), blend=(0.02, 0.06)
+    )
+    cfg = from_dict(path_config(data, path, "planar6_4"), str(tpath))
+    problem = build(dataclasses.replace(cfg, path=tpath))
+    result = plan(problem)
+    j = problem.robot.joint_names.index("joint3")
+    lim = problem.optimizer.limits
+    assert lim is not None
+    pairs = list(zip(result.windows, result.window_results, strict=True))
+    w, r = next((w, r) for w, r in pairs if abs(w.t0 - 3.075) < 2e-3)
+    # the case is what it says: the nominal rides the stroke's end through the window
+    nominal = result.nominal.q[w.i0 : w.i_f + 1]
+    assert limit_usage(nominal, 0.001, lim).fraction["position"][j] == pytest.approx(1.0)
+    assert "solved again with the nodes kept" in r.status and "joint3" in r.status
+    assert r.samples is not None
+    kept = r.iterations[r.kept].measured_objective
+    assert kept < 0.95 * w.nominal.squared
+    assert not result.usage_plan.violations
+    assert result.plan_tracking_error < 1e-9

@@ -388,6 +388,46 @@ def close(
     return Closure(q=q, J=J, dq=dq.reshape(4, B, n, 4, r))
 
 
+#: Where two neighbouring nodes' closures disagree by more than their own Taylor steps
+#: plus this much [rad or m], from both sides, they lie on different branches of q_m.
+BRANCH_FLOOR = 1e-2
+
+
+def branch_changes(t: FloatArray, q: FloatArray) -> NDArray[np.intp]:
+    """Return the nodes after which the closure changed branch, from the joint jets there.
+
+    q_m is not a function of z alone: near a fold of the chart two (or more) q_m reach the
+    task, and a closure warm-started across a fold lands on the other one. The nodes then
+    each hold a motion smooth at themselves, so their jerk, and the transcribed cost, look
+    fine, while the motion between them jumps (a 2.5 rad flip of the elbow inside 31 ms
+    was seen on a random RRRTT path: the samples then move at 2,500 rad/s). Between two
+    nodes of one smooth motion the third-order Taylor step from each predicts the other to
+    its fourth-order term, far below the step itself unless the nodes are several of the
+    motion's time constants apart; across a branch change both predictions miss by the
+    distance between the branches.
+
+    Args:
+        t: Node times, ascending [s], shape (B,).
+        q: Joint jets at the nodes (position and its first three derivatives), shape
+            (4, B, n).
+
+    Returns:
+        The indices k (ascending) for which nodes k and k + 1 lie on different branches.
+    """
+    h = np.diff(t)[:, None]
+
+    def miss(a: slice, b: slice, hh: FloatArray) -> FloatArray:
+        steps = (hh * q[1][a], hh**2 / 2 * q[2][a], hh**3 / 6 * q[3][a])
+        predicted = q[0][a] + steps[0] + steps[1] + steps[2]
+        size = np.abs(steps[0]) + np.abs(steps[1]) + np.abs(steps[2])
+        return np.asarray(np.abs(q[0][b] - predicted) - size)
+
+    ahead = miss(slice(None, -1), slice(1, None), h)
+    behind = miss(slice(1, None), slice(None, -1), -h)
+    jump = np.minimum(ahead, behind) > BRANCH_FLOOR
+    return np.flatnonzero(jump.any(axis=1))
+
+
 def minimum_jerk(
     t0: float, tf: float, start: tuple[FloatArray, ...], end: tuple[FloatArray, ...], t: FloatArray
 ) -> FloatArray:

@@ -30,7 +30,14 @@ from scipy import sparse
 from mjplan.exceptions import ShapeError
 from mjplan.limits import JointLimits
 from mjplan.metrics import BoundaryState
-from mjplan.optimize.manifold import Parametrization, close, minimum_jerk, project_batch
+from mjplan.optimize.manifold import (
+    ClosureError,
+    Parametrization,
+    branch_changes,
+    close,
+    minimum_jerk,
+    project_batch,
+)
 from mjplan.optimize.mesh import Element
 from mjplan.optimize.operators import operators
 from mjplan.robot import Robot
@@ -90,11 +97,20 @@ class WindowProblem:
             window's over about ``turn`` seconds [s] (see :meth:`_snap_rows`).
         limits: Joint limits the motion keeps at every Gauss node (position, velocity,
             acceleration and jerk; :meth:`limit_rows`), or None.
+        margins: How far inside each limit the nodes keep, as a fraction of the limit's
+            scale (the half-stroke, or the rate limit), shape (4, 2, n): derivative
+            (position, velocity, acceleration, jerk), side (lower, upper), joint. None:
+            :data:`LIMIT_MARGIN`.
     """
 
-    #: The node values are kept this fraction of each limit inside it, so that the
-    #: samples between the nodes (and their finite differences) keep the limit too.
-    LIMIT_MARGIN = 0.02
+    #: The fraction of each limit the nodes keep inside it by default, per derivative
+    #: (position, velocity, acceleration, jerk), so that the samples between the nodes (and
+    #: their finite differences) keep the limit too. None for positions: a nominal held at
+    #: a stroke's end (the nominal filter saturates there) rides the limit through a window
+    #: whose ends sit on it, and 2 % of the stroke inside cost up to 5 times the nominal on
+    #: random planar6 paths. Where the samples then pass a limit by a hair, the window
+    #: raises that joint's margin and solves again (``window._tighten``).
+    LIMIT_MARGIN = (0.0, 0.02, 0.02, 0.02)
     #: Rows enter a subproblem only where a node uses more than this fraction of a limit
     #: (a step inside the trust region moves a value far less than the rest of the range).
     NEAR_FRACTION = 0.3
@@ -114,11 +130,20 @@ class WindowProblem:
         continuity: int = 3,
         turn: float = 0.0,
         limits: JointLimits | None = None,
+        margins: FloatArray | None = None,
     ) -> None:
         if continuity not in (3, 4):
             raise ShapeError(f"continuity = {continuity} must be 3 (a C2 splice) or 4 (C3)")
         self.continuity = continuity
         self.limits = limits
+        if margins is not None and np.shape(margins) != (4, 2, robot.nq):
+            raise ShapeError(f"margins of shape {np.shape(margins)}; need (4, 2, {robot.nq})")
+        default = np.asarray(self.LIMIT_MARGIN, dtype=float)[:, None, None]
+        self.margins = (
+            np.broadcast_to(default, (4, 2, robot.nq)).copy()
+            if margins is None
+            else np.asarray(margins, dtype=float)
+        )
         self.robot, self.task, self.trajectory = robot, task, trajectory
         self.mesh = list(mesh)
         self.par = par
@@ -414,6 +439,14 @@ class WindowProblem:
             self._q_nodes[:, list(self.par.m)],
             sensitivity=gradient,
         )
+        jumps = branch_changes(self.gauss_times, cl.q)
+        if jumps.size:
+            # kept out of the warm start: the next closure starts from the branch it had
+            raise ClosureError(
+                f"closure of q_m changed branch between nodes at t = "
+                f"{', '.join(f'{self.gauss_times[k]:.3f}' for k in jumps[:3])} s",
+                failed=np.unique(np.concatenate([jumps, jumps + 1])),
+            )
         self._q_nodes = cl.q[0].copy()
         self.n_evaluations += 1
         qddd = cl.q[3]
@@ -465,7 +498,7 @@ class WindowProblem:
     def _limit_kinds(self) -> list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]:
         """Per derivative k with a finite limit: (k, lower, upper, centre, scale), shape (n,).
 
-        ``lower`` and ``upper`` are the bounds the nodes keep (the limit, a margin inside);
+        ``lower`` and ``upper`` are the bounds the nodes keep (the limit, ``margins`` inside);
         ``scale`` is the half-stroke or the limit, the unit a violation is counted in.
         Made once: every step's rows and every merit ask for them.
         """
@@ -478,12 +511,14 @@ class WindowProblem:
             lo, hi = np.where(finite, lim.lower, -np.inf), np.where(finite, lim.upper, np.inf)
             centre = np.where(finite, 0.5 * (lo + hi), 0.0)
             half = np.where(finite, 0.5 * (hi - lo), np.inf)
-            shrink = self.LIMIT_MARGIN * np.where(finite, half, 0.0)
-            out.append((0, lo + shrink, hi - shrink, centre, half))
+            reach = np.where(finite, half, 0.0)
+            m = self.margins[0]
+            out.append((0, lo + m[0] * reach, hi - m[1] * reach, centre, half))
         for k, rate in ((1, lim.velocity), (2, lim.acceleration), (3, lim.jerk)):
             if np.isfinite(rate).any():
-                bound = rate * (1.0 - self.LIMIT_MARGIN)
-                out.append((k, -bound, bound, np.zeros_like(rate), rate))
+                m = self.margins[k]
+                lower, upper = -rate * (1.0 - m[0]), rate * (1.0 - m[1])
+                out.append((k, lower, upper, np.zeros_like(rate), rate))
         return out
 
     def limit_rows(self, ev: Evaluation) -> tuple[FloatArray, FloatArray] | None:

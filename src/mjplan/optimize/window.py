@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.kinematics import task_value_jacobian
-from mjplan.limits import CHECK_SLACK, JointLimits, limit_usage
+from mjplan.limits import CHECK_SLACK, JointLimits, limit_usage, motion_rates, stroke
 from mjplan.metrics import Window
 from mjplan.optimize.manifold import (
     ClosureError,
@@ -311,6 +311,9 @@ class _Context:
     best: _Pass | None = None
     deadline: float | None = None  # wall time (time.time()) the window must end by
     measure_s: float = 0.0  # how long measuring the last pass took (kept free of the SQP)
+    # how far inside each limit the nodes keep (WindowProblem's margins); raised where the
+    # samples between the nodes passed a limit, and kept raised for the window's later passes
+    margins: FloatArray | None = None
     _target: TaskSample | None = None
 
     def out_of_time(self) -> bool:
@@ -590,10 +593,14 @@ def _solve_pass(
         ClosureError: The closure failed: no feasible start, or at the solution's test
             points or samples after the splits.
     """
-    for _ in range(_GAP_SPLITS):
+    splits = tightened = 0
+    while True:
         try:
-            return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
+            p = _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
         except _GapError as gap:
+            splits += 1
+            if splits > _GAP_SPLITS:
+                raise
             split = split_at(mesh, gap.times)
             if len(split) == len(mesh):
                 raise
@@ -604,7 +611,13 @@ def _solve_pass(
             z_start = interpolate(gap.problem, gap.z, split)
             warm = gap.problem.latest_closure
             mesh = split
-    return _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
+            continue
+        if tightened == _TIGHTENINGS or not _tighten(ctx, p):
+            return p
+        tightened += 1
+        # solved again from the same motion, its nodes kept further inside where the
+        # samples between them passed a limit
+        z_start, warm = p.z, p.problem.latest_closure
 
 
 class _GapError(ClosureError):
@@ -618,6 +631,77 @@ class _GapError(ClosureError):
 
 
 _GAP_SPLITS = 3
+# how often one pass is solved again with its limit margins raised
+_TIGHTENINGS = 3
+# a raised margin: the node bound moves inside by twice what the samples passed the limit
+# by (the samples between two nodes overshoot them by about as much again), at least this
+# fraction of the limit, so that a pass cannot end a hair outside once more
+_MIN_RAISE = 1e-6
+# only a pass a hair outside is solved again (its samples within this fraction of the
+# limit): one far outside has another fault (a poor chart), which a margin does not mend
+_MAX_OVERSHOOT = 0.05
+
+
+def _tighten(ctx: _Context, p: _Pass) -> bool:
+    """Raise the margins where ``p``'s samples pass a limit; say whether to solve again.
+
+    The nodes keep the limits ``margins`` inside; the samples between them can still pass a
+    limit, by a little, where the motion rides it (a nominal held at a stroke's end, a
+    window end on a limit). Such a pass would be thrown away whole for a few micrometres.
+    Instead, where the samples pass no limit by more than ``_MAX_OVERSHOOT`` of it, the
+    margin of each joint, side and derivative they pass is raised by twice the excess and
+    the pass solved again, up to ``_TIGHTENINGS`` times; after that it is ranked and
+    checked like any other.
+    """
+    s = ctx.settings
+    if s.limits is None or p.samples is None or p.excess <= 0.0:
+        return False
+    over = _overshoot(p.samples, ctx.window, ctx.reference, s.limits)
+    if not 0.0 < over.max() <= _MAX_OVERSHOOT:
+        return False
+    current = p.problem.margins
+    raised = np.where(over > 0.0, current + np.maximum(2.0 * over, _MIN_RAISE), current)
+    ctx.margins = np.maximum(raised, current if ctx.margins is None else ctx.margins)
+    k, side, j = np.unravel_index(int(np.argmax(over)), over.shape)
+    names = ("position", "velocity", "acceleration", "jerk")
+    ctx.result.notes.append(
+        f"solved again with the nodes kept {ctx.margins[k, side, j]:.2g} of the limit inside "
+        f"the {('lower', 'upper')[side]} {names[k]} limit of {s.limits.names[j]} (its samples "
+        f"passed it by {over[k, side, j]:.2g} of it)"
+    )
+    return True
+
+
+def _overshoot(
+    samples: FloatArray,
+    window: Window,
+    reference: tuple[FloatArray, FloatArray],
+    limits: JointLimits,
+) -> FloatArray:
+    """How far the spliced samples pass each limit, in its scale, shape (4, 2, n).
+
+    Per derivative (position, velocity, acceleration, jerk), side (lower, upper) and joint,
+    the largest excess over the limit as a fraction of the half-stroke or of the rate limit
+    (0 inside it, and up to ``CHECK_SLACK`` above it); the rates are the finite
+    differences every limit check takes, over the window and the nominal around it.
+    """
+    ts, qs = reference
+    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
+    local = qs[lo:hi].copy()
+    local[window.i0 - lo : window.i_f + 1 - lo] = samples
+    n = local.shape[1]
+    out = np.zeros((4, 2, n))
+    centre, half = stroke(limits.lower, limits.upper)
+    rates = motion_rates(local, float(ts[1] - ts[0]))
+    values = [(local - centre) / half] + [
+        v / rate
+        for v, rate in zip(rates, (limits.velocity, limits.acceleration, limits.jerk), strict=True)
+    ]
+    for k, u in enumerate(values):
+        u = np.where(np.isfinite(u), u, 0.0)  # no limit: the ratio is 0 or nan
+        for side, far in enumerate((-u.min(axis=0), u.max(axis=0))):
+            out[k, side] = np.where(far > 1.0 + CHECK_SLACK, far - 1.0, 0.0)
+    return out
 
 
 def _solve_once(
@@ -648,6 +732,7 @@ def _solve_once(
         # (a total variation of the acceleration) is defined by its mesh limits instead
         turn=s.end_turn if s.objective == "squared" else 0.0,
         limits=s.limits,
+        margins=ctx.margins,
     )
     if warm is not None:
         problem.set_warm_start(*warm)

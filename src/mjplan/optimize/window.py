@@ -612,7 +612,7 @@ def _solve_pass(
             warm = gap.problem.latest_closure
             mesh = split
             continue
-        if tightened == _TIGHTENINGS or not _tighten(ctx, p):
+        if tightened == _TIGHTENINGS or ctx.out_of_time() or not _tighten(ctx, p):
             return p
         tightened += 1
         # solved again from the same motion, its nodes kept further inside where the

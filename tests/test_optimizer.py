@@ -264,6 +264,25 @@ def test_a_closure_that_changes_branch_between_nodes_is_refused(problems, name):
     problem.set_warm_start(t, q_one)
 
 
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_a_suspected_branch_change_on_one_branch_is_followed_and_accepted(
+    problems, name, monkeypatch
+):
+    """The Taylor test only suspects; continuation decides: with every pair of neighbouring
+    nodes suspected, a closure on one branch is followed from node to node and accepted,
+    with the same cost as without the suspicion."""
+    import mjplan.optimize.problem as problem_module
+
+    problem = problems[name, "squared"]
+    z = problem.initial_guess()
+    clean = problem.evaluate(z, gradient=False).cost
+    t, q_one = problem.latest_closure
+    every = np.arange(t.size - 1)
+    monkeypatch.setattr(problem_module, "branch_changes", lambda *_: every)
+    problem.set_warm_start(t, q_one)
+    assert problem.evaluate(z, gradient=False).cost == pytest.approx(clean, rel=1e-9)
+
+
 @pytest.mark.parametrize("name", ["rrrtt", "panda", "planar6"])
 def test_initial_guess_is_feasible_and_c2(problems, name):
     prob = problems[name, "squared"]

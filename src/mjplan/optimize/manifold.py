@@ -388,13 +388,17 @@ def close(
     return Closure(q=q, J=J, dq=dq.reshape(4, B, n, 4, r))
 
 
-#: Where two neighbouring nodes' closures disagree by more than their own Taylor steps
-#: plus this much [rad or m], from both sides, they lie on different branches of q_m.
+#: Two neighbouring nodes are suspected of lying on different branches of q_m where their
+#: closures disagree by more than ``BRANCH_SIZES`` times their own Taylor steps plus
+#: ``BRANCH_FLOOR`` [rad or m], from both sides (``WindowProblem`` then follows the
+#: closure from one to the other to decide: a smooth but fast motion on a coarse mesh,
+#: nodes 0.2-0.3 s apart, misses its steps by up to 1.6 times their size).
+BRANCH_SIZES = 1.0
 BRANCH_FLOOR = 1e-2
 
 
 def branch_changes(t: FloatArray, q: FloatArray) -> NDArray[np.intp]:
-    """Return the nodes after which the closure changed branch, from the joint jets there.
+    """Return the nodes after which the closure may have changed branch, from their jets.
 
     q_m is not a function of z alone: near a fold of the chart two (or more) q_m reach the
     task, and a closure warm-started across a fold lands on the other one. The nodes then
@@ -402,9 +406,9 @@ def branch_changes(t: FloatArray, q: FloatArray) -> NDArray[np.intp]:
     fine, while the motion between them jumps (a 2.5 rad flip of the elbow inside 31 ms
     was seen on a random RRRTT path: the samples then move at 2,500 rad/s). Between two
     nodes of one smooth motion the third-order Taylor step from each predicts the other to
-    its fourth-order term, far below the step itself unless the nodes are several of the
-    motion's time constants apart; across a branch change both predictions miss by the
-    distance between the branches.
+    its fourth-order term, below the step itself unless the nodes are some of the motion's
+    time constants apart; across a branch change both predictions miss by the distance
+    between the branches. A suspicion only: see ``WindowProblem._branch_changes``.
 
     Args:
         t: Node times, ascending [s], shape (B,).
@@ -412,7 +416,8 @@ def branch_changes(t: FloatArray, q: FloatArray) -> NDArray[np.intp]:
             (4, B, n).
 
     Returns:
-        The indices k (ascending) for which nodes k and k + 1 lie on different branches.
+        The indices k (ascending) for which nodes k and k + 1 may lie on different
+        branches.
     """
     h = np.diff(t)[:, None]
 
@@ -420,7 +425,7 @@ def branch_changes(t: FloatArray, q: FloatArray) -> NDArray[np.intp]:
         steps = (hh * q[1][a], hh**2 / 2 * q[2][a], hh**3 / 6 * q[3][a])
         predicted = q[0][a] + steps[0] + steps[1] + steps[2]
         size = np.abs(steps[0]) + np.abs(steps[1]) + np.abs(steps[2])
-        return np.asarray(np.abs(q[0][b] - predicted) - size)
+        return np.asarray(np.abs(q[0][b] - predicted) - BRANCH_SIZES * size)
 
     ahead = miss(slice(None, -1), slice(1, None), h)
     behind = miss(slice(1, None), slice(None, -1), -h)

@@ -35,6 +35,7 @@ from mjplan.optimize.manifold import (
     Parametrization,
     branch_changes,
     close,
+    close_positions,
     minimum_jerk,
     project_batch,
 )
@@ -400,6 +401,8 @@ class WindowProblem:
 
     #: How many of the latest evaluations :meth:`evaluate` keeps to answer again.
     RECENT = 3
+    #: Steps of the continuation that checks a suspected change of branch between nodes.
+    _CONTINUATION = 24
 
     def evaluate(self, z: FloatArray, gradient: bool = True) -> Evaluation:
         """Evaluate the cost (and its gradient, and d q'''/dz) at ``z``.
@@ -439,7 +442,7 @@ class WindowProblem:
             self._q_nodes[:, list(self.par.m)],
             sensitivity=gradient,
         )
-        jumps = branch_changes(self.gauss_times, cl.q)
+        jumps = self._branch_changes(z, cl.q)
         if jumps.size:
             # kept out of the warm start: the next closure starts from the branch it had
             raise ClosureError(
@@ -463,6 +466,40 @@ class WindowProblem:
         grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
         grad = grad + 2.0 * np.asarray(self._penalty_T @ penalty)
         return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq, penalty=penalty)
+
+    def _branch_changes(self, z: FloatArray, q: FloatArray) -> NDArray[np.intp]:
+        """The nodes after which the closure ``q`` (4, B, n) at ``z`` changed branch.
+
+        :func:`~mjplan.optimize.manifold.branch_changes` names the pairs of neighbouring
+        nodes whose Taylor steps do not predict each other; a fast motion on a coarse mesh
+        can do that too, so each such pair is followed by continuation: the closure is
+        carried from the first node to the second over ``_CONTINUATION`` steps of z, each
+        started from the last (with a secant predictor). A pair whose continuation does
+        not arrive where the second node's closure is (or breaks on the way) lies on two
+        branches.
+        """
+        cand = branch_changes(self.gauss_times, q)
+        if cand.size == 0:
+            return cand
+        g, m = self.gauss_times, list(self.par.m)
+        s = np.linspace(0.0, 1.0, self._CONTINUATION + 1)[1:]
+        ts = g[cand][:, None] + s[None, :] * (g[cand + 1] - g[cand])[:, None]  # (c, S)
+        zt = self.z_at(z, ts.reshape(-1))[0].reshape(cand.size, s.size, self.r)
+        x = self.trajectory.sample(ts.reshape(-1)).value.reshape(cand.size, s.size, -1)
+        qm, prev = q[0][cand][:, m], q[0][cand][:, m]
+        broken = np.zeros(cand.size, dtype=bool)
+        for i in range(s.size):
+            guess = qm + (qm - prev) if i > 0 else qm
+            try:
+                out = close_positions(
+                    self.robot, self.task, self.par, zt[:, i], x[:, i], guess, tol=1e-10
+                )
+            except ClosureError as e:
+                broken[e.failed] = True
+                break
+            prev, qm = qm, out[:, m]
+        arrived = np.max(np.abs(qm - q[0][cand + 1][:, m]), axis=1) < 1e-6
+        return np.asarray(cand[broken | ~arrived])
 
     def _assemble(self, S: FloatArray) -> FloatArray:
         """Node sensitivities d q / d z^(d), (B, n, 4, r), as d q / d z, shape (B, n, Nz)."""

@@ -196,3 +196,37 @@ def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
     assert kept < 0.95 * w.nominal.squared
     assert not result.usage_plan.violations
     assert result.plan_tracking_error < 1e-9
+
+
+def test_a_window_the_raised_margins_do_not_bring_inside_falls_back_to_the_guard():
+    """bench_random's planar6 path 49: in the window at 1.21 s the samples pass joint3's
+    speed limit (0.5 m/s) by 2 %, then, with that margin raised, by 7.5 %. The pass is then
+    solved again from its own start with every node 2 % inside every limit, the margin
+    the window keeps from then on, and the window is spliced inside the limits (it kept the
+    nominal, 350 times its optimum, when the raises were all it had)."""
+    import dataclasses
+
+    import yaml
+    from conftest import ROOT
+
+    from mjplan.config import from_dict
+    from mjplan.planner import build, plan
+    from mjplan.random_paths import path_config, random_path
+
+    tpath = ROOT / "configs" / "planar6_square.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    rng = np.random.default_rng([0, 49])
+    path = random_path(
+        base.robot, base.task, rng, length=(0.1, 0.5), speed=(0.1, 0.6), blend=(0.02, 0.06)
+    )
+    cfg = from_dict(path_config(data, path, "planar6_49"), str(tpath))
+    result = plan(build(dataclasses.replace(cfg, path=tpath)))
+    pairs = list(zip(result.windows, result.window_results, strict=True))
+    w, r = next((w, r) for w, r in pairs if abs(w.t0 - 1.214) < 2e-3)
+    assert "solved again with every node kept 0.02 of each limit" in r.status
+    assert r.samples is not None
+    assert r.iterations[r.kept].measured_objective < 0.01 * w.nominal.squared
+    assert not result.usage_plan.violations
+    assert result.plan_tracking_error < 1e-9

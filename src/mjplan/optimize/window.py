@@ -314,6 +314,7 @@ class _Context:
     # how far inside each limit the nodes keep (WindowProblem's margins); raised where the
     # samples between the nodes passed a limit, and kept raised for the window's later passes
     margins: FloatArray | None = None
+    guarded: bool = False  # margins set to _GUARD everywhere: no further raising helped
     _target: TaskSample | None = None
 
     def out_of_time(self) -> bool:
@@ -594,6 +595,7 @@ def _solve_pass(
             points or samples after the splits.
     """
     splits = tightened = 0
+    first_start, first_warm, first_mesh = z_start, warm, mesh
     while True:
         try:
             p = _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
@@ -612,12 +614,14 @@ def _solve_pass(
             warm = gap.problem.latest_closure
             mesh = split
             continue
-        if tightened == _TIGHTENINGS or ctx.out_of_time() or not _tighten(ctx, p):
+        how = "" if ctx.out_of_time() else _tighten(ctx, p, tightened)
+        if not how:
             return p
         tightened += 1
-        # solved again from the same motion, its nodes kept further inside where the
-        # samples between them passed a limit
-        z_start, warm = p.z, p.problem.latest_closure
+        if how == "raised":  # from the same motion, the nodes kept further inside there
+            z_start, warm = p.z, p.problem.latest_closure
+        else:  # guarded: from the pass's own start, as if the margins had always been so
+            z_start, warm, mesh = first_start, first_warm, first_mesh
 
 
 class _GapError(ClosureError):
@@ -640,36 +644,57 @@ _MIN_RAISE = 1e-6
 # only a pass a hair outside is solved again (its samples within this fraction of the
 # limit): one far outside has another fault (a poor chart), which a margin does not mend
 _MAX_OVERSHOOT = 0.05
+# the margin every node keeps once raising them where the samples passed did not do (the
+# margin of every limit before: a window that needs it plans as it did then)
+_GUARD = 0.02
 
 
-def _tighten(ctx: _Context, p: _Pass) -> bool:
-    """Raise the margins where ``p``'s samples pass a limit; say whether to solve again.
+def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
+    """Raise the margins where ``p``'s samples pass a limit; say how to solve again.
 
     The nodes keep the limits ``margins`` inside; the samples between them can still pass a
     limit, by a little, where the motion rides it (a nominal held at a stroke's end, a
     window end on a limit). Such a pass would be thrown away whole for a few micrometres.
     Instead, where the samples pass no limit by more than ``_MAX_OVERSHOOT`` of it, the
     margin of each joint, side and derivative they pass is raised by twice the excess and
-    the pass solved again, up to ``_TIGHTENINGS`` times; after that it is ranked and
-    checked like any other.
+    the pass solved again, up to ``_TIGHTENINGS`` times. Where that does not bring them
+    inside (the nodes next to an end pinned on the limit cannot follow), or they pass by
+    more, the pass is solved once more from its own start with every margin ``_GUARD``
+    (what every node kept before margins were raised where needed), and the window keeps
+    those margins with no further raising; after that the pass is ranked and checked like
+    any other.
+
+    Returns:
+        ``"raised"`` (solve again from ``p``), ``"guarded"`` (solve again from the pass's
+        start) or ``""`` (keep ``p``).
     """
     s = ctx.settings
     if s.limits is None or p.samples is None or p.excess <= 0.0:
-        return False
+        return ""
     over = _overshoot(p.samples, ctx.window, ctx.reference, s.limits)
-    if not 0.0 < over.max() <= _MAX_OVERSHOOT:
-        return False
     current = p.problem.margins
-    raised = np.where(over > 0.0, current + np.maximum(2.0 * over, _MIN_RAISE), current)
-    ctx.margins = np.maximum(raised, current if ctx.margins is None else ctx.margins)
     k, side, j = np.unravel_index(int(np.argmax(over)), over.shape)
     names = ("position", "velocity", "acceleration", "jerk")
-    ctx.result.notes.append(
-        f"solved again with the nodes kept {ctx.margins[k, side, j]:.2g} of the limit inside "
+    passed = (
         f"the {('lower', 'upper')[side]} {names[k]} limit of {s.limits.names[j]} (its samples "
         f"passed it by {over[k, side, j]:.2g} of it)"
     )
-    return True
+    if ctx.guarded:
+        return ""
+    if tightened < _TIGHTENINGS and 0.0 < over.max() <= _MAX_OVERSHOOT:
+        raised = np.where(over > 0.0, current + np.maximum(2.0 * over, _MIN_RAISE), current)
+        ctx.margins = np.maximum(raised, current if ctx.margins is None else ctx.margins)
+        ctx.result.notes.append(
+            f"solved again with the nodes kept {ctx.margins[k, side, j]:.2g} of the limit "
+            f"inside {passed}"
+        )
+        return "raised"
+    ctx.guarded = True
+    ctx.margins = np.full_like(current, _GUARD)
+    ctx.result.notes.append(
+        f"solved again with every node kept {_GUARD:g} of each limit inside {passed}"
+    )
+    return "guarded"
 
 
 def _overshoot(

@@ -155,19 +155,14 @@ def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
     assert all(passed.values()), passed  # every kind was passed in some draws
 
 
-def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
-    """bench_random's planar6 path 4: the nominal holds the telescoping joint3 at its lower
-    stroke end (0 m) through the window at 3.1 s. With the nodes kept 2 % of the stroke
-    inside, the optimum cost 2.6 times the nominal and the window kept the nominal; held at
-    the limit itself, its samples pass it by 4e-4 of the stroke and it is solved again with
-    that joint's margin raised, and spliced below the nominal, inside every limit."""
+def _random_planar6_plan(index: int):
+    """bench_random's planar6 path ``index`` (seed 0), planned with one worker."""
     import dataclasses
 
     import yaml
     from conftest import ROOT
 
     from mjplan.config import from_dict
-    from mjplan.limits import limit_usage
     from mjplan.planner import build, plan
     from mjplan.random_paths import path_config, random_path
 
@@ -175,13 +170,24 @@ def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
     data = yaml.safe_load(tpath.read_text())
     data.setdefault("optimizer", {})["workers"] = 1
     base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
-    rng = np.random.default_rng([0, 4])
+    rng = np.random.default_rng([0, index])
     path = random_path(
         base.robot, base.task, rng, length=(0.1, 0.5), speed=(0.1, 0.6), blend=(0.02, 0.06)
     )
-    cfg = from_dict(path_config(data, path, "planar6_4"), str(tpath))
-    problem = build(dataclasses.replace(cfg, path=tpath))
-    result = plan(problem)
+    cfg = from_dict(path_config(data, path, f"planar6_{index}"), str(tpath))
+    return plan(build(dataclasses.replace(cfg, path=tpath)))
+
+
+def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
+    """bench_random's planar6 path 4: the nominal holds the telescoping joint3 at its lower
+    stroke end (0 m) through the window at 3.1 s. With the nodes kept 2 % of the stroke
+    inside, the optimum cost 2.6 times the nominal and the window kept the nominal; held at
+    the limit itself, its samples pass it by 4e-4 of the stroke and it is solved again with
+    that joint's margin raised, and spliced below the nominal, inside every limit."""
+    from mjplan.limits import limit_usage
+
+    result = _random_planar6_plan(4)
+    problem = result.problem
     j = problem.robot.joint_names.index("joint3")
     lim = problem.optimizer.limits
     assert lim is not None
@@ -204,25 +210,7 @@ def test_a_window_the_raised_margins_do_not_bring_inside_falls_back_to_the_guard
     solved again from its own start with every node 2 % inside every limit, the margin
     the window keeps from then on, and the window is spliced inside the limits (it kept the
     nominal, 350 times its optimum, when the raises were all it had)."""
-    import dataclasses
-
-    import yaml
-    from conftest import ROOT
-
-    from mjplan.config import from_dict
-    from mjplan.planner import build, plan
-    from mjplan.random_paths import path_config, random_path
-
-    tpath = ROOT / "configs" / "planar6_square.yaml"
-    data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {})["workers"] = 1
-    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
-    rng = np.random.default_rng([0, 49])
-    path = random_path(
-        base.robot, base.task, rng, length=(0.1, 0.5), speed=(0.1, 0.6), blend=(0.02, 0.06)
-    )
-    cfg = from_dict(path_config(data, path, "planar6_49"), str(tpath))
-    result = plan(build(dataclasses.replace(cfg, path=tpath)))
+    result = _random_planar6_plan(49)
     pairs = list(zip(result.windows, result.window_results, strict=True))
     w, r = next((w, r) for w, r in pairs if abs(w.t0 - 1.214) < 2e-3)
     assert "solved again with every node kept 0.02 of each limit" in r.status

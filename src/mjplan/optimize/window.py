@@ -669,7 +669,7 @@ def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
         start) or ``""`` (keep ``p``).
     """
     s = ctx.settings
-    if s.limits is None or p.samples is None or p.excess <= 0.0:
+    if s.limits is None or p.samples is None or p.excess <= 0.0 or ctx.guarded:
         return ""
     over = _overshoot(p.samples, ctx.window, ctx.reference, s.limits)
     current = p.problem.margins
@@ -679,8 +679,6 @@ def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
         f"the {('lower', 'upper')[side]} {names[k]} limit of {s.limits.names[j]} (its samples "
         f"passed it by {over[k, side, j]:.2g} of it)"
     )
-    if ctx.guarded:
-        return ""
     if tightened < _TIGHTENINGS and 0.0 < over.max() <= _MAX_OVERSHOOT:
         raised = np.where(over > 0.0, current + np.maximum(2.0 * over, _MIN_RAISE), current)
         ctx.margins = np.maximum(raised, current if ctx.margins is None else ctx.margins)
@@ -710,14 +708,10 @@ def _overshoot(
     (0 inside it, and up to ``CHECK_SLACK`` above it); the rates are the finite
     differences every limit check takes, over the window and the nominal around it.
     """
-    ts, qs = reference
-    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
-    local = qs[lo:hi].copy()
-    local[window.i0 - lo : window.i_f + 1 - lo] = samples
-    n = local.shape[1]
-    out = np.zeros((4, 2, n))
+    local = _with_nominal_around(samples, window, reference)
+    out = np.zeros((4, 2, local.shape[1]))
     centre, half = stroke(limits.lower, limits.upper)
-    rates = motion_rates(local, float(ts[1] - ts[0]))
+    rates = motion_rates(local, float(reference[0][1] - reference[0][0]))
     values = [(local - centre) / half] + [
         v / rate
         for v, rate in zip(rates, (limits.velocity, limits.acceleration, limits.jerk), strict=True)
@@ -805,6 +799,17 @@ def _solve_once(
         ctx.result.qp_solves += qp_solves
 
 
+def _with_nominal_around(
+    samples: FloatArray, window: Window, reference: tuple[FloatArray, FloatArray]
+) -> FloatArray:
+    """A pass's samples with the nominal's four either side (the differences' reach)."""
+    ts, qs = reference
+    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
+    local = qs[lo:hi].copy()
+    local[window.i0 - lo : window.i_f + 1 - lo] = samples
+    return local
+
+
 def _limit_excess(
     samples: FloatArray,
     window: Window,
@@ -819,11 +824,8 @@ def _limit_excess(
     in round-off, and an exact comparison of such excesses kept a pass at three times the
     best one's cost for 2e-16 less of it.
     """
-    ts, qs = reference
-    lo, hi = max(window.i0 - 4, 0), min(window.i_f + 5, len(ts))
-    local = qs[lo:hi].copy()
-    local[window.i0 - lo : window.i_f + 1 - lo] = samples
-    usage = limit_usage(local, float(ts[1] - ts[0]), limits)
+    local = _with_nominal_around(samples, window, reference)
+    usage = limit_usage(local, float(reference[0][1] - reference[0][0]), limits)
     worst = max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
     return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
 

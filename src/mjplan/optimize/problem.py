@@ -106,7 +106,7 @@ class WindowProblem:
 
     #: The fraction of each limit the nodes keep inside it by default, per derivative
     #: (position, velocity, acceleration, jerk), so that the samples between the nodes (and
-    #: their finite differences) keep the limit too. None for positions: a nominal held at
+    #: their finite differences) keep the limit too. Zero for positions: a nominal held at
     #: a stroke's end (the nominal filter saturates there) rides the limit through a window
     #: whose ends sit on it, and 2 % of the stroke inside cost up to 5 times the nominal on
     #: random planar6 paths. Where the samples then pass a limit by a hair, the window
@@ -489,7 +489,7 @@ class WindowProblem:
         qm, prev = q[0][cand][:, m], q[0][cand][:, m]
         broken = np.zeros(cand.size, dtype=bool)
         for i in range(s.size):
-            guess = qm + (qm - prev) if i > 0 else qm
+            guess = 2.0 * qm - prev  # the secant step (none at the first)
             try:
                 out = close_positions(
                     self.robot, self.task, self.par, zt[:, i], x[:, i], guess, tol=1e-10

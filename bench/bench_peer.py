@@ -23,7 +23,11 @@ that the five-point jerk at the junction samples is the nominal's, the sample gr
 window joins the nominal. Printed beside the costs: each plan's junction jerk step (how far
 its jerk is off the nominal's at the junction samples, the report's measure) and its peak
 jerk norm over the window, since a lower cost can come from a jerk that turns within a
-sample or two next to the ends.
+sample or two next to the ends; and each plan's jump, the largest change of its jerk
+between two neighbouring samples over the window, as a fraction of its peak. The peer's c3
+ends make its junction step zero by construction, but nothing stops its jerk from stepping
+right after the held samples, where mjplan's held end elements (and their snap price) make
+it turn over tens of milliseconds: the jump shows what a lower cost paid.
 
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
@@ -43,7 +47,7 @@ import pinocchio as pin
 
 from mjplan.config import load_config
 from mjplan.limits import JointLimits, limit_usage
-from mjplan.metrics import instantaneous_cost, junction_steps
+from mjplan.metrics import instantaneous_cost, jerk_samples, junction_steps
 from mjplan.nominal import tracking_errors
 from mjplan.planner import build, plan
 from mjplan.robot import Robot
@@ -219,6 +223,18 @@ def _peak(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
     return float(_window_jerk(q, T, Q, i0, i_f).max())
 
 
+def _jump(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
+    """The largest change of the five-point jerk between neighbouring samples (Q-norm).
+
+    Over the window and the stencil's reach: where a plan's jerk steps between two samples
+    (the peer's, next to the samples its ends hold), this is the size of the step.
+    """
+    lo, hi = max(0, i0 - STENCIL - HELD), min(len(q) - 1, i_f + STENCIL + HELD)
+    jerk = jerk_samples(q, T)[max(0, lo - STENCIL) : hi - STENCIL + 1]  # samples lo .. hi
+    d = np.diff(jerk, axis=0)
+    return float(np.sqrt(np.einsum("kn,n,kn->k", d, Q, d)).max())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--configs", nargs="+", default=THESIS)
@@ -230,11 +246,13 @@ def main() -> None:
     checks: list[tuple[float, bool]] = []
     steps: list[tuple[float, float]] = []
     peaks: list[tuple[float, float]] = []
+    jumps: list[tuple[float, float]] = []
     print(f"peer's ends: {args.ends}")
     print(
         f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
         f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s} "
-        f"{'step mjplan':>11s} {'step peer':>10s} {'peak mjplan':>11s} {'peak peer':>10s}  status"
+        f"{'step mjplan':>11s} {'step peer':>10s} {'peak mjplan':>11s} {'peak peer':>10s} "
+        f"{'jump mjplan':>11s} {'jump peer':>10s}  status"
     )
     for name in args.configs:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
@@ -266,10 +284,13 @@ def main() -> None:
             steps.append((step[0], step[1]))
             peak = [_peak(q, T, Q, w.i0, w.i_f) for q in (result.q, q_peer)]
             peaks.append((peak[0], peak[1]))
+            jump = [_jump(q, T, Q, w.i0, w.i_f) for q in (result.q, q_peer)]
+            jumps.append((jump[0] / peak[0], jump[1] / peak[1]))
             print(
                 f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
                 f"{ours / theirs:7.4f} {wr.solve_s:10.3f} {wall:9.3f} {wall / wr.solve_s:11.1f} "
-                f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g}  {status}",
+                f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g} "
+                f"{jump[0] / peak[0]:11.3f} {jump[1] / peak[1]:10.3f}  {status}",
                 flush=True,
             )
     within = sum(r <= 1.01 for r in cost_ratios)
@@ -294,6 +315,13 @@ def main() -> None:
         f"{sum(b > a for a, b in peaks)} of {len(peaks)} windows; median peer/mjplan "
         f"{statistics.median(b / a for a, b in peaks):.3f}, "
         f"largest {max(b / a for a, b in peaks):.3f}"
+    )
+    print(
+        f"largest one-sample jerk change over the window, as a fraction of its peak: the "
+        f"peer's is larger on {sum(b > a for a, b in jumps)} of {len(jumps)} windows; "
+        f"median mjplan {statistics.median(a for a, _ in jumps):.3f}, peer "
+        f"{statistics.median(b for _, b in jumps):.3f}; largest mjplan "
+        f"{max(a for a, _ in jumps):.3f}, peer {max(b for _, b in jumps):.3f}"
     )
     print(
         f"median time ratio peer/mjplan {statistics.median(time_ratios):.1f} "

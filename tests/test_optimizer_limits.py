@@ -218,3 +218,21 @@ def test_a_window_the_raised_margins_do_not_bring_inside_falls_back_to_the_guard
     assert r.iterations[r.kept].measured_objective < 0.01 * w.nominal.squared
     assert not result.usage_plan.violations
     assert result.plan_tracking_error < 1e-9
+
+
+def test_a_window_the_guard_leaves_outside_is_run_again_with_the_limits_priced_higher():
+    """bench_random's planar6 path 13: the nominal holds joint3 at its lower stroke end
+    (0 m) through the first half of the window at 3.78 s, whose optimum (0.12 against the
+    nominal's 5.2) settled 5e-6 m below it. The SQP's exact penalty priced a unit of the
+    violation below its multiplier there, so no raised margin and not the guard brought it
+    inside, and the window kept the nominal; run again with the limits priced ten times
+    higher, it ends inside them and is spliced at a fortieth of the nominal's measure."""
+    result = _random_planar6_plan(13)
+    pairs = list(zip(result.windows, result.window_results, strict=True))
+    w, r = next((w, r) for w, r in pairs if abs(w.t0 - 3.777) < 2e-3)
+    assert "solved again with every node kept 0.02 of each limit" in r.status
+    assert "run again with the limits priced 10 times higher" in r.status
+    assert r.stop == "converged" and r.samples is not None
+    assert r.iterations[r.kept].measured_objective < 0.05 * w.nominal.squared
+    assert not result.usage_plan.violations
+    assert result.plan_tracking_error < 1e-9

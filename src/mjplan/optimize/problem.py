@@ -102,6 +102,9 @@ class WindowProblem:
             scale (the half-stroke, or the rate limit), shape (4, 2, n): derivative
             (position, velocity, acceleration, jerk), side (lower, upper), joint. None:
             :data:`LIMIT_MARGIN`.
+        price_scale: How many times :data:`mjplan.optimize.solver.LIMIT_PRICE` the SQP's
+            exact penalty prices a unit of limit violation (raised only where a window's
+            passes keep ending outside a limit).
     """
 
     #: The fraction of each limit the nodes keep inside it by default, per derivative
@@ -132,11 +135,15 @@ class WindowProblem:
         turn: float = 0.0,
         limits: JointLimits | None = None,
         margins: FloatArray | None = None,
+        price_scale: float = 1.0,
     ) -> None:
         if continuity not in (3, 4):
             raise ShapeError(f"continuity = {continuity} must be 3 (a C2 splice) or 4 (C3)")
         self.continuity = continuity
         self.limits = limits
+        if not price_scale > 0.0:
+            raise ShapeError(f"price_scale = {price_scale} must be positive")
+        self.price_scale = float(price_scale)
         if margins is not None and np.shape(margins) != (4, 2, robot.nq):
             raise ShapeError(f"margins of shape {np.shape(margins)}; need (4, 2, {robot.nq})")
         default = np.asarray(self.LIMIT_MARGIN, dtype=float)[:, None, None]

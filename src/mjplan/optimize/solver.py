@@ -565,7 +565,11 @@ def solve(
     step_s = 0.0
     # joint limits: an exact penalty, the merit = cost + weight * violation (in units of
     # each limit), with the steps' rows elastic, so a start outside a limit is brought in
-    weight = LIMIT_PRICE * max(ev.cost, 1e-12) if problem.limits is not None else None
+    weight = (
+        LIMIT_PRICE * problem.price_scale * max(ev.cost, 1e-12)
+        if problem.limits is not None
+        else None
+    )
 
     def merit(e: Evaluation) -> float:
         return e.cost + (weight * problem.violation(e) if weight is not None else 0.0)

@@ -315,6 +315,9 @@ class _Context:
     # samples between the nodes passed a limit, and kept raised for the window's later passes
     margins: FloatArray | None = None
     guarded: bool = False  # margins set to _GUARD everywhere: no further raising helped
+    # the exact penalty's price, in units of solver.LIMIT_PRICE: raised for a second run
+    # of a window whose every iteration ended outside a limit (see _solve_priced)
+    price_scale: float = 1.0
     _target: TaskSample | None = None
 
     def out_of_time(self) -> bool:
@@ -415,6 +418,7 @@ def optimize_window(
         first = _first_pass(ctx, par)
         if first is not None:
             _refine_until_done(ctx, first)
+            _solve_priced(ctx, par)
     except MjplanError as e:
         result.finish("error", f"stopped by an error: {e}")
     if ctx.best is not None:
@@ -422,6 +426,38 @@ def optimize_window(
         result.exact_peak = _exact_peak(ctx, ctx.best)
     result.solve_s = time.perf_counter() - start
     return result
+
+
+def _solve_priced(ctx: _Context, par: Parametrization) -> None:
+    """Run a window again with the limits priced higher where it ended outside them.
+
+    The SQP's exact penalty prices a unit of limit violation at ``LIMIT_PRICE`` times the
+    start's cost. Where the optimum rides a limit the polynomials cannot follow exactly (a
+    telescoping joint held at its stroke end through half a window), the limit's multiplier
+    can be higher than that: every SQP then settles micrometres outside, no raised margin
+    and not the guard bring it inside, and the window would keep the nominal (bench_random's
+    planar6 path 13: 5.2 against an optimum of 0.12, for 5e-6 m). Where the best iteration
+    passes a limit by no more than ``_MAX_OVERSHOOT`` of it, the window is run once more
+    from its first mesh, margins reset, with the price ``_PRICED`` times higher; its
+    iterations are ranked with the first run's. Only then: a higher price everywhere slows
+    every SQP that starts outside a limit and ends some in worse minima (planar6 took
+    eight times the QPs with it).
+    """
+    best, s = ctx.best, ctx.settings
+    if best is None or best.samples is None or best.excess <= 0.0 or s.limits is None:
+        return
+    if ctx.out_of_time():
+        return
+    if _overshoot(best.samples, ctx.window, ctx.reference, s.limits).max() > _MAX_OVERSHOOT:
+        return
+    ctx.result.notes.append(
+        f"run again with the limits priced {_PRICED:g} times higher: its best iteration "
+        f"passed a limit by {best.excess:.2g} of it"
+    )
+    ctx.price_scale, ctx.margins, ctx.guarded = _PRICED, None, False
+    first = _first_pass(ctx, par)
+    if first is not None:
+        _refine_until_done(ctx, first)
 
 
 def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
@@ -647,6 +683,9 @@ _MAX_OVERSHOOT = 0.05
 # the margin every node keeps once raising them where the samples passed did not do (the
 # margin of every limit before: a window that needs it plans as it did then)
 _GUARD = 0.02
+# a window whose every iteration ended outside a limit is run once more with the exact
+# penalty's price this many times higher (see _solve_priced)
+_PRICED = 10.0
 
 
 def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
@@ -752,6 +791,7 @@ def _solve_once(
         turn=s.end_turn if s.objective == "squared" else 0.0,
         limits=s.limits,
         margins=ctx.margins,
+        price_scale=ctx.price_scale,
     )
     if warm is not None:
         problem.set_warm_start(*warm)

@@ -90,6 +90,13 @@ def main() -> None:
             for key, value in json.loads(text).items():
                 add(f"  phase: {key}", value)
     print(f"{args.config}, medians of {args.repeat} fresh processes [s]")
+    # with PYTHONDONTWRITEBYTECODE set (as on some CI machines) and no .pyc yet, every
+    # process compiles mjplan's modules from source (imports 0.55 s against 0.37 s here)
+    cached = any((ROOT / "src" / "mjplan").glob("__pycache__/*.pyc"))
+    print(
+        f"bytecode: mjplan's .pyc {'present' if cached else 'absent'}, "
+        f"PYTHONDONTWRITEBYTECODE {'set' if os.environ.get('PYTHONDONTWRITEBYTECODE') else 'unset'}"
+    )
     for key, values in samples.items():
         print(f"{key:40s} {statistics.median(values):7.3f}   (min {min(values):.3f})")
 

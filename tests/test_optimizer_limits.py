@@ -236,3 +236,49 @@ def test_a_window_the_guard_leaves_outside_is_run_again_with_the_limits_priced_h
     assert r.iterations[r.kept].measured_objective < 0.05 * w.nominal.squared
     assert not result.usage_plan.violations
     assert result.plan_tracking_error < 1e-9
+
+
+def test_a_margin_raised_on_one_mesh_is_halved_on_the_next(monkeypatch):
+    """bench_random's RRRTT path 24 (seed 1): on the window's first mesh the samples pass
+    joint2's speed limit by 0.6 % and its margin is raised from 2 % to 3.2 %. Kept at that
+    for the finer meshes, whose samples follow the nodes closer, the window ends 5 % above
+    what it reaches with the raise halved on each new mesh; and the halved plan is inside
+    every limit."""
+    import dataclasses
+
+    import yaml
+    from conftest import ROOT
+
+    import mjplan.optimize.window as window_module
+    from mjplan.config import from_dict
+    from mjplan.planner import build, plan
+    from mjplan.random_paths import path_config, random_path
+
+    tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    path = random_path(
+        base.robot,
+        base.task,
+        np.random.default_rng([1, 24]),
+        length=(0.3, 1.5),
+        speed=(0.3, 1.5),
+        blend=(0.02, 0.1),
+        turn=0.3,
+    )
+    problem = build(
+        dataclasses.replace(from_dict(path_config(data, path, "rrrtt_24"), str(tpath)), path=tpath)
+    )
+    halved = plan(problem)
+    r = halved.window_results[0]
+    assert (
+        "solved again with the nodes kept 0.032 of the limit inside the lower velocity" in r.status
+    )
+    assert not halved.usage_plan.violations
+    assert halved.plan_tracking_error < 1e-9
+    monkeypatch.setattr(window_module, "_MARGIN_DECAY", 1.0)  # the raise kept as it was
+    kept = plan(problem)
+    ours = r.iterations[r.kept].measured_objective
+    theirs = kept.window_results[0].iterations[kept.window_results[0].kept].measured_objective
+    assert ours < 0.97 * theirs

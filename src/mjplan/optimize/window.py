@@ -581,6 +581,8 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
             )
             return
         par = _chart_check(ctx, current)
+        if ctx.margins is not None and not ctx.guarded:
+            ctx.margins = _decayed(ctx.margins)
         try:
             if par == current.problem.par:
                 z = interpolate(current.problem, current.z, mesh)
@@ -683,9 +685,27 @@ _MAX_OVERSHOOT = 0.05
 # the margin every node keeps once raising them where the samples passed did not do (the
 # margin of every limit before: a window that needs it plans as it did then)
 _GUARD = 0.02
+# how much of a raised margin's rise above the default a new mesh keeps (see _decayed)
+_MARGIN_DECAY = 0.5
 # a window whose every iteration ended outside a limit is run once more with the exact
 # penalty's price this many times higher (see _solve_priced)
 _PRICED = 10.0
+
+
+def _decayed(margins: FloatArray) -> FloatArray:
+    """Raised margins moved ``_MARGIN_DECAY`` of the way back to the defaults, for a new mesh.
+
+    What the samples pass a limit by between the nodes shrinks as the mesh is refined, and a
+    margin raised on a coarse mesh, kept for the finer ones, made the optimum pay for room it
+    no longer needed: on a random RRRTT path (24, seed 1) the window ended 5 % above what
+    it reaches with the default margins. Reset to the defaults instead, every finer mesh
+    passed the limit again and was solved again (planar6 took a third to three fifths more
+    QPs on 55 random paths); halved, a margin that is needed is raised again from nearer.
+    """
+    default = np.broadcast_to(
+        np.asarray(WindowProblem.LIMIT_MARGIN, dtype=float)[:, None, None], margins.shape
+    )
+    return default + _MARGIN_DECAY * (margins - default)
 
 
 def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:

@@ -146,11 +146,8 @@ class WindowProblem:
         self.price_scale = float(price_scale)
         if margins is not None and np.shape(margins) != (4, 2, robot.nq):
             raise ShapeError(f"margins of shape {np.shape(margins)}; need (4, 2, {robot.nq})")
-        default = np.asarray(self.LIMIT_MARGIN, dtype=float)[:, None, None]
         self.margins = (
-            np.broadcast_to(default, (4, 2, robot.nq)).copy()
-            if margins is None
-            else np.asarray(margins, dtype=float)
+            self.default_margins(robot.nq) if margins is None else np.asarray(margins, dtype=float)
         )
         self.robot, self.task, self.trajectory = robot, task, trajectory
         self.mesh = list(mesh)
@@ -197,6 +194,12 @@ class WindowProblem:
         self.A_dense = self.A.toarray()
         self.penalty_dense = self.penalty_rows.toarray()
         self._penalty_T = self.penalty_rows.T  # for the gradient, transposed once
+
+    @classmethod
+    def default_margins(cls, n: int) -> FloatArray:
+        """:data:`LIMIT_MARGIN` for ``n`` joints, shape (4, 2, n)."""
+        default = np.asarray(cls.LIMIT_MARGIN, dtype=float)[:, None, None]
+        return np.broadcast_to(default, (4, 2, n)).copy()
 
     # ------------------------------------------------------------------ layout
     @property

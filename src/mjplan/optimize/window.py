@@ -312,7 +312,7 @@ class _Context:
     deadline: float | None = None  # wall time (time.time()) the window must end by
     measure_s: float = 0.0  # how long measuring the last pass took (kept free of the SQP)
     # how far inside each limit the nodes keep (WindowProblem's margins); raised where the
-    # samples between the nodes passed a limit, and kept raised for the window's later passes
+    # samples between the nodes passed a limit, and half the raise kept for the next mesh
     margins: FloatArray | None = None
     guarded: bool = False  # margins set to _GUARD everywhere: no further raising helped
     # the exact penalty's price, in units of solver.LIMIT_PRICE: raised for a second run
@@ -702,9 +702,7 @@ def _decayed(margins: FloatArray) -> FloatArray:
     passed the limit again and was solved again (planar6 took a third to three fifths more
     QPs on 55 random paths); halved, a margin that is needed is raised again from nearer.
     """
-    default = np.broadcast_to(
-        np.asarray(WindowProblem.LIMIT_MARGIN, dtype=float)[:, None, None], margins.shape
-    )
+    default = WindowProblem.default_margins(margins.shape[2])
     return default + _MARGIN_DECAY * (margins - default)
 
 

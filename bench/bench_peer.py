@@ -24,10 +24,11 @@ window joins the nominal. Printed beside the costs: each plan's junction jerk st
 its jerk is off the nominal's at the junction samples, the report's measure) and its peak
 jerk norm over the window, since a lower cost can come from a jerk that turns within a
 sample or two next to the ends; and each plan's jump, the largest change of its jerk
-between two neighbouring samples over the window, as a fraction of its peak. The peer's c3
-ends make its junction step zero by construction, but nothing stops its jerk from stepping
-right after the held samples, where mjplan's held end elements (and their snap price) make
-it turn over tens of milliseconds: the jump shows what a lower cost paid.
+between two neighbouring samples within ten samples of the window's ends, as a fraction of
+its peak. The peer's c3 ends make its junction step zero by construction, but nothing stops
+its jerk from stepping right after the held samples, where mjplan's held end elements (and
+their snap price) make it turn over tens of milliseconds: the jump shows what a lower cost
+paid.
 
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
@@ -57,6 +58,7 @@ THESIS = ["rrrtt_unconstrained", "rrrtt_constrained", "rrrrr_unconstrained", "rr
 STENCIL = 2  # the five-point jerk reaches two samples either side
 HELD = 3  # nominal samples outside each end that the measure's stencils reach
 C3_INSIDE = 3  # window samples held next to each end for --ends c3: the jerk there matches
+NEAR_END = 10  # samples next to each window end over which the jump is measured
 
 
 def _rotation(ca, axis: np.ndarray, angle):
@@ -224,15 +226,22 @@ def _peak(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
 
 
 def _jump(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
-    """The largest change of the five-point jerk between neighbouring samples (Q-norm).
+    """The largest change of the five-point jerk between neighbouring samples (Q-norm)
+    within ``NEAR_END`` samples of either end of the window.
 
-    Over the window and the stencil's reach: where a plan's jerk steps between two samples
-    (the peer's, next to the samples its ends hold), this is the size of the step.
+    Where a plan's jerk steps between two samples next to a junction (the peer's, right
+    after the samples its ends hold), this is the size of the step. Only near the ends:
+    inside a window the task's own blends (C2: their jerk steps) make both plans' jerk
+    step where the path's does.
     """
-    lo, hi = max(0, i0 - STENCIL - HELD), min(len(q) - 1, i_f + STENCIL + HELD)
-    jerk = jerk_samples(q, T)[max(0, lo - STENCIL) : hi - STENCIL + 1]  # samples lo .. hi
-    d = np.diff(jerk, axis=0)
-    return float(np.sqrt(np.einsum("kn,n,kn->k", d, Q, d)).max())
+    jerk = jerk_samples(q, T)  # row k is sample k + 2
+    out = 0.0
+    for a, b in ((i0 - 1, i0 + NEAR_END), (i_f - NEAR_END, i_f + 1)):
+        a, b = max(a, 2), min(b, len(q) - 3)  # the samples with a five-point jerk
+        d = np.diff(jerk[a - 2 : b - 1], axis=0)
+        if len(d):
+            out = max(out, float(np.sqrt(np.einsum("kn,n,kn->k", d, Q, d)).max()))
+    return out
 
 
 def main() -> None:
@@ -317,7 +326,8 @@ def main() -> None:
         f"largest {max(b / a for a, b in peaks):.3f}"
     )
     print(
-        f"largest one-sample jerk change over the window, as a fraction of its peak: the "
+        f"largest one-sample jerk change next to the window's ends, as a fraction of its "
+        f"peak: the "
         f"peer's is larger on {sum(b > a for a, b in jumps)} of {len(jumps)} windows; "
         f"median mjplan {statistics.median(a for a, _ in jumps):.3f}, peer "
         f"{statistics.median(b for _, b in jumps):.3f}; largest mjplan "

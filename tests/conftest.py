@@ -74,3 +74,40 @@ def perturbed_config(name: str, seed: int, spread: float):
         cfg.trajectory, via=tuple(map(tuple, via.tolist())), speeds=speeds
     )
     return dataclasses.replace(cfg, trajectory=trajectory)
+
+
+#: bench/bench_random.py's path shapes per robot: its template config and the ranges of
+#: segment length [m], speed [m/s] and blend length [m] its paths are drawn from
+RANDOM_PATHS = {
+    "rrrtt": ("rrrtt_constrained", (0.3, 1.5), (0.3, 1.5), (0.02, 0.1)),
+    "planar6": ("planar6_square", (0.1, 0.5), (0.1, 0.6), (0.02, 0.06)),
+    "gantry_arm": ("gantry_arm_pose", (0.05, 0.4), (0.05, 0.3), (0.01, 0.04)),
+}
+
+
+def bench_random_problem(robot: str, seed: int, index: int):
+    """bench_random's path ``index`` of ``robot`` (``seed``), built, with one worker."""
+    import dataclasses
+
+    import yaml
+
+    from mjplan.config import from_dict
+    from mjplan.planner import build
+    from mjplan.random_paths import path_config, random_path
+
+    template, length, speed, blend = RANDOM_PATHS[robot]
+    tpath = ROOT / "configs" / f"{template}.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    path = random_path(
+        base.robot,
+        base.task,
+        np.random.default_rng([seed, index]),
+        length=length,
+        speed=speed,
+        blend=blend,
+        turn=0.3,
+    )
+    cfg = from_dict(path_config(data, path, f"{robot}_{index}"), str(tpath))
+    return build(dataclasses.replace(cfg, path=tpath))

@@ -157,25 +157,11 @@ def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
 
 def _random_planar6_plan(index: int):
     """bench_random's planar6 path ``index`` (seed 0), planned with one worker."""
-    import dataclasses
+    from conftest import bench_random_problem
 
-    import yaml
-    from conftest import ROOT
+    from mjplan.planner import plan
 
-    from mjplan.config import from_dict
-    from mjplan.planner import build, plan
-    from mjplan.random_paths import path_config, random_path
-
-    tpath = ROOT / "configs" / "planar6_square.yaml"
-    data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {})["workers"] = 1
-    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
-    rng = np.random.default_rng([0, index])
-    path = random_path(
-        base.robot, base.task, rng, length=(0.1, 0.5), speed=(0.1, 0.6), blend=(0.02, 0.06)
-    )
-    cfg = from_dict(path_config(data, path, f"planar6_{index}"), str(tpath))
-    return plan(build(dataclasses.replace(cfg, path=tpath)))
+    return plan(bench_random_problem("planar6", 0, index))
 
 
 def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
@@ -244,32 +230,12 @@ def test_a_margin_raised_on_one_mesh_is_halved_on_the_next(monkeypatch):
     for the finer meshes, whose samples follow the nodes closer, the window ends 5 % above
     what it reaches with the raise halved on each new mesh; and the halved plan is inside
     every limit."""
-    import dataclasses
-
-    import yaml
-    from conftest import ROOT
+    from conftest import bench_random_problem
 
     import mjplan.optimize.window as window_module
-    from mjplan.config import from_dict
-    from mjplan.planner import build, plan
-    from mjplan.random_paths import path_config, random_path
+    from mjplan.planner import plan
 
-    tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
-    data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {})["workers"] = 1
-    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
-    path = random_path(
-        base.robot,
-        base.task,
-        np.random.default_rng([1, 24]),
-        length=(0.3, 1.5),
-        speed=(0.3, 1.5),
-        blend=(0.02, 0.1),
-        turn=0.3,
-    )
-    problem = build(
-        dataclasses.replace(from_dict(path_config(data, path, "rrrtt_24"), str(tpath)), path=tpath)
-    )
+    problem = bench_random_problem("rrrtt", 1, 24)
     halved = plan(problem)
     r = halved.window_results[0]
     assert (

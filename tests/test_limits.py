@@ -189,3 +189,25 @@ def test_a_continuous_joint_turns_past_a_full_circle():
     bounded = np.isfinite(lim.lower)
     assert np.all(nom.q[:, bounded] >= lim.lower[bounded])
     assert np.all(nom.q[:, bounded] <= lim.upper[bounded])
+
+
+@pytest.mark.parametrize("seed, index", [(1, 14), (1, 24), (0, 10)])
+def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index):
+    """bench_random's gantry paths that are too fast where a stage is held at its stroke
+    end. The joint the error names needs more than its speed limit with the held joints
+    standing still (path 14 named wrist_2 at 0.07 rad/s against 3.2, where elbow_joint
+    needs 6.3 against 3.15), is not one of them, and the two speeds it gives differ."""
+    import re
+
+    from conftest import bench_random_problem
+
+    from mjplan.planner import plan
+
+    problem = bench_random_problem("gantry_arm", seed, index)
+    with pytest.raises(LimitError, match="too fast for the joint speed limits") as e:
+        plan(problem, optimize=False)
+    v = e.value.violation
+    assert e.value.held and v.name not in e.value.held
+    assert abs(v.value) > v.limit and v.ratio > 1.0
+    fit, now = re.search(r"fit at about (\S+) m/s instead of (\S+) m/s", str(e.value)).groups()
+    assert fit != now and float(fit) < float(now)

@@ -520,11 +520,16 @@ def _limit_error(
             lo_s = mid
         else:
             hi_s = mid
-    unconstrained = (J * w_inv).T @ np.linalg.solve((J * w_inv) @ J.T, rhs[:, 0])
     at_position = (np.isfinite(limits.upper) & (q >= limits.upper - 1e-9)) | (
         np.isfinite(limits.lower) & (q <= limits.lower + 1e-9)
     )
-    ratio = np.abs(unconstrained) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
+    # what each joint would need with those held at a position limit standing still and the
+    # others carrying the task (weighted minimum norm): the need of the joints that block.
+    # Without holding them it names a joint well inside its limit (a random gantry path
+    # said 0.07 rad/s against 3.2, where elbow_joint needed 6.3 against 3.15)
+    Jw = J * (w_inv * ~at_position)
+    need = Jw.T @ np.linalg.lstsq(Jw @ J.T, rhs[:, 0], rcond=None)[0]
+    ratio = np.abs(need) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
     held = [limits.names[i] for i in np.flatnonzero(at_position)]
     if lo_s <= 0.0:  # not even a standing path fits: the position limits block it
         j = int(np.flatnonzero(at_position)[0]) if at_position.any() else int(np.argmax(ratio))
@@ -554,7 +559,7 @@ def _limit_error(
         j,
         limits.names[j],
         -1,
-        float(unconstrained[j]),
+        float(need[j]),
         float(limits.velocity[j]),
         float(ratio[j]),
     )
@@ -574,16 +579,30 @@ def _speed_error(
     which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     j = v.joint
     also = f" with {list(held)} held at their position limits" if held else ""
+    fit_s, now_s = _apart(fit, now)
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
         f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
         f"{v.limit:.4g}){also} and the other joints cannot take it over; it would fit at "
-        f"about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})",
+        f"about {fit_s} m/s instead of {now_s} m/s (lower {which})",
         v,
         time,
         fit,
         held,
     )
+
+
+def _apart(a: float, b: float) -> tuple[str, str]:
+    """``a`` and ``b`` with the fewest significant digits, at least 3, that tell them apart.
+
+    A path a fraction of a percent too fast said it "would fit at about 0.117 m/s instead
+    of 0.117 m/s".
+    """
+    for digits in range(3, 10):
+        fa, fb = f"{a:.{digits}g}", f"{b:.{digits}g}"
+        if fa != fb:
+            return fa, fb
+    return fa, fb
 
 
 def _segment_speed(

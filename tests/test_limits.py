@@ -211,3 +211,19 @@ def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index)
     assert abs(v.value) > v.limit and v.ratio > 1.0
     fit, now = re.search(r"fit at about (\S+) m/s instead of (\S+) m/s", str(e.value)).groups()
     assert fit != now and float(fit) < float(now)
+
+
+def test_the_null_space_term_gives_way_where_it_blocks_the_path():
+    """bench_random's gantry path 78 (seed 2): at 10.8 s, with stage_x and stage_y at their
+    stroke ends, the joint-limit penalty's null-space term pushes the joints that are left
+    to their speed bounds and the others could no longer carry the path: it was refused as
+    too fast, although it fits at its full speed without the term. Now the term gives way
+    there and the path is planned, on the path and inside the limits at every sample."""
+    from conftest import bench_random_problem
+
+    from mjplan.planner import plan
+
+    result = plan(bench_random_problem("gantry_arm", 2, 78), optimize=False)
+    assert result.nominal.saturated > 0  # the bounds did bind
+    assert not result.usage_nominal.violations
+    assert result.plan_tracking_error < 1e-9  # optimize=False: the plan is the nominal

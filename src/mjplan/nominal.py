@@ -1068,7 +1068,12 @@ def _filter(
                 inside = False
         if not inside:
             saturated += 1
-            if not _saturate(J, w_inv, rhs, h, bool(active), lb, ub, qd, corr):
+            # the null-space term is the secondary task: where the joints it pushes to
+            # their bounds leave the others unable to carry the path, it gives way first
+            # (a random gantry path that fits at full speed without it was refused)
+            if not _saturate(J, w_inv, rhs, h, bool(active), lb, ub, qd, corr) and not (
+                active and _saturate(J, w_inv, rhs, h, False, lb, ub, qd, corr)
+            ):
                 _put_row(qs, k, q)
                 return 2, k, saturated
         for j in range(n):

@@ -191,12 +191,13 @@ def test_a_continuous_joint_turns_past_a_full_circle():
     assert np.all(nom.q[:, bounded] <= lim.upper[bounded])
 
 
-@pytest.mark.parametrize("seed, index", [(1, 14), (1, 24), (0, 10)])
+@pytest.mark.parametrize("seed, index", [(1, 14), (1, 24), (0, 10), (2, 71)])
 def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index):
     """bench_random's gantry paths that are too fast where a stage is held at its stroke
     end. The joint the error names needs more than its speed limit with the held joints
     standing still (path 14 named wrist_2 at 0.07 rad/s against 3.2, where elbow_joint
-    needs 6.3 against 3.15), is not one of them, and the two speeds it gives differ."""
+    needs 6.3 against 3.15; path 71 (seed 2) named stage_y at 0.26 m/s against 0.5, 4e-5 m
+    from its stroke end), is not one of them, and the two speeds it gives differ."""
     import re
 
     from conftest import bench_random_problem

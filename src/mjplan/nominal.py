@@ -526,9 +526,21 @@ def _limit_error(
     # what each joint would need with those held at a position limit standing still and the
     # others carrying the task (weighted minimum norm): the need of the joints that block.
     # Without holding them it names a joint well inside its limit (a random gantry path
-    # said 0.07 rad/s against 3.2, where elbow_joint needed 6.3 against 3.15)
-    Jw = J * (w_inv * ~at_position)
-    need = Jw.T @ np.linalg.lstsq(Jw @ J.T, rhs[:, 0], rcond=None)[0]
+    # said 0.07 rad/s against 3.2, where elbow_joint needed 6.3 against 3.15). A joint whose
+    # need would carry it past a position limit within this step is held too, one at a
+    # time as the saturation holds them (a stage 4e-5 m from its stroke end, named as
+    # needing 0.26 m/s against 0.5, could move 0.04 m/s)
+    vmax = limits.velocity * (1.0 - SPEED_MARGIN)
+    for _ in range(q.size):
+        Jw = J * (w_inv * ~at_position)
+        need = Jw.T @ np.linalg.lstsq(Jw @ J.T, rhs[:, 0], rcond=None)[0]
+        bound = np.where(need > 0.0, ub, lb)  # the bound in the direction of the need
+        over = np.where(
+            ~at_position & (np.abs(bound) < vmax), np.abs(need) - np.abs(bound), -np.inf
+        )
+        if not over.max() > 0.0:
+            break
+        at_position[int(np.argmax(over))] = True
     ratio = np.abs(need) / np.where(np.isfinite(limits.velocity), limits.velocity, np.inf)
     held = [limits.names[i] for i in np.flatnonzero(at_position)]
     if lo_s <= 0.0:  # not even a standing path fits: the position limits block it

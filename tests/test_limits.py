@@ -90,11 +90,13 @@ def test_a_speed_limit_is_held_by_the_other_joints(tmp_path):
 
 
 def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
-    limits = {"velocity": {"joint1": 0.3, "joint2": 0.3}}
+    # joint4 (a slide) at 0.1 m/s: the blend at via point 1 needs it near 1 m/s, and the
+    # other joints, joint1 and joint2 held to 0.3 rad/s, cannot take it over
+    limits = {"velocity": {"joint1": 0.3, "joint2": 0.3, "joint4": 0.1}}
     with pytest.raises(
         LimitError,
-        match=r"too fast .* t = \d+\.\d+ s \(segment 0.*joint2.*"
-        r"limit 0\.3.*would fit at about (0\.\d+) m/s instead of 1 m/s",
+        match=r"too fast .* t = \d+\.\d+ s \(the blend at via point 1\).*joint4.*"
+        r"limit 0\.1.*would fit at about (0\.\d+) m/s instead of 1 m/s",
     ) as e:
         _plan(_config(tmp_path, limits=limits))
     fit = e.value.fit_speed
@@ -103,6 +105,20 @@ def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
     result = _plan(_config(tmp_path, limits=limits, trajectory__speeds=[fit] * 5))
     lim = result.problem.settings.limits_of(result.problem.robot)
     _inside(result.problem.robot, result.q, 0.001, lim)
+
+
+def test_joints_held_at_their_speed_limit_are_carried_by_the_others(tmp_path):
+    # joint1 and joint2 at 0.3 rad/s, against the 1.7 and 1.5 rad/s the unlimited nominal
+    # moves them at: the other three joints carry the planar task where they are held. It
+    # was refused as too fast while the joint-limit penalty's null-space term held the free
+    # joints to it
+    limits = {"velocity": {"joint1": 0.3, "joint2": 0.3}}
+    result = _plan(_config(tmp_path, limits=limits))
+    lim = result.problem.settings.limits_of(result.problem.robot)
+    assert result.usage_nominal.fraction["velocity"][:2] == pytest.approx([1.0, 1.0], abs=2e-3)
+    for q in (result.nominal.q, result.q):
+        _inside(result.problem.robot, q, 0.001, lim)
+    assert result.plan_tracking_error < 1e-9
 
 
 def test_a_position_limit_is_held_at_every_sample(tmp_path):

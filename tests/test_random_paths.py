@@ -24,6 +24,9 @@ CASES = {  # robot: (template config, segment lengths [m], speeds [m/s])
     "rrrrr": ("rrrrr_constrained", (0.3, 1.5), (0.3, 1.2)),
     "planar6": ("planar6_square", (0.1, 0.4), (0.1, 0.5)),
     "gantry_arm": ("gantry_arm_pose", (0.05, 0.3), (0.05, 0.25)),
+    # a UR5 on a rail following a tool axis: random_path drew pose rows for it (7 values,
+    # refused by the axis task) until it took each via point as the task's own value
+    "rail_axis": ("rail_raster_axis", (0.05, 0.3), (0.05, 0.25)),
 }
 
 

@@ -65,7 +65,7 @@ def random_path(
 
     Args:
         robot: The robot.
-        task: The task space (``planar``, ``position`` or ``pose``).
+        task: The task space (``planar``, ``position``, ``pose`` or ``axis``).
         rng: The random generator (seed it for reproducible paths).
         limits: Joint limits of the start configuration (default: the URDF's).
         corners: Range of the number of via points, inclusive.
@@ -73,7 +73,8 @@ def random_path(
         speed: Range of segment speeds [m/s].
         blend: Range of the blend radius [m] (capped at 0.45 of the shortest segment).
         turn: Largest change of the tool's orientation between via points [rad]
-            (planar heading, or the angle of a random rotation for a pose).
+            (planar heading, or the angle of a random rotation of the tool for a pose
+            or an axis).
         spread: Fraction of each stroke (about its middle) the start configuration is
             drawn from.
 
@@ -100,12 +101,12 @@ def random_path(
         via = np.column_stack([np.stack(pos), theta])
     elif task.name == "position":
         via = np.stack(pos)
-    else:
+    else:  # pose or axis: the tool turned by a random rotation at each via point
         R = M.rotation.copy()
-        rows = [np.concatenate([pos[0], pin.Quaternion(R).coeffs()])]
+        rows = [task.value(pin.SE3(R, pos[0]))]
         for p in pos[1:]:
             R = R @ pin.exp3(rng.uniform(0.0, turn) * _unit(rng, 3))
-            rows.append(np.concatenate([p, pin.Quaternion(R).coeffs()]))
+            rows.append(task.value(pin.SE3(R, p)))
         via = np.stack(rows)
     speeds = rng.uniform(speed[0], speed[1], k - 1)
     radius = min(float(rng.uniform(blend[0], blend[1])), 0.45 * float(seg.min()))

@@ -327,8 +327,8 @@ def main() -> None:
     )
     print(
         f"largest one-sample jerk change next to the window's ends, as a fraction of its "
-        f"peak: the "
-        f"peer's is larger on {sum(b > a for a, b in jumps)} of {len(jumps)} windows; "
+        f"peak: the peer's is larger on {sum(b > a for a, b in jumps)} of {len(jumps)} "
+        f"windows; "
         f"median mjplan {statistics.median(a for a, _ in jumps):.3f}, peer "
         f"{statistics.median(b for _, b in jumps):.3f}; largest mjplan "
         f"{max(a for a, _ in jumps):.3f}, peer {max(b for _, b in jumps):.3f}"

@@ -401,7 +401,7 @@ def plan_nominal(
         q = qs[k]
         ub = np.minimum(vmax, (hi - q) / T)
         lb = np.maximum(-vmax, (lo - q) / T)
-        err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub)
+        err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub, vmax)
         if err.fit_speed is not None and np.isfinite(limits.velocity).any():
             # (the run without speed limits that sharpens the estimate has none)
             raise _segment_speed(robot, task, trajectory, settings, start, err)
@@ -503,8 +503,13 @@ def _limit_error(
     xd_path: FloatArray,
     lb: FloatArray,
     ub: FloatArray,
+    vmax: FloatArray,
 ) -> LimitError:
-    """Say which limit stops the path at this sample and what speed would fit."""
+    """Say which limit stops the path at this sample and what speed would fit.
+
+    ``lb``, ``ub``: the step's velocity bounds, the speed bounds ``vmax`` the filter holds
+    tightened by each joint's position limit within the step.
+    """
     place, segments = trajectory.where(time)
     # the fraction of the path's velocity (the feed-forward term) that fits within the
     # bounds, by bisection: speed limits scale with it, position limits do not
@@ -530,7 +535,6 @@ def _limit_error(
     # need would carry it past a position limit within this step is held too, one at a
     # time as the saturation holds them (a stage 4e-5 m from its stroke end, named as
     # needing 0.26 m/s against 0.5, could move 0.04 m/s)
-    vmax = limits.velocity * (1.0 - SPEED_MARGIN)
     for _ in range(q.size):
         Jw = J * (w_inv * ~at_position)
         need = Jw.T @ np.linalg.lstsq(Jw @ J.T, rhs[:, 0], rcond=None)[0]

@@ -327,13 +327,7 @@ def test_the_equality_bound_bounds_every_gauss_newton_step(problems, name):
     that minimum to far below the SQP's tolerance."""
     from scipy.linalg import null_space
 
-    from mjplan.optimize.solver import (
-        _equalities,
-        _equality_bound,
-        _gauss_newton,
-        _residuals,
-        _step,
-    )
+    from mjplan.optimize.solver import _equalities, _gauss_newton, _relax, _residuals, _step
 
     prob = problems[name, "squared"]
     rng = np.random.default_rng(2)
@@ -350,8 +344,8 @@ def test_the_equality_bound_bounds_every_gauss_newton_step(problems, name):
         most = float(res @ res - np.sum((res + Jr @ (d0 + N @ y)) ** 2))
         for radius in (1e-4, 1e-2, 1.0):
             model = _gauss_newton(prob, ev, radius)
-            bound = _equality_bound(model, _equalities(prob, model, z))
-            _, predicted = _step(prob, ev, z, radius, 1.0)
+            bound = _relax(model, _equalities(prob, model, z)).bound
+            predicted = _step(prob, ev, z, radius, 1.0).predicted
             assert predicted <= bound * (1 + 1e-9) + 1e-12 * ev.cost, (radius, predicted, bound)
             assert most <= bound * (1 + 1e-9) + 1e-12 * ev.cost
     # converged: what the bound adds to the minimum (the ridge's share) is negligible
@@ -367,12 +361,46 @@ def test_stopping_on_the_bound_ends_where_clarabel_ends(problems, name, monkeypa
     prob = problems[name, "squared"]
     rng = np.random.default_rng(3)
     z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    # every step from Clarabel, so that the two runs differ in the stop alone
+    monkeypatch.setattr(solver, "_relaxed_step", lambda *a: None)
     bounded = solve(prob, z0)
-    monkeypatch.setattr(solver, "_equality_bound", lambda *a: np.inf)
+    monkeypatch.setattr(solver, "_relax", lambda *a: solver._Relaxation(np.inf, None))
     solved = solve(prob, z0)
     assert bounded.status == solved.status == "converged"
     np.testing.assert_array_equal(bounded.z, solved.z)
     assert bounded.qp_solves == solved.qp_solves - 1  # the last, confirming one
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_a_relaxed_step_is_the_step_clarabel_takes(problems, name, monkeypatch):
+    """Where the trust region and the limit rows do not bind, the equality-only relaxation's
+    step is the subproblem's solution: Clarabel's own step agrees with it to Clarabel's
+    accuracy, and an SQP that takes such steps ends at the optimum Clarabel's steps end at
+    with fewer Clarabel solves."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(4)
+    z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    z = z0
+    for _ in range(2):  # the first steps, while the step is far from round-off
+        ev = prob.evaluate(z)
+        model = solver._gauss_newton(prob, ev, 1e3)  # a trust region that cannot bind
+        relaxation = solver._relax(model, solver._equalities(prob, model, z))
+        d = solver._relaxed_step(model, relaxation, None)
+        assert d is not None
+        clarabel_d = solver._step(prob, ev, z, 1e3, 1.0).d
+        assert clarabel_d is not None
+        assert float(np.max(np.abs(d - clarabel_d))) <= 1e-4 * float(np.max(np.abs(d)))
+        assert model.predicted(d) >= model.predicted(clarabel_d) * (1 - 1e-9)
+        z = z + d
+    relaxed = solve(prob, z0)
+    monkeypatch.setattr(solver, "_relaxed_step", lambda *a: None)
+    clarabel_only = solve(prob, z0)
+    assert relaxed.status == clarabel_only.status == "converged"
+    assert relaxed.relaxed_steps >= 1
+    assert relaxed.qp_solves < clarabel_only.qp_solves
+    assert abs(relaxed.cost - clarabel_only.cost) <= 1e-6 * clarabel_only.cost
 
 
 # --------------------------------------------------------------------------- whole runs

@@ -13,9 +13,10 @@ cone program with the linearized jerk inside the cones.
 Both accept a step when the actual decrease is at least a tenth of the model's, and widen
 or narrow the trust region (or prox parameter) by the ratio. They stop when the model
 promises less than ``tol`` relative decrease, or after ``max_iter`` steps. For
-``squared``, a bound on that promise comes first (:func:`_equality_bound`, the model under
-the equalities alone): when it is below ``tol`` the QP, whose step would be thrown away,
-is not solved.
+``squared``, a bound on that promise comes first (:func:`_relax`, the model under the
+equalities alone): when it is below ``tol`` the QP, whose step would be thrown away, is not
+solved; when the relaxation's step lies inside the trust region and the limit rows, it is
+the QP's solution, and the QP is not solved either.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import clarabel
 import numpy as np
@@ -66,6 +68,8 @@ class SolveResult:
     Attributes:
         z: The final point. cost: Its cost. status: ``converged`` or ``max_iter``.
         iterations: Accepted and rejected steps. qp_solves: Clarabel solves.
+        relaxed_steps: Steps taken from the equality-only relaxation without Clarabel
+            (:func:`_relaxed_step`).
         time_s: Wall time [s].
     """
 
@@ -74,6 +78,7 @@ class SolveResult:
     status: str
     iterations: int = 0
     qp_solves: int = 0
+    relaxed_steps: int = 0
     time_s: float = 0.0
     history: list[float] = field(default_factory=list)
 
@@ -456,8 +461,36 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     )
 
 
-def _equality_bound(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> float:
-    """The most the Gauss-Newton subproblem's step can promise, in cost units.
+class _StepOutcome(NamedTuple):
+    """What :func:`_step` returns.
+
+    Attributes:
+        d: The step, or None when the SQP has converged (the bound was enough).
+        predicted: The model's (or the merit's) predicted decrease [cost units].
+        solved: Whether Clarabel solved a subproblem for it.
+    """
+
+    d: FloatArray | None
+    predicted: float
+    solved: bool
+
+
+@dataclass(frozen=True)
+class _Relaxation:
+    """The Gauss-Newton model minimized under its equalities alone (:func:`_relax`).
+
+    Attributes:
+        bound: The most the subproblem's step can promise, in cost units (inf when the
+            KKT solve is not accurate enough to bound anything).
+        x: The relaxation's minimizer in the model's step units, or None with an inf bound.
+    """
+
+    bound: float
+    x: FloatArray | None
+
+
+def _relax(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> _Relaxation:
+    """The Gauss-Newton subproblem without its trust region and limit rows: bound and step.
 
     The model minimized under its equalities alone, without the trust region and the limit
     rows, is a relaxation: one dense KKT solve, against an interior-point solve. Its
@@ -479,12 +512,12 @@ def _equality_bound(model: _Model, equalities: tuple[FloatArray, FloatArray]) ->
     try:
         sol = np.linalg.solve(K, np.concatenate([-model.q, beq]))
     except np.linalg.LinAlgError:  # redundant equalities: Clarabel decides
-        return np.inf
+        return _Relaxation(np.inf, None)
     x, lam = sol[:n], sol[n:]
     stationarity = float(np.linalg.norm(model.P @ x + model.q + Aeq.T @ lam))
     primal = float(np.linalg.norm(Aeq @ x - beq))
     if not (stationarity <= 1e-9 and primal <= 1e-9):
-        return np.inf
+        return _Relaxation(np.inf, None)
     # in units of the model's value, 1 + q'x + x'Px/2 (see _gauss_newton); what the solve
     # leaves open: |s|^2 / (2 ridge) for the stationarity residual s, |lambda| |Aeq x - beq|
     # to first order for the primal one
@@ -493,7 +526,27 @@ def _equality_bound(model: _Model, equalities: tuple[FloatArray, FloatArray]) ->
     decrease = max(decrease, 0.0)
     size = float(np.linalg.norm(x))
     ridge = 0.5 * _RIDGE * size**2 + size * np.sqrt(2.0 * _RIDGE * decrease)
-    return (decrease + ridge) * model.unit
+    return _Relaxation((decrease + ridge) * model.unit, x)
+
+
+def _relaxed_step(
+    model: _Model, relaxation: _Relaxation, rows: tuple[FloatArray, FloatArray] | None
+) -> FloatArray | None:
+    """The relaxation's step d when it is the subproblem's own solution, else None.
+
+    Inside the trust region and the limit rows, the relaxation's minimizer is feasible for
+    the subproblem (with zero slacks), whose objective is at least the relaxation's on
+    every feasible point: it is the subproblem's minimizer, exactly (Clarabel's
+    interior-point step only approaches it). About half the steps of an SQP are such,
+    where the trust region does not bind.
+    """
+    x = relaxation.x
+    if x is None or (model.box is not None and bool(np.any(np.abs(x) > model.box))):
+        return None
+    d = x * model.step_scale
+    if rows is not None and bool(np.any(rows[0] @ d > rows[1])):
+        return None
+    return d
 
 
 def _step(
@@ -505,26 +558,33 @@ def _step(
     inequalities: Sequence[StepRows] = (),
     weight: float | None = None,
     enough: float | None = None,
-) -> tuple[FloatArray | None, float]:
-    """Solve one step's subproblem; return the step d and the model's predicted decrease.
+) -> _StepOutcome:
+    """Solve one step's subproblem: the step d, the model's predicted decrease, and how.
 
     With ``weight`` (the price of a unit of limit violation in the merit, see
     :func:`solve`), the joint limits at the nodes enter as elastic rows and the predicted
     decrease is the merit's: the cost's model and the violation the rows say is removed.
 
     With ``enough`` (``squared``, at an iterate inside the limits): when no step can
-    promise more than ``enough`` (:func:`_equality_bound`), the SQP has converged whatever
+    promise more than ``enough`` (:func:`_relax`), the SQP has converged whatever
     the subproblem's solution, and ``(None, bound)`` is returned without solving it. Most
-    meshes end on such a step, whose d would be thrown away.
+    meshes end on such a step, whose d would be thrown away. Otherwise, when the bound's
+    step lies inside the trust region and the limit rows, it is the subproblem's solution
+    (:func:`_relaxed_step`), and Clarabel is not called either.
     """
     model = _model(problem, ev, radius, t_prox)
     equalities = _equalities(problem, model, z)
     zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
+    relaxation = None
     if enough is not None and problem.objective == "squared" and zero_feasible:
-        bound = _equality_bound(model, equalities)
-        if bound <= enough:
-            return None, bound
+        relaxation = _relax(model, equalities)
+        if relaxation.bound <= enough:
+            return _StepOutcome(None, relaxation.bound, False)
     rows = problem.limit_rows(ev) if weight is not None else None
+    if relaxation is not None:
+        d = _relaxed_step(model, relaxation, rows)
+        if d is not None:  # inside the limits at the iterate, so nothing is violated
+            return _StepOutcome(d, model.predicted(d), False)
     extra = list(inequalities)
     if rows is not None:
         extra.append(StepRows(rows[0], rows[1]))
@@ -535,7 +595,7 @@ def _step(
     violated = 0.0
     if elastic is not None and rows is not None and weight is not None:
         violated = weight * (float(np.sum(np.maximum(-rows[1], 0.0))) - float(sub.slacks(x).sum()))
-    return d, model.predicted(d) + violated
+    return _StepOutcome(d, model.predicted(d) + violated, True)
 
 
 def solve(
@@ -591,7 +651,9 @@ def solve(
         result.iterations += 1
         enough = tol * max(current, 1e-12)
         try:
-            d, predicted = _step(problem, ev, z, radius, t_prox, weight=weight, enough=enough)
+            d, predicted, solved = _step(
+                problem, ev, z, radius, t_prox, weight=weight, enough=enough
+            )
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
             result.qp_solves += 1
@@ -601,8 +663,10 @@ def solve(
                 result.status = f"stopped: {e}"
                 break
             continue
-        if d is not None:  # a QP was solved (not only bounded)
+        if solved:  # Clarabel solved a QP (the step was not only bounded or relaxed)
             result.qp_solves += 1
+        if d is not None:
+            result.relaxed_steps += not solved
         if d is None or predicted <= enough:
             result.status = "converged"
             break

@@ -229,6 +229,26 @@ def test_a_z_evaluated_lately_is_answered_without_closing_again(problems, name, 
 
 
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_the_closure_between_the_nodes_starts_from_their_taylor_steps(problems, name):
+    """Between the Gauss nodes (the samples, the check's nodes) the closure starts from the
+    nearest node's third-order Taylor step: far nearer the closure than the node positions
+    interpolated, and Newton lands from it where it lands from those."""
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(6)
+    z = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    prob.evaluate(z)
+    t = np.linspace(prob.mesh[0].t0, prob.mesh[-1].t1, 301)
+    g, q_nodes = prob.latest_closure
+    interpolated = np.stack([np.interp(t, g, q_nodes[:, j]) for j in range(q_nodes.shape[1])], 1)
+    taylor = prob.warm_start(t)
+    closed = prob.joint_motion(z, t)[0]
+    np.testing.assert_allclose(prob.joint_motion(z, t, interpolated)[0], closed, atol=1e-9)
+    off_taylor = float(np.max(np.abs(taylor - closed)))
+    off_interpolated = float(np.max(np.abs(interpolated - closed)))
+    assert off_taylor < 0.1 * off_interpolated, (off_taylor, off_interpolated)
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
 def test_a_closure_that_changes_branch_between_nodes_is_refused(problems, name):
     """A closure on one branch of q_m passes; one whose nodes lie on two branches (a flip
     between two neighbouring nodes) is found where it is, and the evaluation refuses it."""

@@ -186,8 +186,10 @@ class WindowProblem:
         )
         target = trajectory.sample(self.gauss_times)
         self._x_value, self._x_dot = target.value, target.xd
-        # the closure starts from the latest closed positions at the Gauss nodes
+        # the closure starts from the latest closed positions at the Gauss nodes; their
+        # jets (4, B, n), when the latest closure left them, start the closures between
         self._q_nodes = self._reference_q(self.gauss_times)
+        self._q_jets: FloatArray | None = None
         self.A, self.F = self._constraints()
         self.penalty_rows = self._snap_rows(turn)
         # dense copies, made once: the SQP's subproblems and the projection use them every step
@@ -218,13 +220,15 @@ class WindowProblem:
     def warm_start(self, t: FloatArray) -> FloatArray:
         """Positions to start the closure from at times ``t``, shape (len(t), n).
 
-        The latest closure at the Gauss nodes, interpolated: it belongs to the current z,
-        which can lie far from the reference's, and a Newton started from the nominal's
-        q_m there can fail to find the closure at all.
+        The latest closure at the Gauss nodes: it belongs to the current z, which can lie
+        far from the reference's, and a Newton started from the nominal's q_m there can
+        fail to find the closure at all. Where that closure left its jets, each time starts
+        from the third-order Taylor step of the nearest node (off by the fourth derivative
+        times (h/2)^4 / 24 for nodes h apart, against the second times h^2 / 8 when
+        interpolated); otherwise the node positions are interpolated.
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        g, qn = self.gauss_times, self._q_nodes
-        return np.stack([np.interp(tt, g, qn[:, j]) for j in range(qn.shape[1])], axis=1)
+        return _positions_at(self.gauss_times, self.latest_warm[1], tt)
 
     def reference_guess(self) -> FloatArray:
         """Return the reference samples' z at the nodes, moved onto ``A z = F``.
@@ -235,7 +239,7 @@ class WindowProblem:
         """
         t = self.node_times
         q = self._reference_q(t)
-        self._q_nodes = q[self._gauss_rows]
+        self._q_nodes, self._q_jets = q[self._gauss_rows], None
         self._recent = []  # from another warm start a closure may find another branch
         return self.project_onto_constraints(q[:, list(self.par.z)].reshape(-1))
 
@@ -244,12 +248,19 @@ class WindowProblem:
         """The Gauss node times [s] and the positions the latest closure found there (B, n)."""
         return self.gauss_times, self._q_nodes
 
+    @property
+    def latest_warm(self) -> tuple[FloatArray, FloatArray]:
+        """The Gauss node times [s] and the latest closure's jets there (4, B, n).
+
+        Only the positions (B, n) where the latest positions came from elsewhere (the
+        reference, a warm start): what :meth:`set_warm_start` takes.
+        """
+        return self.gauss_times, self._q_nodes if self._q_jets is None else self._q_jets
+
     def set_warm_start(self, t: FloatArray, q: FloatArray) -> None:
-        """Start the next closure from positions ``q`` (N, n) known at times ``t`` [s]."""
-        qq = np.asarray(q, dtype=float)
-        self._q_nodes = np.stack(
-            [np.interp(self.gauss_times, t, qq[:, j]) for j in range(qq.shape[1])], axis=1
-        )
+        """Start the next closure from positions (N, n), or jets (4, N, n), at times ``t`` [s]."""
+        self._q_nodes = _positions_at(np.asarray(t, dtype=float), q, self.gauss_times)
+        self._q_jets = None
         self._recent = []  # from another warm start a closure may find another branch
 
     # ------------------------------------------------------------------ constraints
@@ -426,7 +437,7 @@ class WindowProblem:
         for old_z, ev in reversed(self._recent):
             if (ev.G is not None or not gradient) and np.array_equal(old_z, z):
                 if ev.q is not None:
-                    self._q_nodes = ev.q[0].copy()
+                    self._q_nodes, self._q_jets = ev.q[0].copy(), ev.q
                 return ev
         ev = self._evaluate(z, gradient)
         self._recent = [*self._recent[1 - self.RECENT :], (z.copy(), ev)]
@@ -460,7 +471,7 @@ class WindowProblem:
                 f"{', '.join(f'{self.gauss_times[k]:.3f}' for k in jumps[:3])} s",
                 failed=np.unique(np.concatenate([jumps, jumps + 1])),
             )
-        self._q_nodes = cl.q[0].copy()
+        self._q_nodes, self._q_jets = cl.q[0].copy(), cl.q
         self.n_evaluations += 1
         qddd = cl.q[3]
         phi, dphi = self._phi(qddd)
@@ -653,7 +664,7 @@ class WindowProblem:
         q = project_batch(self.robot, self.task, q, target.value, self.Q)
         # the projected poses close (nearly) this z: the closure starts there, not at the
         # nominal's q_m, from which Newton can miss the closure of a z far from the nominal
-        self._q_nodes = q[self._gauss_rows]
+        self._q_nodes, self._q_jets = q[self._gauss_rows], None
         z = q[:, list(self.par.z)].reshape(-1)
         return self.project_onto_constraints(z)
 
@@ -662,6 +673,22 @@ class WindowProblem:
         A = self.A_dense
         res = A @ z - self.F
         return z - A.T @ np.linalg.lstsq(A @ A.T, res, rcond=None)[0]
+
+
+def _positions_at(t: FloatArray, q: FloatArray, at: FloatArray) -> FloatArray:
+    """Positions at times ``at`` from positions (N, n) or jets (4, N, n) known at ``t``.
+
+    Jets: the third-order Taylor step from the nearest of ``t`` (off by the fourth
+    derivative times (h/2)^4 / 24 for times h apart, against the second times h^2 / 8
+    interpolated: a Newton step or two fewer from there). Positions: interpolated.
+    """
+    qq = np.asarray(q, dtype=float)
+    if qq.ndim == 2:
+        return np.stack([np.interp(at, t, qq[:, j]) for j in range(qq.shape[1])], axis=1)
+    right = np.clip(np.searchsorted(t, at), 1, t.size - 1)
+    k = np.where(at - t[right - 1] <= t[right] - at, right - 1, right)
+    h = (at - t[k])[:, None]
+    return np.asarray(qq[0][k] + h * (qq[1][k] + h / 2.0 * (qq[2][k] + h / 3.0 * qq[3][k])))
 
 
 def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:

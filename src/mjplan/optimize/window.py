@@ -489,7 +489,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                     continue  # nothing on this window to start differently
                 pre = _solve_pass(ctx, own, par, measure=False, continuity=3)
                 carried = interpolate(pre.problem, pre.z, mesh)
-                warm = pre.problem.latest_closure
+                warm = pre.problem.latest_warm
                 # solved loosely first: it continues only if it already beats the best start
                 # (the SQP only lowers its merit, so a tight solve would end lower still);
                 # most starts find the same basin, and the tight tail is then wasted
@@ -497,7 +497,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 best = min(candidates, key=_rank, default=None)
                 if best is None or _rank(p) < _rank(best):
                     # on its own transcription: a gap may have split the first mesh
-                    warm = p.problem.latest_closure
+                    warm = p.problem.latest_warm
                     p = _solve_pass(ctx, p.problem.mesh, par, p.z, warm=warm)
                 else:  # what it measured loosely is recorded; it takes no part further
                     ctx.result.starts.append(
@@ -586,7 +586,7 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
         try:
             if par == current.problem.par:
                 z = interpolate(current.problem, current.z, mesh)
-                nxt = _solve_pass(ctx, mesh, par, z, warm=current.problem.latest_closure)
+                nxt = _solve_pass(ctx, mesh, par, z, warm=current.problem.latest_warm)
             else:
                 nxt = _switch(ctx, mesh, par, current)
         except ClosureError as e:
@@ -623,7 +623,8 @@ def _solve_pass(
         mesh: The mesh.
         par: The parametrization.
         z_start: Where to start (None: the minimum-jerk guess).
-        warm: Times [s] and positions to start the closure from (None: the reference).
+        warm: Times [s] and positions (N, n) or jets (4, N, n) to start the closure from
+            (None: the reference).
         measure: Also run the convergence test and sample and measure the splice.
         continuity: The boundary conditions (default: the splice's).
         tol: The SQP's tolerance (default: ``sqp_tol`` when measured, else ``start_tol``).
@@ -649,7 +650,7 @@ def _solve_pass(
                 f"nodes (t = {gap.times.min():.3f} .. {gap.times.max():.3f} s)"
             )
             z_start = interpolate(gap.problem, gap.z, split)
-            warm = gap.problem.latest_closure
+            warm = gap.problem.latest_warm
             mesh = split
             continue
         how = "" if ctx.out_of_time() else _tighten(ctx, p, tightened)
@@ -657,7 +658,7 @@ def _solve_pass(
             return p
         tightened += 1
         if how == "raised":  # from the same motion, the nodes kept further inside there
-            z_start, warm = p.z, p.problem.latest_closure
+            z_start, warm = p.z, p.problem.latest_warm
         else:  # guarded: from the pass's own start, as if the margins had always been so
             z_start, warm, mesh = first_start, first_warm, first_mesh
 

@@ -537,8 +537,8 @@ def _relaxed_step(
     Inside the trust region and the limit rows, the relaxation's minimizer is feasible for
     the subproblem (with zero slacks), whose objective is at least the relaxation's on
     every feasible point: it is the subproblem's minimizer, exactly (Clarabel's
-    interior-point step only approaches it). About half the steps of an SQP are such,
-    where the trust region does not bind.
+    interior-point step only approaches it). Every step the trust region does not bind
+    and no limit row stops is such a step.
     """
     x = relaxation.x
     if x is None or (model.box is not None and bool(np.any(np.abs(x) > model.box))):
@@ -567,10 +567,11 @@ def _step(
 
     With ``enough`` (``squared``, at an iterate inside the limits): when no step can
     promise more than ``enough`` (:func:`_relax`), the SQP has converged whatever
-    the subproblem's solution, and ``(None, bound)`` is returned without solving it. Most
-    meshes end on such a step, whose d would be thrown away. Otherwise, when the bound's
-    step lies inside the trust region and the limit rows, it is the subproblem's solution
-    (:func:`_relaxed_step`), and Clarabel is not called either.
+    the subproblem's solution, and no step (d None, the bound as the prediction) is
+    returned without solving it. Most meshes end on such a step, whose d would be thrown
+    away. Otherwise, when the bound's step lies inside the trust region and the limit rows,
+    it is the subproblem's solution (:func:`_relaxed_step`), and Clarabel is not called
+    either.
     """
     model = _model(problem, ev, radius, t_prox)
     equalities = _equalities(problem, model, z)

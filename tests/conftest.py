@@ -80,6 +80,7 @@ def perturbed_config(name: str, seed: int, spread: float):
 #: segment length [m], speed [m/s] and blend length [m] its paths are drawn from
 RANDOM_PATHS = {
     "rrrtt": ("rrrtt_constrained", (0.3, 1.5), (0.3, 1.5), (0.02, 0.1)),
+    "rrrrr": ("rrrrr_constrained", (0.3, 2.0), (0.3, 1.5), (0.02, 0.1)),
     "planar6": ("planar6_square", (0.1, 0.5), (0.1, 0.6), (0.02, 0.06)),
     "gantry_arm": ("gantry_arm_pose", (0.05, 0.4), (0.05, 0.3), (0.01, 0.04)),
 }

@@ -248,6 +248,22 @@ def test_the_closure_between_the_nodes_starts_from_their_taylor_steps(problems, 
     assert off_taylor < 0.1 * off_interpolated, (off_taylor, off_interpolated)
 
 
+def test_a_taylor_start_is_taken_only_where_both_neighbours_agree():
+    """Between two nodes the start is the nearer node's Taylor step where the steps from
+    both agree (a cubic motion: exact, where interpolation is 0.27 off), and the positions
+    interpolated where they do not (jets that do not describe the motion between)."""
+    from mjplan.optimize.problem import _positions_at
+
+    t = np.array([0.0, 1.0])
+    at = np.array([0.3, 0.8])
+    cubic = np.array([[[0.0], [1.0]], [[0.0], [3.0]], [[0.0], [6.0]], [[6.0], [6.0]]])
+    np.testing.assert_allclose(_positions_at(t, cubic, at)[:, 0], at**3, atol=1e-12)
+    np.testing.assert_allclose(_positions_at(t, cubic[0], at)[:, 0], at, atol=1e-12)
+    off = cubic.copy()
+    off[1, 1, 0] = -50.0  # the right node's speed says the motion turns back between
+    np.testing.assert_allclose(_positions_at(t, off, at)[:, 0], at, atol=1e-12)
+
+
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
 def test_a_closure_that_changes_branch_between_nodes_is_refused(problems, name):
     """A closure on one branch of q_m passes; one whose nodes lie on two branches (a flip

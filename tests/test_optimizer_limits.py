@@ -248,3 +248,19 @@ def test_a_margin_raised_on_one_mesh_is_halved_on_the_next(monkeypatch):
     ours = r.iterations[r.kept].measured_objective
     theirs = kept.window_results[0].iterations[kept.window_results[0].kept].measured_objective
     assert ours < 0.97 * theirs
+
+
+def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
+    """bench_random's RRRRR path 29 (seed 1): its window at 0.97 s passes near a fold of the
+    chart, where the Taylor steps of the node jets disagree. Started from the nearer step
+    everywhere, the samples' closure landed on the other branch (joint3 at 356 rad/s) and
+    the window kept its nominal, at five times the plan's cost; started from the positions
+    interpolated there, every window is spliced, inside the limits and on the path."""
+    from conftest import bench_random_problem
+
+    from mjplan.planner import plan
+
+    result = plan(bench_random_problem("rrrrr", 1, 29))
+    assert [r.stop for r in result.window_results] == ["converged"] * 4
+    assert not result.usage_plan.violations
+    assert result.plan_tracking_error < 1e-9

@@ -675,20 +675,39 @@ class WindowProblem:
         return z - A.T @ np.linalg.lstsq(A @ A.T, res, rcond=None)[0]
 
 
+#: The third-order Taylor steps of two neighbouring nodes to a time between them must agree
+#: this well [rad or m] for the closure there to start from the nearer one (a smooth
+#: motion's steps agree to ~1e-5 on the meshes the windows use).
+TAYLOR_AGREEMENT = 1e-3
+
+
 def _positions_at(t: FloatArray, q: FloatArray, at: FloatArray) -> FloatArray:
     """Positions at times ``at`` from positions (N, n) or jets (4, N, n) known at ``t``.
 
     Jets: the third-order Taylor step from the nearest of ``t`` (off by the fourth
     derivative times (h/2)^4 / 24 for times h apart, against the second times h^2 / 8
-    interpolated: a Newton step or two fewer from there). Positions: interpolated.
+    interpolated: a Newton step or two fewer from there), where the steps from both
+    neighbours agree to :data:`TAYLOR_AGREEMENT`; elsewhere, and from positions alone,
+    the positions interpolated.
     """
     qq = np.asarray(q, dtype=float)
+    positions = qq if qq.ndim == 2 else qq[0]
+    between = np.stack([np.interp(at, t, positions[:, j]) for j in range(positions.shape[1])], 1)
     if qq.ndim == 2:
-        return np.stack([np.interp(at, t, qq[:, j]) for j in range(qq.shape[1])], axis=1)
+        return between
     right = np.clip(np.searchsorted(t, at), 1, t.size - 1)
-    k = np.where(at - t[right - 1] <= t[right] - at, right - 1, right)
-    h = (at - t[k])[:, None]
-    return np.asarray(qq[0][k] + h * (qq[1][k] + h / 2.0 * (qq[2][k] + h / 3.0 * qq[3][k])))
+
+    def taylor(k: NDArray[np.intp]) -> FloatArray:
+        h = (at - t[k])[:, None]
+        return np.asarray(qq[0][k] + h * (qq[1][k] + h / 2.0 * (qq[2][k] + h / 3.0 * qq[3][k])))
+
+    left_step, right_step = taylor(right - 1), taylor(right)
+    nearer = np.where((at - t[right - 1] <= t[right] - at)[:, None], left_step, right_step)
+    # where the steps from the two nodes disagree the jets do not describe the motion
+    # between them (a fold of the chart near: Newton started there can land on the other
+    # branch), and the positions interpolated are the safer start
+    agree = np.max(np.abs(left_step - right_step), axis=1) <= TAYLOR_AGREEMENT
+    return np.where(agree[:, None], nearer, between)
 
 
 def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:

@@ -222,10 +222,11 @@ class WindowProblem:
 
         The latest closure at the Gauss nodes: it belongs to the current z, which can lie
         far from the reference's, and a Newton started from the nominal's q_m there can
-        fail to find the closure at all. Where that closure left its jets, each time starts
-        from the third-order Taylor step of the nearest node (off by the fourth derivative
-        times (h/2)^4 / 24 for nodes h apart, against the second times h^2 / 8 when
-        interpolated); otherwise the node positions are interpolated.
+        fail to find the closure at all. Where that closure left its jets, a time between
+        two nodes whose Taylor steps agree starts from the nearer one's (off by the fourth
+        derivative times (h/2)^4 / 24 for nodes h apart, against the second times h^2 / 8
+        when interpolated); elsewhere the node positions are interpolated
+        (:func:`_positions_at`).
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         return _positions_at(self.gauss_times, self.latest_warm[1], tt)
@@ -676,8 +677,9 @@ class WindowProblem:
 
 
 #: The third-order Taylor steps of two neighbouring nodes to a time between them must agree
-#: this well [rad or m] for the closure there to start from the nearer one (a smooth
-#: motion's steps agree to ~1e-5 on the meshes the windows use).
+#: this well [rad or m] for the closure there to start from the nearer one (on a smooth
+#: window of the tests the nearer step lies 8e-5 from the closure, against 5e-3 for the
+#: positions interpolated).
 TAYLOR_AGREEMENT = 1e-3
 
 

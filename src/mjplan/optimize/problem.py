@@ -186,10 +186,9 @@ class WindowProblem:
         )
         target = trajectory.sample(self.gauss_times)
         self._x_value, self._x_dot = target.value, target.xd
-        # the closure starts from the latest closed positions at the Gauss nodes; their
-        # jets (4, B, n), when the latest closure left them, start the closures between
-        self._q_nodes = self._reference_q(self.gauss_times)
-        self._q_jets: FloatArray | None = None
+        # the closure starts from the latest closed positions at the Gauss nodes (B, n), or
+        # their jets (4, B, n) when a closure left them: those start the closures between
+        self._latest: FloatArray = self._reference_q(self.gauss_times)
         self.A, self.F = self._constraints()
         self.penalty_rows = self._snap_rows(turn)
         # dense copies, made once: the SQP's subproblems and the projection use them every step
@@ -240,14 +239,14 @@ class WindowProblem:
         """
         t = self.node_times
         q = self._reference_q(t)
-        self._q_nodes, self._q_jets = q[self._gauss_rows], None
+        self._latest = q[self._gauss_rows]
         self._recent = []  # from another warm start a closure may find another branch
         return self.project_onto_constraints(q[:, list(self.par.z)].reshape(-1))
 
     @property
     def latest_closure(self) -> tuple[FloatArray, FloatArray]:
         """The Gauss node times [s] and the positions the latest closure found there (B, n)."""
-        return self.gauss_times, self._q_nodes
+        return self.gauss_times, self._latest if self._latest.ndim == 2 else self._latest[0]
 
     @property
     def latest_warm(self) -> tuple[FloatArray, FloatArray]:
@@ -256,12 +255,11 @@ class WindowProblem:
         Only the positions (B, n) where the latest positions came from elsewhere (the
         reference, a warm start): what :meth:`set_warm_start` takes.
         """
-        return self.gauss_times, self._q_nodes if self._q_jets is None else self._q_jets
+        return self.gauss_times, self._latest
 
     def set_warm_start(self, t: FloatArray, q: FloatArray) -> None:
         """Start the next closure from positions (N, n), or jets (4, N, n), at times ``t`` [s]."""
-        self._q_nodes = _positions_at(np.asarray(t, dtype=float), q, self.gauss_times)
-        self._q_jets = None
+        self._latest = _positions_at(np.asarray(t, dtype=float), q, self.gauss_times)
         self._recent = []  # from another warm start a closure may find another branch
 
     # ------------------------------------------------------------------ constraints
@@ -438,7 +436,7 @@ class WindowProblem:
         for old_z, ev in reversed(self._recent):
             if (ev.G is not None or not gradient) and np.array_equal(old_z, z):
                 if ev.q is not None:
-                    self._q_nodes, self._q_jets = ev.q[0].copy(), ev.q
+                    self._latest = ev.q
                 return ev
         ev = self._evaluate(z, gradient)
         self._recent = [*self._recent[1 - self.RECENT :], (z.copy(), ev)]
@@ -461,7 +459,7 @@ class WindowProblem:
             zjet,
             self._x_value,
             self._x_dot,
-            self._q_nodes[:, list(self.par.m)],
+            self.latest_closure[1][:, list(self.par.m)],
             sensitivity=gradient,
         )
         jumps = self._branch_changes(z, cl.q)
@@ -472,7 +470,7 @@ class WindowProblem:
                 f"{', '.join(f'{self.gauss_times[k]:.3f}' for k in jumps[:3])} s",
                 failed=np.unique(np.concatenate([jumps, jumps + 1])),
             )
-        self._q_nodes, self._q_jets = cl.q[0].copy(), cl.q
+        self._latest = cl.q
         self.n_evaluations += 1
         qddd = cl.q[3]
         phi, dphi = self._phi(qddd)
@@ -665,7 +663,7 @@ class WindowProblem:
         q = project_batch(self.robot, self.task, q, target.value, self.Q)
         # the projected poses close (nearly) this z: the closure starts there, not at the
         # nominal's q_m, from which Newton can miss the closure of a z far from the nominal
-        self._q_nodes, self._q_jets = q[self._gauss_rows], None
+        self._latest = q[self._gauss_rows]
         z = q[:, list(self.par.z)].reshape(-1)
         return self.project_onto_constraints(z)
 

@@ -202,11 +202,12 @@ def test_a_z_evaluated_lately_is_answered_without_closing_again(problems, name, 
     rng = np.random.default_rng(1)
     z = prob.initial_guess() + 1e-4 * rng.normal(size=prob.nz)
     first = prob.evaluate(z, gradient=False)
-    n = prob.n_evaluations
+    n, g = prob.n_evaluations, prob.n_gradients
     assert prob.evaluate(z.copy(), gradient=False) is first and prob.n_evaluations == n
-    # no gradient kept: asked for one, it closes again, and that answer is kept
+    # no gradient kept: asked for one, it is derived from the closure kept, not closed again
     full = prob.evaluate(z)
-    assert prob.n_evaluations == n + 1 and full.G is not None
+    assert prob.n_evaluations == n and prob.n_gradients == g + 1 and full.G is not None
+    assert full.cost == first.cost and full.q is first.q
     assert prob.evaluate(z, gradient=False) is full and prob.evaluate(z) is full
     # the kept answer is the one a closure gives: against a problem that never saw z
     robot, task, via, speeds, seed, Q = _cases(tmp_path)[name]
@@ -354,6 +355,49 @@ def test_solve_lowers_the_cost_and_keeps_the_constraints(problems, objective):
     task = prob.task
     for qq, x in zip(q, prob.trajectory.sample(t).value, strict=True):
         assert np.linalg.norm(task.error(task.value(prob.robot.placement(qq)), x)) < 1e-10
+
+
+@pytest.mark.parametrize("objective", ["squared", "norm"])
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_the_sqp_differentiates_only_the_iterates_it_steps_from(
+    problems, name, objective, monkeypatch
+):
+    """A trial point is closed without its sensitivity and differentiated only once its
+    step is accepted and the SQP goes on from it: a rejected step, or the step that ends
+    the SQP, costs no gradient. Each gradient it steps with is the one a closure made with
+    its sensitivity gives."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, objective]
+    rng = np.random.default_rng(5)
+    z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    stepped = []
+    step = solver._step
+
+    def recording(problem, ev, z, *args, **kwargs):
+        stepped.append((z.copy(), ev))
+        out = step(problem, ev, z, *args, **kwargs)
+        if len(stepped) == 1 and out.d is not None:  # overshot, so that it is rejected
+            out = out._replace(d=6.0 * out.d)
+        return out
+
+    monkeypatch.setattr(solver, "_step", recording)
+    prob.set_warm_start(*prob.latest_closure)  # nothing kept from the other tests
+    g0, e0 = prob.n_gradients, prob.n_evaluations
+    res = solve(prob, z0)
+    assert res.status == "converged" and res.cost < prob.cost(z0)
+    froms = {z.tobytes() for z, _ in stepped}
+    closures = prob.n_evaluations - e0
+    assert prob.n_gradients - g0 == len(froms)
+    assert closures > len(froms)  # trials closed and not stepped from: not differentiated
+    for z, ev in stepped:
+        prob.set_warm_start(*prob.latest_closure)  # forgets z: closed anew, with sensitivity
+        again = prob.evaluate(z)
+        assert ev.G is not None and again.G is not None
+        np.testing.assert_allclose(ev.G, again.G, rtol=1e-8, atol=1e-8 * np.abs(again.G).max())
+        np.testing.assert_allclose(
+            ev.gradient, again.gradient, rtol=1e-8, atol=1e-8 * np.abs(again.gradient).max()
+        )
 
 
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])

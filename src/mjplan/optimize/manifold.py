@@ -341,7 +341,7 @@ def close(
 
     # J_m is inverted once per node: the closure then solves with it seven times
     try:
-        Jm_inv = np.linalg.inv(Jm)
+        Jm_inv = cast(FloatArray, np.linalg.inv(Jm))
     except np.linalg.LinAlgError as e:
         # Newton converged where J_m is singular: the chart z breaks down there
         raise ClosureError(
@@ -371,8 +371,40 @@ def close(
         q[2][:, mi] = solve_v(x_dot[1] - mv(J1, q[1]) - mv(Jz, zjet[2]))
         J2 = jacobian_jets(robot, task, q[:3])[2]
         q[3][:, mi] = solve_v(x_dot[2] - 2 * mv(J1, q[2]) - mv(J2, q[1]) - mv(Jz, zjet[3]))
+    closure = Closure(q=q, J=J, dq=None)
     if not sensitivity:
-        return Closure(q=q, J=J, dq=None)
+        return closure
+    return Closure(q=q, J=J, dq=closure_sensitivity(robot, task, par, closure, Jm_inv))
+
+
+def closure_sensitivity(
+    robot: Robot,
+    task: TaskSpace,
+    par: Parametrization,
+    closure: Closure,
+    Jm_inv: FloatArray | None = None,
+) -> FloatArray:
+    """The sensitivity d q^(k) / d z^(d) of a closure :func:`close` made without it.
+
+    Apart from the closure, so that a trial point is closed first and only differentiated
+    once the SQP accepts it: a rejected step's sensitivity would be thrown away.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        par: The parametrization the closure was made with.
+        closure: The closed jets and their task Jacobians.
+        Jm_inv: The inverses of the Jacobians' q_m columns, shape (B, m, m), when the
+            caller has them (None: inverted here, as :func:`close` inverts them).
+
+    Returns:
+        ``dq`` of :class:`Closure`, shape (4, B, n, 4, r).
+    """
+    zi, mi = list(par.z), list(par.m)
+    q, J = closure.q, closure.J
+    B, n = q.shape[1], q.shape[2]
+    Jz: FloatArray = J[:, :, zi]
+    inverse = np.linalg.inv(J[:, :, mi]) if Jm_inv is None else Jm_inv
     k3 = task_kinematics(robot, task, q[0], q[1], q[2], q[3], partials=True)
     P = k3.partials  # P[k-1, j] = dx^(k)/dq^(j), (B, m, n)
     if P is None:  # pragma: no cover - asked for above
@@ -384,8 +416,8 @@ def close(
         rhs = Jz @ dq[k][:, zi]
         for j in range(k):
             rhs += P[k - 1, j] @ dq[j]
-        dq[k][:, mi] = -solve(rhs)
-    return Closure(q=q, J=J, dq=dq.reshape(4, B, n, 4, r))
+        dq[k][:, mi] = -(inverse @ rhs)
+    return dq.reshape(4, B, n, 4, r)
 
 
 #: Two neighbouring nodes are suspected of lying on different branches of q_m where their

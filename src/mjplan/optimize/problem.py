@@ -19,7 +19,7 @@ the cost gradient is its contraction.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Literal
 
@@ -31,11 +31,13 @@ from mjplan.exceptions import ShapeError
 from mjplan.limits import JointLimits
 from mjplan.metrics import BoundaryState
 from mjplan.optimize.manifold import (
+    Closure,
     ClosureError,
     Parametrization,
     branch_changes,
     close,
     close_positions,
+    closure_sensitivity,
     minimum_jerk,
     project_batch,
 )
@@ -65,6 +67,8 @@ class Evaluation:
             them into d q^(k) / d z, what a limit on q^(k) linearizes with.
         penalty: The snap penalty's residuals ``penalty_rows @ z``; its cost is their
             squared norm.
+        J: The task Jacobians at the nodes' positions, shape (B, m, n): what the gradient
+            is derived from when it is asked for later (:meth:`WindowProblem.evaluate`).
     """
 
     cost: float
@@ -75,6 +79,7 @@ class Evaluation:
     q: FloatArray | None = None
     dq: FloatArray | None = None
     penalty: FloatArray = field(default_factory=lambda: np.zeros(0))
+    J: FloatArray | None = None
 
 
 class WindowProblem:
@@ -427,14 +432,19 @@ class WindowProblem:
     def evaluate(self, z: FloatArray, gradient: bool = True) -> Evaluation:
         """Evaluate the cost (and its gradient, and d q'''/dz) at ``z``.
 
-        A z evaluated lately (one of the last :attr:`RECENT`, with a gradient if one is
-        asked for) is answered from that evaluation, not closed again: the start's check,
-        the SQP's first step and the measuring of its result each ask for a z evaluated
-        shortly before. The closure's warm start is then set from it, as a new closure
-        would set it.
+        A z evaluated lately (one of the last :attr:`RECENT`) is answered from that
+        evaluation, not closed again: the start's check, the SQP's first step and the
+        measuring of its result each ask for a z evaluated shortly before. Asked for a
+        gradient it lacks, the evaluation is completed from its closure: the SQP evaluates
+        a trial point without one and asks for it only once the step is accepted. The
+        closure's warm start is then set from it, as a new closure would set it.
         """
-        for old_z, ev in reversed(self._recent):
-            if (ev.G is not None or not gradient) and np.array_equal(old_z, z):
+        for k in range(len(self._recent) - 1, -1, -1):
+            old_z, ev = self._recent[k]
+            if np.array_equal(old_z, z):
+                if gradient and ev.G is None:
+                    ev = self._differentiated(z, ev)
+                    self._recent[k] = (old_z, ev)
                 if ev.q is not None:
                     self._latest = ev.q
                 return ev
@@ -479,13 +489,26 @@ class WindowProblem:
         element_costs = per_element.astype(float)
         penalty = np.asarray(self.penalty_rows @ z)
         cost = float(wphi.sum() + penalty @ penalty)
+        ev = Evaluation(cost, element_costs, qddd, None, None, q=cl.q, penalty=penalty, J=cl.J)
         if not gradient or cl.dq is None:
-            return Evaluation(cost, element_costs, qddd, None, None, q=cl.q, penalty=penalty)
+            return ev
+        return self._with_gradient(ev, cl.dq, dphi)
+
+    def _differentiated(self, z: FloatArray, ev: Evaluation) -> Evaluation:
+        """``ev`` (at ``z``, without gradient) with its gradient, from its closure."""
+        if ev.q is None or ev.J is None:  # pragma: no cover - _evaluate keeps both
+            return self._evaluate(z, True)
+        closure = Closure(q=ev.q, J=ev.J, dq=None)
+        dq = closure_sensitivity(self.robot, self.task, self.par, closure)
+        return self._with_gradient(ev, dq, self._phi(ev.qddd)[1])
+
+    def _with_gradient(self, ev: Evaluation, dq: FloatArray, dphi: FloatArray) -> Evaluation:
+        """``ev`` with the Jacobian of its jerk and its cost gradient, from ``dq``."""
         self.n_gradients += 1
-        Gz = self._assemble(cl.dq[3])
+        Gz = self._assemble(dq[3])
         grad = np.einsum("b,bn,bnz->z", self.quad_weights, dphi, Gz)
-        grad = grad + 2.0 * np.asarray(self._penalty_T @ penalty)
-        return Evaluation(cost, element_costs, qddd, Gz, grad, q=cl.q, dq=cl.dq, penalty=penalty)
+        grad = grad + 2.0 * np.asarray(self._penalty_T @ ev.penalty)
+        return replace(ev, G=Gz, gradient=grad, dq=dq)
 
     def _branch_changes(self, z: FloatArray, q: FloatArray) -> NDArray[np.intp]:
         """The nodes after which the closure ``q`` (4, B, n) at ``z`` changed branch.

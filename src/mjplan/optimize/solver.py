@@ -672,7 +672,8 @@ def solve(
             result.status = "converged"
             break
         try:
-            trial = problem.evaluate(z + d)
+            # without its gradient: a step rejected, or the last one, would throw it away
+            trial = problem.evaluate(z + d, gradient=False)
             trial_merit = merit(trial)
             actual = current - trial_merit
         except ClosureError:
@@ -684,6 +685,7 @@ def solve(
             if actual <= tol * max(current, 1e-12):  # the step no longer pays
                 result.status = "converged"
                 break
+            ev = problem.evaluate(z)  # the next step's model: the trial's closure differentiated
             step = float(np.max(np.abs(d)))
             if squared:
                 radius = max(radius, 2.0 * step) if ratio > 0.75 else radius

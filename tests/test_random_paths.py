@@ -27,7 +27,21 @@ CASES = {  # robot: (template config, segment lengths [m], speeds [m/s])
     # a UR5 on a rail following a tool axis: random_path drew pose rows for it (7 values,
     # refused by the axis task) until it took each via point as the task's own value
     "rail_axis": ("rail_raster_axis", (0.05, 0.3), (0.05, 0.25)),
+    # the position task space, which no shipped config uses: the panda's tool point alone
+    # (m = 3 on 7 joints, r = 4)
+    "panda_position": ("panda_pose", (0.05, 0.3), (0.05, 0.25)),
 }
+TASK_SPACE = {"panda_position": "position"}  # the template's task space replaced
+
+
+def _template(name: str) -> dict:
+    data = yaml.safe_load((ROOT / "configs" / f"{CASES[name][0]}.yaml").read_text())
+    if name in TASK_SPACE:
+        data["task_space"] = TASK_SPACE[name]
+        traj = data["trajectory"]
+        traj.pop("orientation", None)
+        traj["via"] = [row[:3] for row in traj["via"]]  # the position rows of the poses
+    return data
 
 
 def _fk_errors(robot, task, q, x):
@@ -60,7 +74,7 @@ def _really_unreachable(robot, task, x, lo, hi) -> bool:
 def test_random_path_plans_on_the_path_inside_the_limits(name, index):
     template, length, speed = CASES[name]
     tpath = ROOT / "configs" / f"{template}.yaml"
-    data = yaml.safe_load(tpath.read_text())
+    data = _template(name)
     data.setdefault("optimizer", {})["workers"] = 1
     base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
     rng = np.random.default_rng([7, index])
@@ -69,6 +83,7 @@ def test_random_path_plans_on_the_path_inside_the_limits(name, index):
     problem = build(dataclasses.replace(cfg, path=tpath))
     robot, task = problem.robot, problem.task
     urdf = JointLimits.of_robot(robot)
+    assert task.name == TASK_SPACE.get(name, task.name)
     try:
         result = plan(problem)
     except UnreachableError as e:

@@ -78,12 +78,38 @@ ROBOTS: dict[str, dict[str, Any]] = {
         "blend": (0.01, 0.04),
         "turn": 0.3,
     },
+    # the other two task spaces, on example-robot-data arms: the panda's tool point alone
+    # (no shipped config uses the position task space) and a UR5 on a rail with its tool axis
+    "panda_position": {
+        "template": "panda_pose",
+        "task_space": "position",
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+    "rail_axis": {
+        "template": "rail_raster_axis",
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
 }
 
 
-def _template(name: str) -> tuple[dict[str, Any], Path]:
-    path = ROOT / "configs" / f"{name}.yaml"
-    return yaml.safe_load(path.read_text()), path
+def _template(spec: dict[str, Any]) -> tuple[dict[str, Any], Path]:
+    """A robot's template config, with its task space replaced where the spec says so."""
+    path = ROOT / "configs" / f"{spec['template']}.yaml"
+    data = yaml.safe_load(path.read_text())
+    if "task_space" in spec and spec["task_space"] != data["task_space"]:
+        if spec["task_space"] != "position" or data["task_space"] != "pose":
+            raise SystemExit(f"no template conversion to {spec['task_space']}")
+        data["task_space"] = "position"
+        traj = data["trajectory"]
+        traj.pop("orientation", None)
+        traj["via"] = [row[:3] for row in traj.get("via", [])]  # the poses' positions
+    return data, path
 
 
 def _independent_reach(robot, task, x, lo, hi, rng) -> float:
@@ -130,7 +156,7 @@ def _fk_errors(robot, task, q: np.ndarray, x: np.ndarray) -> np.ndarray:
 def run_one(job: tuple[str, int, int, bool]) -> dict[str, Any]:
     robot_name, index, seed, nominal_only = job
     spec = ROBOTS[robot_name]
-    data, tpath = _template(spec["template"])
+    data, tpath = _template(spec)
     data.setdefault("optimizer", {})["workers"] = 1  # the bench runs paths in parallel
     base = dataclasses.replace(from_dict(data, str(tpath)), path=tpath)
     problem0 = build(base)

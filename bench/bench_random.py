@@ -46,7 +46,7 @@ from mjplan.config import from_dict  # noqa: E402
 from mjplan.exceptions import MjplanError  # noqa: E402
 from mjplan.ik import UnreachableError  # noqa: E402
 from mjplan.planner import build, plan  # noqa: E402
-from mjplan.random_paths import path_config, random_path  # noqa: E402
+from mjplan.random_paths import path_config, position_template, random_path  # noqa: E402
 
 # template config and path ranges per robot (lengths [m], speeds [m/s])
 ROBOTS: dict[str, dict[str, Any]] = {
@@ -102,13 +102,8 @@ def _template(spec: dict[str, Any]) -> tuple[dict[str, Any], Path]:
     """A robot's template config, with its task space replaced where the spec says so."""
     path = ROOT / "configs" / f"{spec['template']}.yaml"
     data = yaml.safe_load(path.read_text())
-    if "task_space" in spec and spec["task_space"] != data["task_space"]:
-        if spec["task_space"] != "position" or data["task_space"] != "pose":
-            raise SystemExit(f"no template conversion to {spec['task_space']}")
-        data["task_space"] = "position"
-        traj = data["trajectory"]
-        traj.pop("orientation", None)
-        traj["via"] = [row[:3] for row in traj.get("via", [])]  # the poses' positions
+    if spec.get("task_space") == "position":
+        data = position_template(data)
     return data, path
 
 

@@ -13,11 +13,12 @@ from conftest import ROOT
 from scipy.optimize import least_squares
 
 from mjplan.config import from_dict
+from mjplan.exceptions import TaskSpaceError
 from mjplan.ik import UnreachableError
 from mjplan.limits import JointLimits, LimitError
 from mjplan.nominal import SingularityError, TrackingError
 from mjplan.planner import build, plan
-from mjplan.random_paths import path_config, random_path
+from mjplan.random_paths import path_config, position_template, random_path
 
 CASES = {  # robot: (template config, segment lengths [m], speeds [m/s])
     "rrrtt": ("rrrtt_constrained", (0.3, 1.2), (0.3, 1.2)),
@@ -36,12 +37,7 @@ TASK_SPACE = {"panda_position": "position"}  # the template's task space replace
 
 def _template(name: str) -> dict:
     data = yaml.safe_load((ROOT / "configs" / f"{CASES[name][0]}.yaml").read_text())
-    if name in TASK_SPACE:
-        data["task_space"] = TASK_SPACE[name]
-        traj = data["trajectory"]
-        traj.pop("orientation", None)
-        traj["via"] = [row[:3] for row in traj["via"]]  # the position rows of the poses
-    return data
+    return position_template(data) if TASK_SPACE.get(name) == "position" else data
 
 
 def _fk_errors(robot, task, q, x):
@@ -104,3 +100,14 @@ def test_random_path_plans_on_the_path_inside_the_limits(name, index):
     # the plan starts at the start pose found, on the first via point
     np.testing.assert_allclose(result.q[0], result.nominal.q_start, atol=1e-9)
     assert _fk_errors(robot, task, result.q[:1], problem.trajectory.via[:1])[0] <= 1e-10
+
+
+def test_a_position_template_keeps_the_poses_positions_and_refuses_a_planar_one():
+    pose = yaml.safe_load((ROOT / "configs" / "panda_pose.yaml").read_text())
+    position = position_template(pose)
+    assert position["task_space"] == "position" and "orientation" not in position["trajectory"]
+    assert position["trajectory"]["via"] == [row[:3] for row in pose["trajectory"]["via"]]
+    assert pose["task_space"] == "pose" and len(pose["trajectory"]["via"][0]) == 6  # a copy
+    planar = yaml.safe_load((ROOT / "configs" / "rrrtt_constrained.yaml").read_text())
+    with pytest.raises(TaskSpaceError, match="'planar' template"):
+        position_template(planar)

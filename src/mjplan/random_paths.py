@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from mjplan.exceptions import ShapeError
+from mjplan.exceptions import ShapeError, TaskSpaceError
 from mjplan.limits import JointLimits, stroke
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -136,4 +136,29 @@ def path_config(template: dict[str, Any], path: RandomPath, name: str) -> dict[s
     cfg["trajectory"] = traj
     cfg.get("planner", {}).pop("seed", None)
     cfg["name"] = name
+    return cfg
+
+
+def position_template(template: dict[str, Any]) -> dict[str, Any]:
+    """A pose template (the plain data of a run configuration) as a position one.
+
+    For trying the position task space on a robot whose shipped config follows a pose: the
+    tool point alone, its via points the poses' positions (x, y, z), without
+    ``trajectory.orientation``. A position template comes back as a copy.
+
+    Raises:
+        TaskSpaceError: The template's task space is neither ``pose`` nor ``position``.
+    """
+    cfg = copy.deepcopy(template)
+    space = cfg.get("task_space")
+    if space not in ("pose", "position"):
+        raise TaskSpaceError(
+            f"a {space!r} template cannot become a position one: only a pose (or position) "
+            "template names the tool point's position in its via points"
+        )
+    cfg["task_space"] = "position"
+    traj = cfg.setdefault("trajectory", {})
+    traj.pop("orientation", None)
+    if "via" in traj:
+        traj["via"] = [list(row)[:3] for row in traj["via"]]
     return cfg

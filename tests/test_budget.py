@@ -57,3 +57,39 @@ def test_a_budget_must_be_positive(tmp_path, key, value):
     cfg = _config(tmp_path, **{f"optimizer__{key}": value})
     with pytest.raises(ConfigError, match=f"optimizer.{key}"):
         load_config(cfg)
+
+
+def test_the_sqp_leaves_time_for_what_follows_it(tmp_path, monkeypatch):
+    """A pass's SQP ends early enough to measure the pass and the window's exact peak after
+    it: on the first pass, whose measuring has not been timed yet, its deadline lies twice
+    the pass's start (a closure at the nodes, work of the same kind) before the window's."""
+    import time
+
+    from mjplan.optimize import window
+    from mjplan.optimize.solver import solve
+    from mjplan.planner import build, plan
+
+    budget = 5.0
+    starts: list[float] = []
+    feasible_start = window._feasible_start
+
+    def slow_start(*args, **kwargs):  # slowed, so that the reserve is far above the setup
+        t = time.perf_counter()
+        time.sleep(0.02)
+        out = feasible_start(*args, **kwargs)
+        starts.append(time.perf_counter() - t)
+        return out
+
+    first: dict[float, tuple[float, float, float]] = {}
+
+    def recording(problem, z0, **kwargs):
+        first.setdefault(problem.mesh[0].t0, (time.time(), kwargs["deadline"], starts[-1]))
+        return solve(problem, z0, **kwargs)
+
+    monkeypatch.setattr(window, "_feasible_start", slow_start)
+    cfg = _config(tmp_path, optimizer__window_time_budget=budget, optimizer__workers=1)
+    plan(build(load_config(cfg)), nlp=recording)
+    assert first
+    for now, deadline, start in first.values():
+        # the window's own deadline is at most now + budget
+        assert deadline <= now + budget - 2.0 * start

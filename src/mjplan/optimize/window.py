@@ -310,7 +310,9 @@ class _Context:
     fades: dict[tuple[int, ...], Fade] = field(default_factory=dict)
     best: _Pass | None = None
     deadline: float | None = None  # wall time (time.time()) the window must end by
-    measure_s: float = 0.0  # how long measuring the last pass took (kept free of the SQP)
+    # how long measuring the last pass took (before the first is measured: how long its
+    # start's closure at the nodes took, work of the same kind and about the same size)
+    measure_s: float = 0.0
     # how far inside each limit the nodes keep (WindowProblem's margins); raised where the
     # samples between the nodes passed a limit, and half the raise kept for the next mesh
     margins: FloatArray | None = None
@@ -321,7 +323,19 @@ class _Context:
     _target: TaskSample | None = None
 
     def out_of_time(self) -> bool:
-        return self.deadline is not None and time.time() >= self.deadline
+        """Whether the time left is no more than what a pass's end takes (:meth:`reserve`)."""
+        return self.deadline is not None and time.time() >= self.deadline - self.reserve()
+
+    def reserve(self) -> float:
+        """What a pass takes after its SQP, and the window after its last pass [s].
+
+        Measuring the pass (the convergence test and the samples' closure), then the kept
+        pass's exact peak (a closure with the jets at every sample): each about
+        ``measure_s``. Kept out of the SQP's time, or every window ends that much past its
+        deadline (11-25 ms each on rrrrr_constrained, serially, with the last windows of a
+        run left nothing).
+        """
+        return 2.0 * self.measure_s
 
     def sample_times(self) -> FloatArray:
         """The nominal's sample times inside the window [s] (where a pass is spliced)."""
@@ -816,11 +830,14 @@ def _solve_once(
         problem.set_warm_start(*warm)
     qp_solves = 0
     try:
+        t_start = time.perf_counter()
         z0 = _feasible_start(problem, z_start)
+        if ctx.measure_s == 0.0:  # no pass measured yet: its start's closure instead
+            ctx.measure_s = time.perf_counter() - t_start
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
         if tol is None:
             tol = s.sqp_tol if measure else s.start_tol
-        budget = {"deadline": ctx.deadline - ctx.measure_s} if ctx.deadline is not None else {}
+        budget = {"deadline": ctx.deadline - ctx.reserve()} if ctx.deadline is not None else {}
         sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **budget)
         qp_solves = sol.qp_solves
         p = _Pass(problem, sol.z, sol)

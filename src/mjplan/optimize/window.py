@@ -332,8 +332,8 @@ class _Context:
         Measuring the pass (the convergence test and the samples' closure), then the kept
         pass's exact peak (a closure with the jets at every sample): each about
         ``measure_s``. Kept out of the SQP's time, or every window ends that much past its
-        deadline (11-25 ms each on rrrrr_constrained, serially, with the last windows of a
-        run left nothing).
+        deadline (7-26 ms each, median 17, on rrrrr_constrained with a 0.3 s budget,
+        serially; the last windows of the run were then left nothing).
         """
         return 2.0 * self.measure_s
 

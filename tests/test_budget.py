@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from test_runs import _config, _plan
 
@@ -93,3 +94,40 @@ def test_the_sqp_leaves_time_for_what_follows_it(tmp_path, monkeypatch):
     for now, deadline, start in first.values():
         # the window's own deadline is at most now + budget
         assert deadline <= now + budget - 2.0 * start
+
+
+def test_no_pass_begins_once_the_time_is_up(tmp_path, monkeypatch):
+    """Where a pass's closure fails between its nodes once the time is up, the window does
+    not split the mesh and solve it again, nor try another start or chart: it keeps the
+    nominal and says the budget ran out (a random RRRTT path took four times its budget
+    so)."""
+    from mjplan import planner
+    from mjplan.optimize import window
+    from mjplan.optimize.manifold import ClosureError
+    from mjplan.planner import build, optimize_window, plan
+
+    solve_once = window._solve_once
+    calls: list[float] = []
+    up = {"now": False}
+
+    def failing(ctx, mesh, *args, **kwargs):
+        calls.append(mesh[0].t0)
+        p = solve_once(ctx, mesh, *args, **kwargs)
+        up["now"] = True  # the time runs out during the pass, whose samples do not close
+        mid = np.array([0.5 * (mesh[0].t0 + mesh[-1].t1)])
+        raise window._GapError(ClosureError("between the nodes"), mid, p.problem, p.z)
+
+    def fresh(*args, **kwargs):  # each window has its own time
+        up["now"] = False
+        return optimize_window(*args, **kwargs)
+
+    monkeypatch.setattr(window, "_solve_once", failing)
+    monkeypatch.setattr(window._Context, "out_of_time", lambda self: up["now"])
+    monkeypatch.setattr(planner, "optimize_window", fresh)
+    cfg = _config(tmp_path, optimizer__time_budget=60.0, optimizer__workers=1)
+    result = plan(build(load_config(cfg)))
+    assert result.window_results
+    for w in result.window_results:
+        assert calls.count(w.t0) == 1  # one pass, no split, start, short ends or chart
+        assert w.stop == "time_budget" and "time budget" in w.status and w.samples is None
+    _valid(result)

@@ -490,7 +490,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     candidates: list[_Pass] = []
     errors: list[str] = []
     for order in dict.fromkeys((s.line_order, *s.extra_starts)):
-        if order != s.line_order and candidates and ctx.out_of_time():
+        if order != s.line_order and ctx.out_of_time():  # a start more is passes more
             ctx.result.notes.append(f"the start from line order {order} skipped: out of time")
             continue
         t = time.perf_counter()
@@ -524,7 +524,8 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             continue
         ctx.result.starts.append(StartOutcome(order, p.objective, time.perf_counter() - t))
         candidates.append(p)
-    if not candidates:
+    # the fallbacks below are passes more: none once the time is up
+    if not candidates and not ctx.out_of_time():
         short = split_ends(mesh, s.end_length)
         if short != mesh:
             try:
@@ -534,7 +535,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 )
             except ClosureError as e:
                 errors.append(str(e))
-    if not candidates:
+    if not candidates and not ctx.out_of_time():
         nominal = ctx.reference[1][ctx.window.i0 : ctx.window.i_f + 1]
         other = _along(ctx, nominal, par)
         if other is not None:
@@ -545,9 +546,17 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             except ClosureError as e:
                 errors.append(str(e))
     if not candidates:
-        ctx.result.finish(
-            "closure_failed", f"closure failed on the first mesh ({errors[-1]}); nothing to splice"
-        )
+        if ctx.out_of_time():
+            ctx.result.finish(
+                "time_budget",
+                f"time budget reached on the first mesh, where the closure failed "
+                f"({errors[-1]}; optimizer.time_budget or window_time_budget); the nominal is kept",
+            )
+        else:
+            ctx.result.finish(
+                "closure_failed",
+                f"closure failed on the first mesh ({errors[-1]}); nothing to splice",
+            )
         return None
     first = min(candidates, key=_rank)
     _record(ctx, first)
@@ -604,6 +613,14 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
             else:
                 nxt = _switch(ctx, mesh, par, current)
         except ClosureError as e:
+            if ctx.out_of_time():  # stepping back is a pass more
+                ctx.result.finish(
+                    "time_budget",
+                    f"time budget reached after {done} mesh iterations (optimizer.time_budget "
+                    f"or window_time_budget), where mesh iteration {done + 1}'s closure failed "
+                    f"({e})",
+                )
+                return
             stepped = _step_back(ctx, mesh, par, e)
             if stepped is None:
                 ctx.result.finish(
@@ -654,7 +671,7 @@ def _solve_pass(
             p = _solve_once(ctx, mesh, par, z_start, warm, measure, continuity, tol)
         except _GapError as gap:
             splits += 1
-            if splits > _GAP_SPLITS:
+            if splits > _GAP_SPLITS or ctx.out_of_time():  # each split is a pass more
                 raise
             split = split_at(mesh, gap.times)
             if len(split) == len(mesh):

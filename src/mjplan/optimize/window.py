@@ -549,8 +549,8 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
         if ctx.out_of_time():
             ctx.result.finish(
                 "time_budget",
-                f"time budget reached on the first mesh, where the closure failed "
-                f"({errors[-1]}; optimizer.time_budget or window_time_budget); the nominal is kept",
+                f"time budget reached on the first mesh ({_BUDGET_KEYS}), where the closure "
+                f"failed ({errors[-1]}); the nominal is kept",
             )
         else:
             ctx.result.finish(
@@ -583,8 +583,7 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
         if ctx.out_of_time():
             ctx.result.finish(
                 "time_budget",
-                f"time budget reached after {done} mesh iterations (optimizer.time_budget or "
-                "window_time_budget)",
+                f"time budget reached after {done} mesh iterations ({_BUDGET_KEYS})",
             )
             return
         previous = total
@@ -616,9 +615,8 @@ def _refine_until_done(ctx: _Context, current: _Pass) -> None:
             if ctx.out_of_time():  # stepping back is a pass more
                 ctx.result.finish(
                     "time_budget",
-                    f"time budget reached after {done} mesh iterations (optimizer.time_budget "
-                    f"or window_time_budget), where mesh iteration {done + 1}'s closure failed "
-                    f"({e})",
+                    f"time budget reached after {done} mesh iterations ({_BUDGET_KEYS}), where "
+                    f"mesh iteration {done + 1}'s closure failed ({e})",
                 )
                 return
             stepped = _step_back(ctx, mesh, par, e)
@@ -705,6 +703,8 @@ class _GapError(ClosureError):
 
 
 _GAP_SPLITS = 3
+# the settings a window's status names when a time budget stops it
+_BUDGET_KEYS = "optimizer.time_budget or window_time_budget"
 # how often one pass is solved again with its limit margins raised
 _TIGHTENINGS = 3
 # a raised margin: the node bound moves inside by twice what the samples passed the limit

@@ -743,6 +743,24 @@ def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pra
 
 
 @njit
+def _mul_bt(A: FloatArray, B: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """``A @ B.T`` by loops.
+
+    numba compiles ``@`` to a BLAS call through SciPy: loading such a kernel from the cache
+    imports ``scipy.linalg`` (about 0.08 s of a fresh process), and at these sizes (3 x 3,
+    m x m with m <= 6) the call costs more than the loops.
+    """
+    C = np.zeros((A.shape[0], B.shape[0]))
+    for i in range(A.shape[0]):
+        for j in range(B.shape[0]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[j, k]
+            C[i, j] = acc
+    return C
+
+
+@njit
 def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the pose plans
     """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -808,14 +826,18 @@ def _task_error_jacobian(
             for j in range(n):
                 J[r, j] = Jv[r, j]
         if kind == _POSE:
-            w = _log3(R_desired @ R.T)
+            w = _log3(_mul_bt(R_desired, R))
             for r in range(3):
                 e[3 + r] = w[r]
                 for j in range(n):
                     J[3 + r, j] = Jw[r, j]
         elif kind == _AXIS:
-            nw = R @ tool_axis
-            loc = chart.T @ nw
+            nw = np.zeros(3)
+            loc = np.zeros(3)
+            for r in range(3):
+                nw[r] = R[r, 0] * tool_axis[0] + R[r, 1] * tool_axis[1] + R[r, 2] * tool_axis[2]
+            for r in range(3):
+                loc[r] = chart[0, r] * nw[0] + chart[1, r] * nw[1] + chart[2, r] * nw[2]
             den = 1.0 + loc[2]
             e[3] = x[3] - 2.0 * loc[0] / den
             e[4] = x[4] - 2.0 * loc[1] / den
@@ -851,10 +873,17 @@ def _solve_free(
     cannot carry the task (fewer than m, or their Jacobian is singular).
     """
     m, n = J.shape
-    idx = np.flatnonzero(free)
-    nf = idx.size
+    nf = 0
+    for j in range(n):
+        nf += 1 if free[j] else 0
     if nf < m:
         return False
+    idx = np.empty(nf, dtype=np.int64)
+    a = 0
+    for j in range(n):
+        if free[j]:
+            idx[a] = j
+            a += 1
     JF = np.empty((m, nf))
     JW = np.empty((m, nf))
     for a in range(nf):
@@ -866,7 +895,7 @@ def _solve_free(
         if not free[j]:
             for r in range(m):
                 r2[r, 0] -= J[r, j] * fixed[j]
-    ok, Y = _chol_solve(JW @ JF.T, r2)
+    ok, Y = _chol_solve(_mul_bt(JW, JF), r2)
     if not ok:
         return False
     for j in range(n):
@@ -884,12 +913,14 @@ def _solve_free(
         hF = np.empty((nf, 1))
         for a in range(nf):
             hF[a, 0] = h[idx[a]]
-        ok, v = _chol_solve(JF @ JF.T, JF @ hF)
+        ok, v = _chol_solve(_mul_bt(JF, JF), _mul_bt(JF, hF.T))
         if not ok:
             return False
-        back = JF.T @ v
         for a in range(nf):
-            qd[idx[a]] += hF[a, 0] - back[a, 0]
+            back = 0.0
+            for r in range(m):
+                back += JF[r, a] * v[r, 0]
+            qd[idx[a]] += hF[a, 0] - back
     return True
 
 

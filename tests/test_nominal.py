@@ -94,3 +94,41 @@ def test_nominal_tracks_the_task_and_holds_the_stroke(rrrtt, gain):
         assert micro > 1.0  # unconstrained: the micro joints travel over the path
     else:
         assert micro < 0.2  # the penalty keeps them near their +-0.1 m stroke
+
+
+def test_a_fresh_process_loads_the_kernels_without_numbas_whole_context() -> None:
+    """The kernels load from numba's cache without its target context's refresh.
+
+    The refresh imports every implementation numba has, its linear algebra first (and
+    SciPy's with it): a third of a second of every fresh process. A fresh process plans a
+    config from the cache without importing it, and plans the same motion to the byte.
+    """
+    import dataclasses
+    import hashlib
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from mjplan.config import load_config
+    from mjplan.planner import build, plan
+
+    config = Path(__file__).resolve().parents[1] / "configs" / "rrrtt_unconstrained.yaml"
+    problem = dataclasses.replace(build(load_config(config)), workers=1)
+    q = plan(problem).q  # compiles what is not in the cache yet
+    code = (
+        "import dataclasses, hashlib, json, sys\n"
+        "from mjplan.config import load_config\n"
+        "from mjplan.planner import build, plan\n"
+        "problem = dataclasses.replace(build(load_config(sys.argv[1])), workers=1)\n"
+        "q = plan(problem).q\n"
+        "heavy = ('numba.np.linalg', 'numba.np.polynomial', 'scipy.linalg')\n"
+        "print(json.dumps([sorted(m for m in heavy if m in sys.modules),\n"
+        "                  hashlib.sha1(q.tobytes()).hexdigest()]))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(config)], capture_output=True, text=True, check=True
+    )
+    loaded, digest = json.loads(out.stdout)
+    assert loaded == []
+    assert digest == hashlib.sha1(q.tobytes()).hexdigest()

@@ -57,6 +57,7 @@ def _compile_marked() -> None:
     for lazy in _MARKED:
         if lazy.dispatcher is None:
             lazy.dispatcher = numba_njit(cache=True)(lazy.py_func)
+            _load_without_refresh(lazy.dispatcher)
     for name, module in list(sys.modules.items()):
         if name == "mjplan" or name.startswith("mjplan."):
             for key, value in list(vars(module).items()):
@@ -67,3 +68,30 @@ def _compile_marked() -> None:
 def njit(func: F) -> F:
     """Mark ``func`` for compilation by numba (``nopython``, cached) at its first call."""
     return _Lazy(func)  # type: ignore[return-value]
+
+
+def _load_without_refresh(dispatcher: Any) -> None:
+    """Load ``dispatcher``'s cached machine code without refreshing numba's target context.
+
+    numba's cache refreshes the whole target context before each load: it imports every
+    implementation numba has (its linear algebra with SciPy's, random numbers, typed
+    containers...) and scans the installed packages' entry points, 0.3-0.4 s of a fresh
+    process, none of which code already compiled calls. What it does need is numba's
+    runtime (the reference counting its arrays use), initialized here. A compile (a
+    signature not in the cache) refreshes the context itself, as every numba compile does.
+    Where numba's cache is not shaped as this expects, its own load stays.
+    """
+    cache: Any = getattr(dispatcher, "_cache", None)
+    load = getattr(cache, "_load_overload", None)
+    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+    if load is None or guard is None:  # pragma: no cover - another numba's cache
+        return
+    from numba.core.runtime import rtsys
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        with guard():
+            return load(sig, target_context)
+        return None  # the guard swallowed an I/O error: compile instead
+
+    cache.load_overload = load_overload

@@ -220,3 +220,29 @@ def test_pose_values_and_errors_agree_with_pinocchio_at_every_angle():
         np.testing.assert_allclose(e[:, :3], 1.0)
         np.testing.assert_allclose(e[:, 3:], W, rtol=0, atol=1e-13)
         np.testing.assert_allclose(task.error(xa[7], xb[7]), e[7], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_the_compiled_task_error_is_the_task_spaces(robots, robot_name, task_name):
+    """The closure's and the nominal's compiled task error and Jacobian (one state at a time)
+    against TaskSpace's batched ones, at random states and desired values up to a radian off.
+    """
+    from mjplan.kinematics import chain_jets, task_error_jacobian, task_kernel_args
+
+    robot, task = robots[robot_name], TaskSpace(task_name)
+    kind, chart, tool_axis = task_kernel_args(task)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(-2.0, 2.0, robot.nq)
+        x_desired = task.value(robot.placement(q + rng.uniform(-0.5, 0.5, robot.nq)))
+        cj = chain_jets(robot, q[None, None])
+        e = np.zeros(task.m)
+        J = np.zeros((task.m, robot.nq))
+        task_error_jacobian(
+            kind, cj.R[0, 0], cj.p[0, 0], cj.Jv[0, 0], cj.Jw[0, 0], x_desired, chart, tool_axis,
+            e, J,
+        )  # fmt: skip
+        value, J_task = task_value_jacobian(robot, task, q[None])
+        np.testing.assert_allclose(e, task.error_batch(value, x_desired[None])[0], atol=1e-12)
+        assert rel_err(J, J_task[0]) <= 1e-12

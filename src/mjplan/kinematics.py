@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mjplan import jets
 from mjplan._jit import njit
+from mjplan.dense import mul_bt
 from mjplan.exceptions import ShapeError
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -382,6 +383,131 @@ def kernel_constants(robot: Robot) -> tuple[Any, ...]:
         c.tool_parent,
         _BINOM,
     )
+
+
+# ------------------------------------------------------------------- compiled task error
+# The kinds of task space the compiled task error knows, in the order of TASK_SPACES' names
+PLANAR, POSITION, POSE, AXIS = 0, 1, 2, 3
+_KINDS = {"planar": PLANAR, "position": POSITION, "pose": POSE, "axis": AXIS}
+
+
+def task_kernel_args(task: TaskSpace) -> tuple[int, FloatArray, FloatArray]:
+    """The arguments of :func:`task_error_jacobian` that describe the task: kind, chart, axis.
+
+    Fresh writable arrays: numba compiles a kernel for (and caches it with) the arrays'
+    flags, so a read-only chart would compile it a second time.
+    """
+    chart = np.array(task.chart, dtype=float)
+    return _KINDS[task.name], chart, np.array(task.tool_axis, dtype=float)
+
+
+@njit
+def log3(R: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
+    theta = np.arccos(c)
+    w = np.zeros(3)
+    w[0], w[1], w[2] = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    if theta < 1e-4:  # theta / (2 sin theta) by its series: w = 2 sin(theta) a keeps the digits
+        return w * (0.5 + theta * theta / 12.0)
+    if theta < np.pi - 1e-4:
+        return w * (0.5 * theta / np.sin(theta))
+    # near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis, w = 2 sin(theta) a its sign
+    a = np.zeros(3)
+    i = 0
+    for r in range(3):
+        if R[r, r] > R[i, i]:
+            i = r
+    a[i] = np.sqrt(max(0.0, (R[i, i] - c) / (1.0 - c)))
+    for r in range(3):
+        if r != i:
+            a[r] = 0.5 * (R[i, r] + R[r, i]) / ((1.0 - c) * a[i])
+    a /= np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
+        a = -a
+    return a * theta
+
+
+@njit
+def task_error_jacobian(
+    kind: int,
+    R: FloatArray,
+    p: FloatArray,
+    Jv: FloatArray,
+    Jw: FloatArray,
+    x: FloatArray,
+    chart: FloatArray,
+    tool_axis: FloatArray,
+    e: FloatArray,
+    J: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested against TaskSpace
+    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) of one state's chain.
+
+    What :meth:`TaskSpace.error_batch` and :meth:`TaskSpace.jacobian_jet` give, for one
+    state: ``x`` is the desired task value (:meth:`TaskSpace.value`'s coordinates: a
+    quaternion ``(x, y, z, w)`` for a pose, a unit direction for an axis), ``R``, ``p``,
+    ``Jv`` and ``Jw`` the tool's rotation, position and world-aligned Jacobian rows.
+    """
+    n = Jv.shape[1]
+    if kind == PLANAR:
+        u0, u1, u2 = R[0, 0], R[1, 0], R[2, 0]
+        e[0] = x[0] - p[0]
+        e[1] = x[1] - p[1]
+        d = x[2] - np.arctan2(u1, u0)
+        e[2] = np.arctan2(np.sin(d), np.cos(d))
+        den = u0 * u0 + u1 * u1
+        for j in range(n):
+            J[0, j] = Jv[0, j]
+            J[1, j] = Jv[1, j]
+            # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis
+            J[2, j] = Jw[2, j] - u2 * (u0 * Jw[0, j] + u1 * Jw[1, j]) / den if u2 else Jw[2, j]
+        return
+    for r in range(3):
+        e[r] = x[r] - p[r]
+        for j in range(n):
+            J[r, j] = Jv[r, j]
+    if kind == POSE:
+        qx, qy, qz, qw = x[3], x[4], x[5], x[6]
+        s = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        qx, qy, qz, qw = qx * s, qy * s, qz * s, qw * s
+        Rd = np.zeros((3, 3))
+        Rd[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+        Rd[0, 1] = 2.0 * (qx * qy - qz * qw)
+        Rd[0, 2] = 2.0 * (qx * qz + qy * qw)
+        Rd[1, 0] = 2.0 * (qx * qy + qz * qw)
+        Rd[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+        Rd[1, 2] = 2.0 * (qy * qz - qx * qw)
+        Rd[2, 0] = 2.0 * (qx * qz - qy * qw)
+        Rd[2, 1] = 2.0 * (qy * qz + qx * qw)
+        Rd[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+        w = log3(mul_bt(Rd, R))
+        for r in range(3):
+            e[3 + r] = w[r]
+            for j in range(n):
+                J[3 + r, j] = Jw[r, j]
+    elif kind == AXIS:
+        nw = np.zeros(3)
+        loc = np.zeros(3)
+        ld = np.zeros(3)
+        for r in range(3):
+            nw[r] = R[r, 0] * tool_axis[0] + R[r, 1] * tool_axis[1] + R[r, 2] * tool_axis[2]
+        for r in range(3):
+            loc[r] = chart[0, r] * nw[0] + chart[1, r] * nw[1] + chart[2, r] * nw[2]
+            ld[r] = chart[0, r] * x[3] + chart[1, r] * x[4] + chart[2, r] * x[5]
+        den = 1.0 + loc[2]
+        e[3] = 2.0 * ld[0] / (1.0 + ld[2]) - 2.0 * loc[0] / den
+        e[4] = 2.0 * ld[1] / (1.0 + ld[2]) - 2.0 * loc[1] / den
+        for j in range(n):
+            # d n / d q_j = w_j x n, in the chart frame; u = 2 n'_xy / (1 + n'_z)
+            d0 = Jw[1, j] * nw[2] - Jw[2, j] * nw[1]
+            d1 = Jw[2, j] * nw[0] - Jw[0, j] * nw[2]
+            d2 = Jw[0, j] * nw[1] - Jw[1, j] * nw[0]
+            dl0 = chart[0, 0] * d0 + chart[1, 0] * d1 + chart[2, 0] * d2
+            dl1 = chart[0, 1] * d0 + chart[1, 1] * d1 + chart[2, 1] * d2
+            dl2 = chart[0, 2] * d0 + chart[1, 2] * d1 + chart[2, 2] * d2
+            J[3, j] = 2.0 * (dl0 * den - loc[0] * dl2) / (den * den)
+            J[4, j] = 2.0 * (dl1 * den - loc[1] * dl2) / (den * den)
 
 
 def jacobian_jets(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray:

@@ -38,16 +38,23 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan._jit import njit
+from mjplan.dense import chol, chol_apply, chol_solve, mul_bt
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
-from mjplan.kinematics import chain_state, chain_work, kernel_constants, task_value_jacobian
+from mjplan.kinematics import (
+    chain_state,
+    chain_work,
+    kernel_constants,
+    task_error_jacobian,
+    task_kernel_args,
+    task_value_jacobian,
+)
 from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
 from mjplan.robot import Robot
-from mjplan.tasks import TaskSpace, stereographic
+from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -370,12 +377,11 @@ def plan_nominal(
     w_inv = 1.0 / np.array(settings.Q)  # W = Q^-1: J_Q^+ = W J^T (J W J^T)^-1
     lo, hi = limits.lower, limits.upper
     vmax = limits.velocity * (1.0 - SPEED_MARGIN)
-    kind, x_ref, R_ref = _reference(task, ref.value)
+    kind, chart, tool_axis = task_kernel_args(task)
     status, failed, saturated = _filter(
         kind,
         start.astype(float),
-        x_ref,
-        R_ref,
+        np.ascontiguousarray(ref.value),
         xd_ref,
         T,
         w_inv,
@@ -387,8 +393,8 @@ def plan_nominal(
         np.array([tm[2] for tm in terms], dtype=float),
         np.array([-K * tm[3] for tm in terms], dtype=float),
         settings.ramp / T,
-        task.chart.copy(),  # writable: the kernel was compiled for (and cached with) those
-        np.asarray(task.tool_axis, dtype=float),
+        chart,
+        tool_axis,
         kernel_constants(robot),
         qs,
         qds,
@@ -667,192 +673,9 @@ def _segment_speed(
     return _speed_error(trajectory, limits, v, err.time, now, fit, err.held)
 
 
-def _reference(task: TaskSpace, values: FloatArray) -> tuple[int, FloatArray, FloatArray]:
-    """The desired task values as the compiled filter takes them: kind, vectors, rotations."""
-    N = values.shape[0]
-    if task.name == "pose":
-        quat = values[:, 3:7]  # qx, qy, qz, qw
-        R = np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for x, y, z, w in quat])
-        return _POSE, np.ascontiguousarray(values[:, :3]), np.ascontiguousarray(R)
-    if task.name == "axis":
-        chart = np.concatenate([values[:, :3], stereographic(values[:, 3:6], task.chart)], axis=1)
-        return _AXIS, np.ascontiguousarray(chart), np.zeros((N, 3, 3))
-    kind = _PLANAR if task.name == "planar" else _POSITION
-    return kind, np.ascontiguousarray(values), np.zeros((N, 3, 3))
-
-
 # ---------------------------------------------------------------------------- compiled
 # The filter runs one small dense step per sample, tens of thousands of times: it is
 # compiled (numba), with the chain kinematics of mjplan.kinematics as its forward model.
-_PLANAR, _POSITION, _POSE, _AXIS = 0, 1, 2, 3
-
-
-@njit
-def _chol(A: FloatArray, L: FloatArray) -> bool:  # pragma: no cover - compiled
-    """Cholesky factor of a symmetric positive definite A into L; False when near singular.
-
-    Near singular means a pivot below 1e-12 of A's largest diagonal entry: the smallest
-    singular value of the Jacobian behind A is then below 1e-6 of its largest.
-    """
-    m = A.shape[0]
-    big = 0.0
-    for i in range(m):
-        big = max(big, A[i, i])
-    for j in range(m):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 1e-12 * big:
-            return False
-        L[j, j] = np.sqrt(d)
-        for i in range(j + 1, m):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
-    return True
-
-
-@njit
-def _chol_apply(L: FloatArray, B: FloatArray, X: FloatArray) -> None:  # pragma: no cover
-    """Solve ``L L^T X = B`` column by column, into X."""
-    m = L.shape[0]
-    for c in range(B.shape[1]):
-        for i in range(m):
-            acc = B[i, c]
-            for k in range(i):
-                acc -= L[i, k] * X[k, c]
-            X[i, c] = acc / L[i, i]
-        for i in range(m - 1, -1, -1):
-            acc = X[i, c]
-            for k in range(i + 1, m):
-                acc -= L[k, i] * X[k, c]
-            X[i, c] = acc / L[i, i]
-
-
-@njit
-def _chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # pragma: no cover
-    """Solve ``A X = B`` for a symmetric positive definite A; False when near singular."""
-    m = A.shape[0]
-    L = np.zeros((m, m))
-    X = np.zeros(B.shape)
-    if not _chol(A, L):
-        return False, X
-    _chol_apply(L, B, X)
-    return True, X
-
-
-@njit
-def _mul_bt(A: FloatArray, B: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """``A @ B.T`` by loops.
-
-    numba compiles ``@`` to a BLAS call through SciPy: loading such a kernel from the cache
-    imports ``scipy.linalg`` (about 0.08 s of a fresh process), and at these sizes (3 x 3,
-    m x m with m <= 6) the call costs more than the loops.
-    """
-    C = np.zeros((A.shape[0], B.shape[0]))
-    for i in range(A.shape[0]):
-        for j in range(B.shape[0]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[i, k] * B[j, k]
-            C[i, j] = acc
-    return C
-
-
-@njit
-def _log3(R: FloatArray) -> FloatArray:  # pragma: no cover - tested through the pose plans
-    """The rotation vector of a rotation matrix (the inverse of the exponential map)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
-    theta = np.arccos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-4:  # theta / (2 sin theta) by its series
-        return w * (0.5 + theta * theta / 12.0)
-    if theta < np.pi - 1e-4:
-        return w * (0.5 * theta / np.sin(theta))
-    # near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis, w = 2 sin(theta) a its sign
-    a = np.zeros(3)
-    i = 0
-    for r in range(3):
-        if R[r, r] > R[i, i]:
-            i = r
-    a[i] = np.sqrt(max(0.0, (R[i, i] - c) / (1.0 - c)))
-    for r in range(3):
-        if r != i:
-            a[r] = 0.5 * (R[i, r] + R[r, i]) / ((1.0 - c) * a[i])
-    a /= np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
-        a = -a
-    return a * theta
-
-
-@njit
-def _task_error_jacobian(
-    kind: int,
-    R: FloatArray,
-    p: FloatArray,
-    Jv: FloatArray,
-    Jw: FloatArray,
-    x: FloatArray,
-    R_desired: FloatArray,
-    chart: FloatArray,
-    tool_axis: FloatArray,
-    e: FloatArray,
-    J: FloatArray,
-) -> None:  # pragma: no cover - compiled; tested through the nominal's tracking
-    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) from the chain.
-
-    ``x`` is the desired value in the filter's coordinates: (x, y, theta), a position, a
-    position with the rotation ``R_desired``, or a position with the axis chart
-    coordinates (frame ``chart``, tool axis ``tool_axis``; see :mod:`mjplan.tasks`).
-    """
-    n = Jv.shape[1]
-    if kind == _PLANAR:
-        u0, u1, u2 = R[0, 0], R[1, 0], R[2, 0]
-        e[0] = x[0] - p[0]
-        e[1] = x[1] - p[1]
-        d = x[2] - np.arctan2(u1, u0)
-        e[2] = np.arctan2(np.sin(d), np.cos(d))
-        den = u0 * u0 + u1 * u1
-        for j in range(n):
-            J[0, j] = Jv[0, j]
-            J[1, j] = Jv[1, j]
-            # theta' = w_z - u_z (u_x w_x + u_y w_y) / (u_x^2 + u_y^2), u = tool x axis
-            J[2, j] = Jw[2, j] - u2 * (u0 * Jw[0, j] + u1 * Jw[1, j]) / den
-    else:
-        for r in range(3):
-            e[r] = x[r] - p[r]
-            for j in range(n):
-                J[r, j] = Jv[r, j]
-        if kind == _POSE:
-            w = _log3(_mul_bt(R_desired, R))
-            for r in range(3):
-                e[3 + r] = w[r]
-                for j in range(n):
-                    J[3 + r, j] = Jw[r, j]
-        elif kind == _AXIS:
-            nw = np.zeros(3)
-            loc = np.zeros(3)
-            for r in range(3):
-                nw[r] = R[r, 0] * tool_axis[0] + R[r, 1] * tool_axis[1] + R[r, 2] * tool_axis[2]
-            for r in range(3):
-                loc[r] = chart[0, r] * nw[0] + chart[1, r] * nw[1] + chart[2, r] * nw[2]
-            den = 1.0 + loc[2]
-            e[3] = x[3] - 2.0 * loc[0] / den
-            e[4] = x[4] - 2.0 * loc[1] / den
-            for j in range(n):
-                # d n / d q_j = w_j x n, in the chart frame; u = 2 n'_xy / (1 + n'_z)
-                d0 = Jw[1, j] * nw[2] - Jw[2, j] * nw[1]
-                d1 = Jw[2, j] * nw[0] - Jw[0, j] * nw[2]
-                d2 = Jw[0, j] * nw[1] - Jw[1, j] * nw[0]
-                dl0 = chart[0, 0] * d0 + chart[1, 0] * d1 + chart[2, 0] * d2
-                dl1 = chart[0, 1] * d0 + chart[1, 1] * d1 + chart[2, 1] * d2
-                dl2 = chart[0, 2] * d0 + chart[1, 2] * d1 + chart[2, 2] * d2
-                J[3, j] = 2.0 * (dl0 * den - loc[0] * dl2) / (den * den)
-                J[4, j] = 2.0 * (dl1 * den - loc[1] * dl2) / (den * den)
-
-
 @njit
 def _solve_free(
     J: FloatArray,
@@ -895,7 +718,7 @@ def _solve_free(
         if not free[j]:
             for r in range(m):
                 r2[r, 0] -= J[r, j] * fixed[j]
-    ok, Y = _chol_solve(_mul_bt(JW, JF), r2)
+    ok, Y = chol_solve(mul_bt(JW, JF), r2)
     if not ok:
         return False
     for j in range(n):
@@ -913,7 +736,7 @@ def _solve_free(
         hF = np.empty((nf, 1))
         for a in range(nf):
             hF[a, 0] = h[idx[a]]
-        ok, v = _chol_solve(_mul_bt(JF, JF), _mul_bt(JF, hF.T))
+        ok, v = chol_solve(mul_bt(JF, JF), mul_bt(JF, hF.T))
         if not ok:
             return False
         for a in range(nf):
@@ -979,7 +802,6 @@ def _filter(
     kind: int,
     q0: FloatArray,
     x_ref: FloatArray,
-    R_ref: FloatArray,
     xd_ref: FloatArray,
     T: float,
     w_inv: FloatArray,
@@ -1045,8 +867,8 @@ def _filter(
         )  # fmt: skip
         J = Js[k]
         e = Es[k]
-        _task_error_jacobian(
-            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], R_ref[k], chart, tool_axis, e, J
+        task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], chart, tool_axis, e, J
         )
         for r in range(m):
             rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
@@ -1060,10 +882,10 @@ def _filter(
                     acc += JW[r, j] * J[c, j]
                 A[r, c] = acc
                 A[c, r] = acc
-        if not _chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
+        if not chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
             _put_row(qs, k, q)
             return 1, k, saturated
-        _chol_apply(L, rhs, Y)
+        chol_apply(L, rhs, Y)
         for j in range(n):
             a0 = 0.0
             a1 = 0.0
@@ -1098,10 +920,10 @@ def _filter(
                             acc += J[r, j] * J[c, j]
                         A[r, c] = acc
                         A[c, r] = acc
-                if not _chol(A, L):
+                if not chol(A, L):
                     _put_row(qs, k, q)
                     return 1, k, saturated
-                _chol_apply(L, Jh, v)
+                chol_apply(L, Jh, v)
                 for j in range(n):
                     acc = 0.0
                     for r in range(m):

@@ -18,16 +18,25 @@ diagonal): this is what makes the analytic gradient cheap.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import combinations
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mjplan._jit import njit
+from mjplan.dense import chol, chol_apply, lu_solve
 from mjplan.exceptions import MjplanError
-from mjplan.kinematics import jacobian_jets, task_kinematics, task_value_jacobian
+from mjplan.kinematics import (
+    chain_state,
+    chain_work,
+    jacobian_jets,
+    kernel_constants,
+    task_error_jacobian,
+    task_kernel_args,
+    task_kinematics,
+)
 from mjplan.projection import weight_factor
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -156,74 +165,195 @@ _STALL_TOL = 1e-10
 _HALVINGS = 12
 
 
-def damped_newton(
+@njit
+def _newton_states(
+    kind: int,
     q: FloatArray,
-    residual: Callable[[FloatArray, NDArray[np.intp]], tuple[FloatArray, FloatArray]],
-    direction: Callable[[FloatArray, FloatArray], FloatArray],
+    x: FloatArray,
+    least_norm: bool,
+    mi: NDArray[np.int64],
+    Linv_t: FloatArray,
+    chart: FloatArray,
+    tool_axis: FloatArray,
+    chain: tuple[Any, ...],
+    tol: float,
+    max_iter: int,
+    max_step: float,
+    halvings: int,
+    J_out: FloatArray,
+    e_out: FloatArray,
+    stalled: NDArray[np.bool_],
+) -> None:  # pragma: no cover - compiled; tested through close_positions and project_batch
+    """Drive each state's task error to zero by Newton steps with backtracking, in place.
+
+    State b starts at ``q[b]`` and moves to where its task error ``x[b] (-) f(q)`` has no
+    component above ``tol``. Each step is the Newton step, on the joints ``mi`` alone
+    (``J[:, mi] d = e``) or, with ``least_norm``, the least-``||d||_Q`` one over every joint
+    (``d = L^-T (J L^-T)^+ e``, ``Linv_t`` being ``L^-T`` for ``Q = L L^T``); it is
+    shortened to ``max_step`` and halved, at most ``halvings`` times, until the error's norm
+    decreases (an Armijo test, for which the Newton direction is a descent direction).
+    Compared with the plain iteration this cannot diverge: a state either converges, or
+    stalls where no step lowers its error (a singular point of the chart: ``stalled[b]``),
+    or runs out of its ``max_iter`` steps. Writes the final positions into q, their task
+    Jacobians into ``J_out`` and errors into ``e_out``.
+    """
+    B, n = q.shape
+    m = J_out.shape[1]
+    nm = mi.size
+    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
+    work = chain_work(1, n)
+    qjet = np.zeros((1, 1, n))
+    R = np.zeros((1, 1, 3, 3))
+    p = np.zeros((1, 1, 3))
+    Jv = np.zeros((1, 1, 3, n))
+    Jw = np.zeros((1, 1, 3, n))
+    e_t = np.zeros(m)
+    J_t = np.zeros((m, n))
+    d = np.zeros(n)
+    Jm = np.zeros((m, nm))
+    dm = np.zeros(nm)
+    A = np.zeros((m, n))
+    G = np.zeros((m, m))
+    L = np.zeros((m, m))
+    y = np.zeros((m, 1))
+    rhs = np.zeros((m, 1))
+    first = np.int64(0)  # a plain int64: numba compiles chain_state once per argument type
+    for b in range(B):
+        for j in range(n):
+            qjet[0, 0, j] = q[b, j]
+        chain_state(
+            qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, work, R, p, Jv, Jw,
+        )  # fmt: skip
+        e = e_out[b]
+        J = J_out[b]
+        task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e, J
+        )
+        norm = 0.0
+        for r in range(m):
+            norm += e[r] * e[r]
+        norm = np.sqrt(norm)
+        for _ in range(max_iter):
+            worst = 0.0
+            for r in range(m):
+                worst = max(worst, abs(e[r]))
+            if worst <= tol:
+                break
+            if least_norm:
+                for r in range(m):
+                    rhs[r, 0] = e[r]
+                    for j in range(n):
+                        acc = 0.0
+                        for k in range(n):
+                            acc += J[r, k] * Linv_t[k, j]
+                        A[r, j] = acc
+                for r in range(m):
+                    for c in range(r + 1):
+                        acc = 0.0
+                        for j in range(n):
+                            acc += A[r, j] * A[c, j]
+                        G[r, c] = acc
+                        G[c, r] = acc
+                if not chol(G, L):
+                    stalled[b] = True
+                    break
+                chol_apply(L, rhs, y)
+                for k in range(n):
+                    acc = 0.0
+                    for j in range(n):
+                        s = 0.0
+                        for r in range(m):
+                            s += A[r, j] * y[r, 0]
+                        acc += Linv_t[k, j] * s
+                    d[k] = acc
+            else:
+                for r in range(m):
+                    for a in range(nm):
+                        Jm[r, a] = J[r, mi[a]]
+                if not lu_solve(Jm, e, dm):
+                    stalled[b] = True
+                    break
+                for j in range(n):
+                    d[j] = 0.0
+                for a in range(nm):
+                    d[mi[a]] = dm[a]
+            longest = 0.0
+            for j in range(n):
+                longest = max(longest, abs(d[j]))
+            scale = min(1.0, max_step / max(longest, 1e-300))
+            alpha = 1.0
+            moved = False
+            for _ in range(halvings):
+                for j in range(n):
+                    qjet[0, 0, j] = q[b, j] + alpha * (scale * d[j])
+                chain_state(
+                    qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R,
+                    tool_p, tool_parent, binom, work, R, p, Jv, Jw,
+                )  # fmt: skip
+                task_error_jacobian(
+                    kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e_t, J_t
+                )
+                n_t = 0.0
+                w_t = 0.0
+                for r in range(m):
+                    n_t += e_t[r] * e_t[r]
+                    w_t = max(w_t, abs(e_t[r]))
+                n_t = np.sqrt(n_t)
+                if n_t <= (1.0 - 1e-4 * alpha) * norm or w_t <= tol:
+                    for j in range(n):
+                        q[b, j] = qjet[0, 0, j]
+                    for r in range(m):
+                        e[r] = e_t[r]
+                        for j in range(n):
+                            J[r, j] = J_t[r, j]
+                    norm = n_t
+                    moved = True
+                    break
+                alpha *= 0.5
+            if not moved:
+                stalled[b] = True
+                break
+
+
+def _newton(
+    robot: Robot,
+    task: TaskSpace,
+    q: FloatArray,
+    x_value: FloatArray,
     *,
+    mi: tuple[int, ...] = (),
+    Q: FloatArray | None = None,
     tol: float,
     max_iter: int,
     what: str,
 ) -> tuple[FloatArray, FloatArray]:
-    """Drive a batch of task errors to zero by Newton steps with backtracking, state by state.
+    """Run :func:`_newton_states` on a batch; return the positions (B, n) and Jacobians.
 
-    Each state takes the Newton step (shortened to ``MAX_NEWTON_STEP``), halved until its
-    task error norm decreases (an Armijo test on the norm, for which the Newton direction is
-    a descent direction); states that have converged stop moving. Compared with the plain
-    iteration this cannot diverge: a state either converges or stalls where no step lowers
-    its error (a singular point of the chart), which is reported.
-
-    Args:
-        q: Starting positions, shape (B, n); not modified.
-        residual: ``residual(q_rows, rows)`` returns the task errors (b, m) and Jacobians
-            (b, m, n) of the states ``rows`` at positions ``q_rows``.
-        direction: ``direction(J, e)`` returns the full Newton steps (b, n).
-        tol: Convergence threshold on each state's largest task error component.
-        max_iter: Iteration cap.
-        what: What is being closed, for the error message.
-
-    Returns:
-        The converged positions (B, n) and their Jacobians (B, m, n).
+    On the joints ``mi`` alone, or with ``Q`` the least-``||dq||_Q`` steps on every joint.
 
     Raises:
         ClosureError: Some state did not converge; the message gives the largest error, the
             number of such states and whether the iteration stalled or ran out of steps.
     """
     q = np.array(q, dtype=float)
-    everyone = np.arange(q.shape[0])
-    e, J = residual(q, everyone)
-    norm = np.linalg.norm(e, axis=1)
-    stalled = np.zeros(q.shape[0], dtype=bool)
-    for _ in range(max_iter):
-        active = np.flatnonzero((np.max(np.abs(e), axis=1) > tol) & ~stalled)
-        if active.size == 0:
-            break
-        d = direction(J[active], e[active])
-        longest = np.max(np.abs(d), axis=1)
-        d *= np.minimum(1.0, MAX_NEWTON_STEP / np.maximum(longest, 1e-300))[:, None]
-        alpha = np.ones(active.size)
-        pending = np.arange(active.size)
-        for _ in range(_HALVINGS):
-            rows = active[pending]
-            trial = q[rows] + alpha[pending, None] * d[pending]
-            e_t, J_t = residual(trial, rows)
-            n_t = np.linalg.norm(e_t, axis=1)
-            ok = (n_t <= (1.0 - 1e-4 * alpha[pending]) * norm[rows]) | (
-                np.max(np.abs(e_t), axis=1) <= tol
-            )
-            good = rows[ok]
-            q[good], e[good], J[good], norm[good] = trial[ok], e_t[ok], J_t[ok], n_t[ok]
-            pending = pending[~ok]
-            if pending.size == 0:
-                break
-            alpha[pending] *= 0.5
-        stalled[active[pending]] = True
+    B, n = q.shape
+    kind, chart, tool_axis = task_kernel_args(task)
+    Linv_t = np.eye(n) if Q is None else np.linalg.inv(weight_factor(Q, n)).T
+    J = np.zeros((B, task.m, n))
+    e = np.zeros((B, task.m))
+    stalled = np.zeros(B, dtype=bool)
+    _newton_states(
+        kind, q, np.ascontiguousarray(x_value, dtype=float), Q is not None,
+        np.array(mi, dtype=np.int64), np.ascontiguousarray(Linv_t), chart, tool_axis,
+        kernel_constants(robot), tol, max_iter, MAX_NEWTON_STEP, _HALVINGS, J, e, stalled,
+    )  # fmt: skip
     worst = np.max(np.abs(e), axis=1)
     bad = (worst > tol) & ~(stalled & (worst <= _STALL_TOL))
     if bad.any():
         how = "stalled (no step lowers the error)" if stalled[bad].all() else "ran out of steps"
         raise ClosureError(
-            f"{what} did not converge at {int(bad.sum())} of {q.shape[0]} states: largest task "
+            f"{what} did not converge at {int(bad.sum())} of {B} states: largest task "
             f"error {float(np.max(np.linalg.norm(e[bad], axis=1))):.2e} (tolerance {tol:g}); "
             f"Newton {how}",
             failed=np.flatnonzero(bad),
@@ -231,40 +361,12 @@ def damped_newton(
     return q, J
 
 
-def _solve_or_lstsq(A: FloatArray, b: FloatArray) -> FloatArray:
-    """Batched ``A x = b``; the least-squares solution where some A is singular."""
-    try:
-        return cast(FloatArray, np.linalg.solve(A, b[..., None])[..., 0])
-    except np.linalg.LinAlgError:
-        return cast(FloatArray, np.einsum("bij,bj->bi", np.linalg.pinv(A), b))
-
-
-def _newton(
-    robot: Robot,
-    task: TaskSpace,
-    par: Parametrization,
-    z: FloatArray,
-    x_value: FloatArray,
-    qm_guess: FloatArray,
-    tol: float,
-    max_iter: int,
-) -> tuple[FloatArray, FloatArray]:
-    """Damped Newton on q_m with z fixed; return the positions (B, n) and their Jacobians."""
-    mi = list(par.m)
-    q = np.zeros((z.shape[0], robot.nq))
+def _closure_start(par: Parametrization, z: FloatArray, qm_guess: FloatArray, n: int) -> FloatArray:
+    """Positions with z at ``z`` and q_m at the guess, shape (B, n)."""
+    q = np.zeros((z.shape[0], n))
     q[:, list(par.z)] = z
-    q[:, mi] = qm_guess
-
-    def residual(qq: FloatArray, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
-        value, J = task_value_jacobian(robot, task, qq)
-        return task.error_batch(value, x_value[rows]), J
-
-    def direction(J: FloatArray, e: FloatArray) -> FloatArray:
-        d = np.zeros((e.shape[0], robot.nq))
-        d[:, mi] = _solve_or_lstsq(J[:, :, mi], e)
-        return d
-
-    return damped_newton(q, residual, direction, tol=tol, max_iter=max_iter, what="closure of q_m")
+    q[:, list(par.m)] = qm_guess
+    return q
 
 
 def close_positions(
@@ -296,7 +398,10 @@ def close_positions(
     Raises:
         ClosureError: Newton did not converge at some state.
     """
-    return _newton(robot, task, par, z, x_value, qm_guess, tol, max_iter)[0]
+    q = _closure_start(par, z, qm_guess, robot.nq)
+    return _newton(
+        robot, task, q, x_value, mi=par.m, tol=tol, max_iter=max_iter, what="closure of q_m"
+    )[0]
 
 
 def close(
@@ -334,7 +439,10 @@ def close(
     n = robot.nq
     q = np.zeros((4, B, n))
     q[:, :, zi] = zjet
-    q[0], J = _newton(robot, task, par, zjet[0], x_value, qm_guess, tol, max_iter)
+    q0 = _closure_start(par, zjet[0], qm_guess, n)
+    q[0], J = _newton(
+        robot, task, q0, x_value, mi=par.m, tol=tol, max_iter=max_iter, what="closure of q_m"
+    )
     zeros = np.zeros((B, n))
     Jz: FloatArray = J[:, :, zi]
     Jm: FloatArray = J[:, :, mi]
@@ -513,21 +621,11 @@ def project_batch(
 ) -> FloatArray:
     """Move each configuration of a batch onto its task value (Algorithm 3.3, batched).
 
-    Least-``||dq||_Q`` Newton steps, damped as in :func:`damped_newton`.
+    Least-``||dq||_Q`` Newton steps, damped as in :func:`_newton_states`.
 
     Raises:
         ClosureError: The iteration did not converge.
     """
-    L = weight_factor(Q, robot.nq)
-    Linv_t = np.linalg.inv(L).T
-
-    def residual(qq: FloatArray, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
-        value, J = task_value_jacobian(robot, task, qq)
-        return task.error_batch(value, x_value[rows]), J
-
-    def direction(J: FloatArray, e: FloatArray) -> FloatArray:
-        return cast(FloatArray, np.einsum("ij,bjk,bk->bi", Linv_t, np.linalg.pinv(J @ Linv_t), e))
-
-    return damped_newton(
-        q, residual, direction, tol=tol, max_iter=max_iter, what="projection onto the task"
+    return _newton(
+        robot, task, q, x_value, Q=Q, tol=tol, max_iter=max_iter, what="projection onto the task"
     )[0]

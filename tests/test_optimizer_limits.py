@@ -13,8 +13,8 @@ from mjplan.limits import motion_rates
 CASES = [  # config, kind, joint, limit: between the nominal's largest and the optimum's
     ("rrrtt_constrained", "position", "joint5", 0.15),
     ("rrrrr_constrained", "velocity", "joint3", 4.5),
-    ("rrrrr_unconstrained", "acceleration", "joint3", 45.0),
-    ("rrrrr_unconstrained", "jerk", "joint4", 150.0),
+    ("rrrrr_unconstrained", "acceleration", "joint1", 10.7),
+    ("rrrrr_unconstrained", "jerk", "joint1", 266.0),
 ]
 KIND = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}
 

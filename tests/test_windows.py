@@ -327,8 +327,8 @@ def test_the_cubic_continuation_finds_the_better_minimum():
     """rrrrr_unconstrained, window 6.18 .. 6.88 s: an independent solver found 7 % below
     the quintic start's minimum; the cubic start, carried onto the first mesh, finds it."""
     problem, base, w = _window("rrrrr_unconstrained", 6.18)
-    single = _optimize(problem, base, w, extra_starts=())
-    multi = _optimize(problem, base, w)
+    single = _optimize(problem, base, w)
+    multi = _optimize(problem, base, w, extra_starts=(3,))
     assert [s.line_order for s in multi.starts] == [5, 3]
     first, cubic = (s.measured_objective for s in multi.starts)
     assert cubic < 0.97 * first
@@ -466,7 +466,7 @@ def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(n
         tols.append(kw["tol"])
         return solve(prob, z0, **kw)
 
-    r = _optimize(problem, base, w, recording)
+    r = _optimize(problem, base, w, recording, extra_starts=(3,))
     main, extra = r.starts  # the line order's start, then the cubic one
     assert (main.line_order, extra.line_order) == (s.line_order, 3)
     kept = r.iterations[0].measured_objective
@@ -495,7 +495,7 @@ def test_an_extra_start_whose_first_mesh_was_split_goes_on_from_the_split_mesh()
 
     tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
     data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {})["workers"] = 1
+    data.setdefault("optimizer", {}).update(workers=1, extra_starts=[3])
     base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
     rng = np.random.default_rng([0, 5])
     path = random_path(

@@ -366,8 +366,8 @@ class OptimizerConfig(_Section):
     extra_starts: tuple[int, ...] = _doc(
         "line orders of further starts, each solved on its own first mesh and carried onto "
         "the first mesh, loosely; one that then measures lowest is solved on and continues "
-        "(`[]`: one start)",
-        (3,),
+        "(`[]`, the default: one start)",
+        (),
         valid=Valid(3, 20),
     )
     time_budget: float | None = _doc(

@@ -88,7 +88,9 @@ class OptimizerSettings:
     carried onto the first mesh of ``line_order`` and solved there to ``start_tol``; only if
     its spliced samples then measure lower in the objective than the best start's is it
     solved on to ``sqp_tol``, and it continues. A cubic start (3) finds the better of two
-    minima on one RRRRR window (see ``bench/bench_optimum.py``).
+    minima on one RRRRR window (see ``bench/bench_optimum.py``), but on no other window of
+    the shipped configs, nor on any of 66 random plans by more than 0.1 %, while it adds a
+    quarter to a third of every window's time: none by default.
 
     ``splice``: ``c3`` also matches the jerk at both window ends (no jerk step where the
     window joins the nominal); ``c2`` matches position, velocity and acceleration only.
@@ -130,7 +132,7 @@ class OptimizerSettings:
     sqp_max_iter: int = 60
     confirm: bool = True
     splice: Splice = "c3"
-    extra_starts: tuple[int, ...] = (3,)
+    extra_starts: tuple[int, ...] = ()
     chart_min: float = 0.02
     end_length: float = 0.1
     end_order: int = 6

@@ -369,11 +369,14 @@ class WindowProblem:
         return self.nz - self.A.shape[0]
 
     # ------------------------------------------------------------------ interpolation
-    def z_at(self, z: FloatArray, t: FloatArray) -> FloatArray:
-        """Return z and its three time derivatives at times ``t``, shape (4, len(t), r)."""
+    def z_at(self, z: FloatArray, t: FloatArray, count: int = 4) -> FloatArray:
+        """Return z and its first ``count - 1`` time derivatives at times ``t``.
+
+        Shape (count, len(t), r); ``count`` 1 is z alone (the splice, a carried start).
+        """
         Z = z.reshape(self.n_nodes, self.r)
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.zeros((4, tt.size, self.r))
+        out = np.zeros((count, tt.size, self.r))
         bounds = np.array([e.t0 for e in self.mesh[1:]])
         idx = np.searchsorted(bounds, tt, side="right")
         for i in np.unique(idx):
@@ -381,7 +384,7 @@ class WindowProblem:
             el = self.mesh[i]
             tau = np.clip(2.0 * (tt[sel] - el.t0) / el.h - 1.0, -1.0, 1.0)
             Zi = Z[self.element_slice(i)]
-            for d, E_d in enumerate(operators(el.order).evaluations(tau)):
+            for d, E_d in enumerate(operators(el.order).evaluations(tau, count)):
                 out[d, sel] = E_d * (2.0 / el.h) ** d @ Zi
         return out
 
@@ -527,7 +530,7 @@ class WindowProblem:
         g, m = self.gauss_times, list(self.par.m)
         s = np.linspace(0.0, 1.0, self._CONTINUATION + 1)[1:]
         ts = g[cand][:, None] + s[None, :] * (g[cand + 1] - g[cand])[:, None]  # (c, S)
-        zt = self.z_at(z, ts.reshape(-1))[0].reshape(cand.size, s.size, self.r)
+        zt = self.z_at(z, ts.reshape(-1), 1)[0].reshape(cand.size, s.size, self.r)
         x = self.trajectory.sample(ts.reshape(-1)).value.reshape(cand.size, s.size, -1)
         qm, prev = q[0][cand][:, m], q[0][cand][:, m]
         broken = np.zeros(cand.size, dtype=bool)

@@ -78,7 +78,7 @@ def refine_all(mesh: list[Element], order_step: int, max_order: int) -> list[Ele
 def interpolate(problem: WindowProblem, z: FloatArray, mesh: list[Element]) -> FloatArray:
     """z(t) of the old mesh evaluated at the new mesh's nodes."""
     times = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
-    return problem.z_at(z, times)[0].reshape(-1)
+    return problem.z_at(z, times, 1)[0].reshape(-1)
 
 
 def remesh(

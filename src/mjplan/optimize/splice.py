@@ -101,7 +101,7 @@ def splice_samples(
     """
     ts = reference[0]
     t = ts[window.i0 : window.i_f + 1]
-    z_t = problem.z_at(z, t)[0]
+    z_t = problem.z_at(z, t, 1)[0]
     if target is None:
         target = problem.trajectory.sample(t)
     out = _close_positions(problem, z_t, target, problem.warm_start(t))

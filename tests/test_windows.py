@@ -102,6 +102,34 @@ def test_a_closure_with_no_solution_names_the_states(rrrrr):
     assert info.value.failed.tolist() == [1]
 
 
+def test_the_pool_forks_after_the_closure_kernel_is_loaded():
+    """plan() loads the closure's compiled kernel before the pool's workers fork: each
+    worker would otherwise load it on its first closure, inside its window's budget. In a
+    fresh process, the kernel holds a compiled signature when the windows start."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from mjplan.config import load_config\n"
+        "from mjplan import planner\n"
+        "from mjplan.optimize import manifold\n"
+        "seen = []\n"
+        "run = planner._optimize_windows\n"
+        "def spy(*args, **kwargs):\n"
+        "    seen.append(len(getattr(manifold._newton_states, 'signatures', ())))\n"
+        "    return run(*args, **kwargs)\n"
+        "planner._optimize_windows = spy\n"
+        "planner.plan(planner.build(load_config(sys.argv[1])))\n"
+        "print(seen)\n"
+    )
+    config = str(ROOT / "configs" / "rrrtt_unconstrained.yaml")
+    out = subprocess.run(
+        [sys.executable, "-c", code, config], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[1]", out.stdout + out.stderr
+
+
 @pytest.mark.parametrize("jerks", [(True, True), (True, False), (False, True)])
 def test_initial_guess_polynomial_matches_the_given_jerks(jerks):
     rng = np.random.default_rng(3)

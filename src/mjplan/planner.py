@@ -60,6 +60,7 @@ from mjplan.nominal import (
     tracking_errors,
     unreachable,
 )
+from mjplan.optimize.manifold import load_kernels
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.robot import Robot, example_urdf
@@ -219,7 +220,8 @@ class PlanResult:
         nominal_cost: Integral cost and peak of the nominal.
         windows: The high-jerk windows.
         timings: Wall-clock seconds per stage (``start_s``, ``nominal_s``, ``windows_s`` (the
-            windows alone: what ``optimizer.time_budget`` bounds), ``optimize_s`` (with
+            windows alone: what ``optimizer.time_budget`` bounds; the closure's compiled
+            kernel is loaded just before, once per process), ``optimize_s`` (with
             splicing and checking the plan), ``total_s``).
         q: The plan: the nominal with every improved window spliced in, shape (N, n).
         inst_plan: Instantaneous jerk cost of the plan at every sample.
@@ -554,6 +556,8 @@ def plan(
     windows = find_windows(
         nominal.t, nominal.q, inst, problem.threshold, problem.lead, also=passing
     )
+    if optimize and windows:
+        load_kernels(problem.robot, problem.task)  # once here, not in every worker
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
     windows_s = time.perf_counter() - t1

@@ -36,6 +36,7 @@ from mjplan.kinematics import (
     task_error_jacobian,
     task_kernel_args,
     task_kinematics,
+    task_value_jacobian,
 )
 from mjplan.projection import weight_factor
 from mjplan.robot import Robot
@@ -359,6 +360,17 @@ def _newton(
             failed=np.flatnonzero(bad),
         )
     return q, J
+
+
+def load_kernels(robot: Robot, task: TaskSpace) -> None:
+    """Load the closure's compiled kernel into this process (from numba's cache).
+
+    A pool's workers forked afterwards share it; otherwise each loads it on its first
+    closure (60 ms on a slow machine), inside its first window's time and budget.
+    """
+    q = np.zeros((1, robot.nq))
+    value, _ = task_value_jacobian(robot, task, q)
+    _newton(robot, task, q, value, mi=tuple(range(task.m)), tol=1.0, max_iter=1, what="load")
 
 
 def _closure_start(par: Parametrization, z: FloatArray, qm_guess: FloatArray, n: int) -> FloatArray:

@@ -118,3 +118,18 @@ def mul_bt(A: FloatArray, B: FloatArray) -> FloatArray:  # pragma: no cover - co
                 acc += A[i, k] * B[j, k]
             C[i, j] = acc
     return C
+
+
+@njit
+def sym_bt(A: FloatArray, B: FloatArray, G: FloatArray) -> None:  # pragma: no cover
+    """``G = A @ B.T`` into G where the product is symmetric (``J W J^T``, ``J J^T``).
+
+    The lower triangle is computed and mirrored.
+    """
+    for r in range(A.shape[0]):
+        for c in range(r + 1):
+            acc = 0.0
+            for j in range(A.shape[1]):
+                acc += A[r, j] * B[c, j]
+            G[r, c] = acc
+            G[c, r] = acc

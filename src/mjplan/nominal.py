@@ -41,14 +41,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan._jit import njit
-from mjplan.dense import chol, chol_apply, chol_solve, mul_bt
+from mjplan.dense import chol, chol_apply, chol_solve, mul_bt, sym_bt
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
 from mjplan.kinematics import (
-    chain_state,
-    chain_work,
     kernel_constants,
-    task_error_jacobian,
+    state_error_jacobian,
+    state_work,
     task_kernel_args,
     task_value_jacobian,
 )
@@ -834,11 +833,6 @@ def _filter(
     qd = np.zeros(n)
     corr = np.zeros(n)
     h = np.zeros(n)
-    qjet = np.zeros((1, 1, n))
-    R = np.zeros((1, 1, 3, 3))
-    p = np.zeros((1, 1, 3))
-    Jv = np.zeros((1, 1, 3, n))
-    Jw = np.zeros((1, 1, 3, n))
     rhs = np.zeros((m, 2))
     JW = np.zeros((m, n))
     A = np.zeros((m, m))
@@ -849,39 +843,20 @@ def _filter(
     ub = np.zeros(n)
     lb = np.zeros(n)
     saturated = 0
-    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
-    work = chain_work(1, n)
-    # a plain int64 and bool, not the constants 0 and False: numba compiles a callee once
-    # per argument type, and a constant's type is its value (chain_state, _saturate and
-    # _solve_free were compiled twice: a first run took 3 s longer)
-    first = np.int64(0)
+    work = state_work(n)
     for k in range(N):
         if k:
             for j in range(n):
                 q[j] += T * qd[j]
-        for j in range(n):
-            qjet[0, 0, j] = q[j]
-        chain_state(
-            qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
-            tool_parent, binom, work, R, p, Jv, Jw,
-        )  # fmt: skip
         J = Js[k]
         e = Es[k]
-        task_error_jacobian(
-            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], chart, tool_axis, e, J
-        )
+        state_error_jacobian(kind, q, x_ref[k], chart, tool_axis, chain, work, e, J)
         for r in range(m):
             rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
             rhs[r, 1] = e[r]
             for j in range(n):
                 JW[r, j] = J[r, j] * w_inv[j]
-        for r in range(m):
-            for c in range(r + 1):
-                acc = 0.0
-                for j in range(n):
-                    acc += JW[r, j] * J[c, j]
-                A[r, c] = acc
-                A[c, r] = acc
+        sym_bt(JW, J, A)
         if not chol(A, L):  # J lost rank: the caller names the first ill-conditioned sample
             _put_row(qs, k, q)
             return 1, k, saturated
@@ -914,12 +889,7 @@ def _filter(
                     for j in range(n):
                         acc += J[r, j] * h[j]
                     Jh[r, 0] = acc
-                    for c in range(r + 1):
-                        acc = 0.0
-                        for j in range(n):
-                            acc += J[r, j] * J[c, j]
-                        A[r, c] = acc
-                        A[c, r] = acc
+                sym_bt(J, J, A)
                 if not chol(A, L):
                     _put_row(qs, k, q)
                     return 1, k, saturated

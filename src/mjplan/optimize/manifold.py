@@ -26,14 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mjplan._jit import njit
-from mjplan.dense import chol, chol_apply, lu_solve
+from mjplan.dense import chol, chol_apply, lu_solve, sym_bt
 from mjplan.exceptions import MjplanError
 from mjplan.kinematics import (
-    chain_state,
-    chain_work,
     jacobian_jets,
     kernel_constants,
-    task_error_jacobian,
+    state_error_jacobian,
+    state_work,
     task_kernel_args,
     task_kinematics,
     task_value_jacobian,
@@ -201,13 +200,8 @@ def _newton_states(
     B, n = q.shape
     m = J_out.shape[1]
     nm = mi.size
-    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
-    work = chain_work(1, n)
-    qjet = np.zeros((1, 1, n))
-    R = np.zeros((1, 1, 3, 3))
-    p = np.zeros((1, 1, 3))
-    Jv = np.zeros((1, 1, 3, n))
-    Jw = np.zeros((1, 1, 3, n))
+    work = state_work(n)
+    trial = np.zeros(n)
     e_t = np.zeros(m)
     J_t = np.zeros((m, n))
     d = np.zeros(n)
@@ -218,19 +212,10 @@ def _newton_states(
     L = np.zeros((m, m))
     y = np.zeros((m, 1))
     rhs = np.zeros((m, 1))
-    first = np.int64(0)  # a plain int64: numba compiles chain_state once per argument type
     for b in range(B):
-        for j in range(n):
-            qjet[0, 0, j] = q[b, j]
-        chain_state(
-            qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
-            tool_parent, binom, work, R, p, Jv, Jw,
-        )  # fmt: skip
         e = e_out[b]
         J = J_out[b]
-        task_error_jacobian(
-            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e, J
-        )
+        state_error_jacobian(kind, q[b], x[b], chart, tool_axis, chain, work, e, J)
         norm = 0.0
         for r in range(m):
             norm += e[r] * e[r]
@@ -249,13 +234,7 @@ def _newton_states(
                         for k in range(n):
                             acc += J[r, k] * Linv_t[k, j]
                         A[r, j] = acc
-                for r in range(m):
-                    for c in range(r + 1):
-                        acc = 0.0
-                        for j in range(n):
-                            acc += A[r, j] * A[c, j]
-                        G[r, c] = acc
-                        G[c, r] = acc
+                sym_bt(A, A, G)
                 if not chol(G, L):
                     stalled[b] = True
                     break
@@ -287,14 +266,8 @@ def _newton_states(
             moved = False
             for _ in range(halvings):
                 for j in range(n):
-                    qjet[0, 0, j] = q[b, j] + alpha * (scale * d[j])
-                chain_state(
-                    qjet, first, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R,
-                    tool_p, tool_parent, binom, work, R, p, Jv, Jw,
-                )  # fmt: skip
-                task_error_jacobian(
-                    kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e_t, J_t
-                )
+                    trial[j] = q[b, j] + alpha * (scale * d[j])
+                state_error_jacobian(kind, trial, x[b], chart, tool_axis, chain, work, e_t, J_t)
                 n_t = 0.0
                 w_t = 0.0
                 for r in range(m):
@@ -303,7 +276,7 @@ def _newton_states(
                 n_t = np.sqrt(n_t)
                 if n_t <= (1.0 - 1e-4 * alpha) * norm or w_t <= tol:
                     for j in range(n):
-                        q[b, j] = qjet[0, 0, j]
+                        q[b, j] = trial[j]
                     for r in range(m):
                         e[r] = e_t[r]
                         for j in range(n):

@@ -207,6 +207,7 @@ def _newton_states(
     d = np.zeros(n)
     Jm = np.zeros((m, nm))
     dm = np.zeros(nm)
+    aty = np.zeros(n)
     A = np.zeros((m, n))
     G = np.zeros((m, m))
     L = np.zeros((m, m))
@@ -239,13 +240,15 @@ def _newton_states(
                     stalled[b] = True
                     break
                 chol_apply(L, rhs, y)
+                for j in range(n):  # A^T y, then L^-T of it
+                    acc = 0.0
+                    for r in range(m):
+                        acc += A[r, j] * y[r, 0]
+                    aty[j] = acc
                 for k in range(n):
                     acc = 0.0
                     for j in range(n):
-                        s = 0.0
-                        for r in range(m):
-                            s += A[r, j] * y[r, 0]
-                        acc += Linv_t[k, j] * s
+                        acc += Linv_t[k, j] * aty[j]
                     d[k] = acc
             else:
                 for r in range(m):

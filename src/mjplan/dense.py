@@ -76,11 +76,12 @@ def chol_solve(A: FloatArray, B: FloatArray) -> tuple[bool, FloatArray]:  # prag
 def lu_solve(A: FloatArray, b: FloatArray, x: FloatArray) -> bool:  # pragma: no cover
     """Solve the square ``A x = b`` into x by Gaussian elimination with partial pivoting.
 
-    A and b are not modified. False when a pivot is zero (A singular to working precision,
+    A is overwritten by its elimination (the callers pass scratch: no allocation per
+    solve); b is not modified. False when a pivot is zero (A singular to working precision,
     where LAPACK's ``gesv`` reports the same).
     """
     m = A.shape[0]
-    U = A.copy()
+    U = A
     for i in range(m):
         x[i] = b[i]
     for k in range(m):

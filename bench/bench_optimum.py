@@ -1,7 +1,7 @@
 """Is the optimum real? Default settings against much tighter ones, window by window.
 
 Run: python bench/bench_optimum.py [--configs rrrtt_constrained ...] [--norm-window 2]
-     [--starts-only] [--repeat 3]
+     [--starts-only] [--repeat 3] [--sqp-model secant|gauss_newton]
 
 * `squared`: for every window of the four thesis configs, the converged objective (the
   transcribed cost checked two orders higher, eq. 3.3.29's I_{n+2}) with the default
@@ -46,9 +46,15 @@ def main() -> None:
     ap.add_argument("--norm-window", type=int, default=2)
     ap.add_argument("--starts-only", action="store_true")
     ap.add_argument("--repeat", type=int, default=3, help="runs per window for the start times")
+    ap.add_argument(
+        "--sqp-model",
+        default="secant",
+        choices=["secant", "gauss_newton"],
+        help="optimizer.sqp_model of the starts' comparison",
+    )
     args = ap.parse_args()
     if args.starts_only:
-        starts(args.configs, args.repeat)
+        starts(args.configs, args.repeat, args.sqp_model)
         return
     print("squared: default settings against eps = 1e-6, no cap, max order 12")
     print("(and, for information, the tight settings started from cubic lines, line_order = 3:")
@@ -112,10 +118,10 @@ def main() -> None:
         q[w.i0 : w.i_f + 1] = r.samples
         c = jerk_cost(instantaneous_cost(q, T, Q), T, slice(w.i0, w.i_f + 1))
         print(f"{order:9d} {c.cost:10.1f} {c.peak:10.1f} {r.elements:9d} {r.status}")
-    starts(args.configs, args.repeat)
+    starts(args.configs, args.repeat, args.sqp_model)
 
 
-def starts(configs: list[str], repeat: int) -> None:
+def starts(configs: list[str], repeat: int, sqp_model: str = "secant") -> None:
     """The quintic start alone against it and the cubic continuation, window by window.
 
     Prints, per window, the first mesh's measured objective from each start, which start
@@ -123,7 +129,10 @@ def starts(configs: list[str], repeat: int) -> None:
     of ``repeat``); then how often the starts disagree and by how much, and the time the
     extra start adds to the whole plan.
     """
-    print("\nstarts: the quintic start alone against it and the cubic continuation (line order 3)")
+    print(
+        "\nstarts: the quintic start alone against it and the cubic continuation (line order 3), "
+        f"sqp_model {sqp_model}"
+    )
     print(
         f"{'config':22s} {'window':>6s} {'t0':>7s} {'quintic':>12s} {'cubic':>12s} {'diff':>8s} "
         f"{'kept':>7s} {'one start':>12s} {'both':>12s} {'gain':>7s} {'t one':>6s} {'t both':>6s}"
@@ -134,8 +143,8 @@ def starts(configs: list[str], repeat: int) -> None:
         base = plan(problem, optimize=False)
         Q = np.array(problem.settings.Q)
         ref = (base.nominal.t, base.nominal.q)
-        one = dataclasses.replace(problem.optimizer, extra_starts=())
-        both = dataclasses.replace(problem.optimizer, extra_starts=(3,))
+        one = dataclasses.replace(problem.optimizer, extra_starts=(), sqp_model=sqp_model)
+        both = dataclasses.replace(problem.optimizer, extra_starts=(3,), sqp_model=sqp_model)
         for i, w in enumerate(base.windows):
             runs = {}
             for label, s in (("one", one), ("both", both)):

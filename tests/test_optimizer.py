@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -484,6 +485,83 @@ def test_a_relaxed_step_is_the_step_clarabel_takes(problems, name, monkeypatch):
 
 
 # --------------------------------------------------------------------------- whole runs
+def _curvature_after_steps(prob, steps, seed):
+    """A Curvature updated along ``steps`` Gauss-Newton steps of the SQP from a perturbed
+    guess; returns it, the last step and the evaluations around it."""
+    from mjplan.optimize.solver import Curvature
+
+    rng = np.random.default_rng(seed)
+    z = prob.project_onto_constraints(prob.initial_guess() + 0.1 * rng.normal(size=prob.nz))
+    curv = Curvature(prob.nz)
+    taken = []
+    while len(taken) < steps:
+        before = prob.evaluate(z)
+        z_next = solve(prob, z, max_iter=1, secant=False).z
+        s = z_next - z
+        if not np.any(s):  # a step rejected: the trust region shrank; try again from z
+            continue
+        after = prob.evaluate(z_next)
+        curv.update(prob, before, after, s)
+        taken.append(s)
+        z = z_next
+    return curv, s, before, after, z
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "planar6"])
+def test_the_secant_update_meets_the_secant_condition(problems, name):
+    """After each accepted step s, the estimate maps s to y# = (J+ - J)^T rho+ (Dennis, Gay
+    and Welsch's condition, to round-off), and the factor the model takes is its positive
+    part: W W^T - S is positive semidefinite and so is W W^T."""
+    from mjplan.optimize.solver import _residuals
+
+    prob = problems[name, "squared"]
+    curv, s, before, after, _ = _curvature_after_steps(prob, 3, 5)
+    assert np.linalg.norm(s) > 0 and curv.lam.size > 0
+    _, J0 = _residuals(prob, before)
+    r1, J1 = _residuals(prob, after)
+    sharp = (J1 - J0).T @ r1
+    np.testing.assert_allclose(curv.times(s), sharp, atol=1e-9 * np.abs(sharp).max())
+    S = curv.U @ np.diag(curv.lam) @ curv.U.T
+    np.testing.assert_allclose(curv.U.T @ curv.U, np.eye(curv.lam.size), atol=1e-10)
+    W = curv.factor()
+    scale = float(np.abs(curv.lam).max())
+    assert np.linalg.eigvalsh(W @ W.T - S).min() >= -1e-9 * scale
+    assert np.linalg.eigvalsh(W @ W.T).min() >= -1e-9 * scale
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "planar6"])
+def test_the_lifted_curvature_is_the_dense_models_subproblem(problems, name):
+    """The subproblem carries the curvature as lifted variables u = W^T x with |u|^2 in the
+    objective: Clarabel's step is the step of the same subproblem with the dense Hessian
+    J^T J + W W^T, inside a trust region that binds, and the model's prediction counts
+    the curvature's term."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    curv, _, _, ev, z = _curvature_after_steps(prob, 3, 6)
+    free = solver._gauss_newton(prob, ev, 1e3, curv)
+    relaxed = solver._relax(free, solver._equalities(prob, free, z)).x
+    assert relaxed is not None
+    # a third of the relaxed step: the box binds, a genuine QP and not the relaxed step
+    radius = 0.3 * float(np.max(np.abs(relaxed * free.step_scale)))
+    model = solver._gauss_newton(prob, ev, radius, curv)
+    assert model.lift is not None and model.lift.shape[1] > 0
+    lifted = solver._assemble(prob, model, z, (), None)
+    assert lifted.P.shape[0] == prob.nz + model.lift.shape[1]
+    dense = dataclasses.replace(model, P=model.hessian(), lift=None)
+    plain = solver._assemble(prob, dense, z, (), None)
+    d_lifted = lifted.step(solver._solve_conic(lifted))
+    d_dense = plain.step(solver._solve_conic(plain))
+    assert float(np.max(np.abs(d_dense))) == pytest.approx(radius, rel=1e-3)  # it binds
+    np.testing.assert_allclose(d_lifted, d_dense, atol=1e-6 * float(np.max(np.abs(d_dense))))
+    bend = curv.bend(d_lifted)
+    assert bend > 0
+    gauss_newton = solver._gauss_newton(prob, ev, radius)
+    assert model.predicted(d_lifted) == pytest.approx(
+        gauss_newton.predicted(d_lifted) - bend, rel=1e-9, abs=1e-9 * ev.cost
+    )
+
+
 @pytest.fixture(scope="module")
 def constrained_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("opt") / "rrrtt_constrained"

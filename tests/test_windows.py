@@ -10,6 +10,7 @@ import pytest
 from conftest import ROOT, perturbed_config
 
 from mjplan.config import load_config
+from mjplan.exceptions import ShapeError
 from mjplan.kinematics import task_value_jacobian
 from mjplan.metrics import find_windows, jerk_samples, junction_samples, junction_steps
 from mjplan.optimize.manifold import (
@@ -353,10 +354,12 @@ def test_a_random_rrrtt_window_that_failed_by_closure_now_splices():
 # --------------------------------------------------------------------------- starts
 def test_the_cubic_continuation_finds_the_better_minimum():
     """rrrrr_unconstrained, window 6.18 .. 6.88 s: an independent solver found 7 % below
-    the quintic start's minimum; the cubic start, carried onto the first mesh, finds it."""
+    the quintic start's minimum; with Gauss-Newton steps the cubic start, carried onto the
+    first mesh, finds it. (The secant model's steps take the cubic start into the quintic
+    start's basin on this window: the continuation is tested where it does find another.)"""
     problem, base, w = _window("rrrrr_unconstrained", 6.18)
-    single = _optimize(problem, base, w)
-    multi = _optimize(problem, base, w, extra_starts=(3,))
+    single = _optimize(problem, base, w, sqp_model="gauss_newton")
+    multi = _optimize(problem, base, w, extra_starts=(3,), sqp_model="gauss_newton")
     assert [s.line_order for s in multi.starts] == [5, 3]
     first, cubic = (s.measured_objective for s in multi.starts)
     assert cubic < 0.97 * first
@@ -364,6 +367,27 @@ def test_the_cubic_continuation_finds_the_better_minimum():
     assert best < 0.96 * single.iterations[single.kept].measured_objective
     # the start kept is the one that measured lowest on the first mesh
     assert multi.iterations[0].measured_objective == pytest.approx(min(first, cubic))
+
+
+def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps():
+    """rrrrr_unconstrained, window 17.19 .. 17.84 s: Gauss-Newton's steps crawl in a
+    shrinking trust region (most of them Clarabel QPs); with the secant estimate of the
+    residuals' curvature the steps predict the decrease and the SQP reaches the same
+    optimum, to the mesh's tolerance, in fewer evaluations and fewer QPs."""
+    problem, base, w = _window("rrrrr_unconstrained", 17.185)
+    secant = _optimize(problem, base, w)
+    plain = _optimize(problem, base, w, sqp_model="gauss_newton")
+    assert secant.stop == plain.stop == "converged"
+    a = secant.iterations[secant.kept].measured_objective
+    b = plain.iterations[plain.kept].measured_objective
+    assert a == pytest.approx(b, rel=problem.optimizer.eps / 10)
+    assert secant.evaluations < 0.75 * plain.evaluations
+    assert secant.qp_solves < 0.5 * plain.qp_solves
+
+
+def test_sqp_model_is_checked():
+    with pytest.raises(ShapeError, match=r"optimizer\.sqp_model = 'newton' must be 'secant'"):
+        OptimizerSettings(sqp_model="newton")  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- statuses
@@ -484,7 +508,8 @@ def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(n
     """The cubic start is solved loosely on the first mesh and continues only if it wins.
 
     The window at 6.18 s of the unconstrained RRRRR has two minima and the cubic start
-    finds the lower; at 14.27 s of the constrained one both starts find the same basin.
+    finds the lower (with Gauss-Newton steps, see the test above); at 14.27 s of the
+    constrained one both starts find the same basin.
     """
     problem, base, w = _window(name, t0)
     s = problem.optimizer
@@ -492,9 +517,10 @@ def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(n
 
     def recording(prob, z0, **kw):
         tols.append(kw["tol"])
+        assert kw["secant"] is False  # what sqp_model asks for reaches the SQP
         return solve(prob, z0, **kw)
 
-    r = _optimize(problem, base, w, recording, extra_starts=(3,))
+    r = _optimize(problem, base, w, recording, extra_starts=(3,), sqp_model="gauss_newton")
     main, extra = r.starts  # the line order's start, then the cubic one
     assert (main.line_order, extra.line_order) == (s.line_order, 3)
     kept = r.iterations[0].measured_objective
@@ -514,8 +540,8 @@ def test_an_extra_start_is_solved_tightly_only_when_it_already_beats_the_first(n
 
 def test_an_extra_start_whose_first_mesh_was_split_goes_on_from_the_split_mesh():
     """bench_random's rrrtt path 5: the cubic start's loose solve on the first mesh splits
-    two elements where z leaves the chart between nodes; it wins, and is solved on from
-    the split mesh (its z belongs to that mesh, not to the first)."""
+    two elements where z leaves the chart between nodes; it wins (with Gauss-Newton steps),
+    and is solved on from the split mesh (its z belongs to that mesh, not to the first)."""
     import yaml
 
     from mjplan.config import from_dict
@@ -523,7 +549,7 @@ def test_an_extra_start_whose_first_mesh_was_split_goes_on_from_the_split_mesh()
 
     tpath = ROOT / "configs" / "rrrtt_constrained.yaml"
     data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {}).update(workers=1, extra_starts=[3])
+    data.setdefault("optimizer", {}).update(workers=1, extra_starts=[3], sqp_model="gauss_newton")
     base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
     rng = np.random.default_rng([0, 5])
     path = random_path(

@@ -370,6 +370,12 @@ class OptimizerConfig(_Section):
         (),
         valid=Valid(3, 20),
     )
+    sqp_model: Literal["secant", "gauss_newton"] = _doc(
+        "model of the `squared` SQP's steps: `secant`, Gauss-Newton plus a secant estimate "
+        "of the residuals' own curvature (NL2SOL's, used on a step when it predicted the last "
+        "one better), or `gauss_newton` alone",
+        "secant",
+    )
     time_budget: float | None = _doc(
         "wall time the run's windows may take together [s] (none: no limit); windows still "
         "running then return their best iteration so far, windows not started keep the "

@@ -411,6 +411,7 @@ def build(cfg: RunConfig) -> Problem:
         max_mesh_iterations=oc.max_mesh_iterations,
         splice=oc.splice,
         extra_starts=tuple(oc.extra_starts),
+        sqp_model=oc.sqp_model,
         limits=limits,
         time_budget=oc.time_budget,
         window_time_budget=oc.window_time_budget,

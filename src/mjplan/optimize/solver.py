@@ -2,8 +2,13 @@ r"""The SQP on Clarabel: each step solves a conic subproblem under :math:`A\,d =
 
 ``squared``: a Gauss-Newton model. The cost is :math:`\sum_b c_b \|Q^{1/2} q'''_b\|^2 =
 \|\rho(z)\|^2` with residuals :math:`\rho_b = \sqrt{c_b} Q^{1/2} q'''_b`; the step minimizes
-:math:`\|\rho + J_\rho d\|^2` (positive semidefinite by construction) inside an infinity-norm
-trust region, a quadratic program.
+:math:`\|\rho + J_\rho d\|^2 + d^T S d` inside an infinity-norm trust region, a quadratic
+program. :math:`S` estimates the residuals' own curvature :math:`\sum_i \rho_i \nabla^2
+\rho_i`, which Gauss-Newton leaves out and which is not small here (the jerk cannot go to
+zero on the manifold): a secant estimate from the steps taken (:class:`Curvature`, the
+update of Dennis, Gay and Welsch's NL2SOL), positive part only, so the model stays convex,
+and used on a step only when it predicted the last step's decrease better than
+Gauss-Newton alone.
 
 ``norm``: a quadratic model breaks down where the jerk vanishes, but the cost is a weighted
 sum of Euclidean norms, which second-order cones carry exactly. The prox-linear step
@@ -156,6 +161,10 @@ class _Model:
         cone_rows: The second-order cones' rows, shape (m, w), and their right-hand side.
         predicted: The model's decrease for a step d (in cost units, before the limits).
         unit: The subproblem's objective unit, in cost units.
+        lift: The curvature term's factor W in the step's units (the model adds
+            ``|W^T x|^2``), shape (nz, k), or None. Kept out of P: P is banded (an element's
+            nodes reach only its own Gauss points) and W W^T is dense, so the subproblem
+            carries ``u = W^T x`` as k variables more, which keeps its KKT system sparse.
     """
 
     P: FloatArray
@@ -167,6 +176,15 @@ class _Model:
     cones: list[object]
     predicted: Callable[[FloatArray], float]
     unit: float
+    lift: FloatArray | None = None
+
+    def hessian(self) -> FloatArray:
+        """The model's whole Hessian in the step's units, lift included (dense)."""
+        if self.lift is None or not self.lift.shape[1]:
+            return self.P
+        P = self.P.copy()
+        P[: self.lift.shape[0], : self.lift.shape[0]] += 2.0 * (self.lift @ self.lift.T)
+        return P
 
 
 def _settings(equilibrate: bool) -> clarabel.DefaultSettings:
@@ -207,6 +225,7 @@ def build_subproblem(
     t_prox: float | None = None,
     inequalities: Sequence[StepRows] = (),
     elastic: float | None = None,
+    curvature: Curvature | None = None,
 ) -> ConicSubproblem:
     """Build the conic subproblem of one SQP step at ``z``, for either objective.
 
@@ -223,22 +242,29 @@ def build_subproblem(
         inequalities: Rows ``G d <= h`` to stack.
         elastic: When given, the rows are elastic (``G d - s <= h``, ``s >= 0``) and each
             unit of slack costs this much in the subproblem's objective units.
+        curvature: The secant curvature of ``squared``'s residuals (None: Gauss-Newton).
 
     Raises:
         SolverError: The evaluation has no Jacobian, or the step's parameter is missing.
     """
-    return _assemble(problem, _model(problem, ev, radius, t_prox), z, inequalities, elastic)
+    model = _model(problem, ev, radius, t_prox, curvature)
+    return _assemble(problem, model, z, inequalities, elastic)
 
 
 def _model(
-    problem: WindowProblem, ev: Evaluation, radius: float | None, t_prox: float | None
+    problem: WindowProblem,
+    ev: Evaluation,
+    radius: float | None,
+    t_prox: float | None,
+    curvature: Curvature | None = None,
+    bend: bool = True,
 ) -> _Model:
     if ev.G is None:
         raise SolverError("the step needs the Jacobian of the jerk", "no gradient")
     if problem.objective == "squared":
         if radius is None:
             raise SolverError("the squared step needs a trust-region radius", "no radius")
-        return _gauss_newton(problem, ev, radius)
+        return _gauss_newton(problem, ev, radius, curvature, bend)
     if t_prox is None:
         raise SolverError("the norm step needs a prox parameter t_prox", "no t_prox")
     return _prox_linear(problem, ev, t_prox)
@@ -280,7 +306,9 @@ def _assemble(
         G, h = G[keep], h[keep]
     n_ineq = G.shape[0]
     n_slack = n_ineq if elastic is not None else 0
-    width = model_width + n_slack
+    n_lift = model.lift.shape[1] if model.lift is not None else 0
+    lift0 = model_width + n_slack  # the curvature's variables u = W^T x come last
+    width = lift0 + n_lift
     rows: list[NDArray[np.intp]] = []
     cols: list[NDArray[np.intp]] = []
     vals: list[FloatArray] = []
@@ -302,6 +330,12 @@ def _assemble(
     dense(Aeq, 0)
     b = [beq]
     row = n_eq
+    if model.lift is not None and n_lift:  # u - W^T x = 0, with the equalities
+        dense(-model.lift.T, row)
+        diagonal(n_lift, row, lift0, 1.0)
+        b.append(np.zeros(n_lift))
+        row += n_lift
+    n_zero = row
     if model.box is not None:  # the trust region |x| <= box
         diagonal(nz, row, 0, 1.0)
         diagonal(nz, row + nz, 0, -1.0)
@@ -319,7 +353,7 @@ def _assemble(
             diagonal(n_slack, row + n_ineq, model_width, -1.0)
             b.append(np.zeros(n_slack))
         row += n_ineq + n_slack
-    n_nonneg = row - n_eq
+    n_nonneg = row - n_zero
     if model.cone_rows is not None:
         dense(model.cone_rows, row)
         b.append(model.cone_rhs)
@@ -328,9 +362,16 @@ def _assemble(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, width)
     )
     Pr, Pc = np.nonzero(np.triu(model.P))
-    P = sparse.csc_matrix((model.P[Pr, Pc], (Pr, Pc)), shape=(width, width))
-    qv = np.concatenate([model.q, np.full(n_slack, elastic if elastic is not None else 0.0)])
-    cones: list[object] = [clarabel.ZeroConeT(n_eq)]
+    Pv = model.P[Pr, Pc]
+    if n_lift:  # |u|^2 is the curvature's term
+        Pr = np.concatenate([Pr, lift0 + np.arange(n_lift)])
+        Pc = np.concatenate([Pc, lift0 + np.arange(n_lift)])
+        Pv = np.concatenate([Pv, np.full(n_lift, 2.0)])
+    P = sparse.csc_matrix((Pv, (Pr, Pc)), shape=(width, width))
+    qv = np.concatenate(
+        [model.q, np.full(n_slack, elastic if elastic is not None else 0.0), np.zeros(n_lift)]
+    )
+    cones: list[object] = [clarabel.ZeroConeT(n_zero)]
     if n_nonneg:
         cones.append(clarabel.NonnegativeConeT(n_nonneg))
     return ConicSubproblem(
@@ -383,8 +424,17 @@ def _residuals(problem: WindowProblem, ev: Evaluation) -> tuple[FloatArray, Floa
     return res, np.vstack([J, problem.penalty_dense])
 
 
-def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Model:
+def _gauss_newton(
+    problem: WindowProblem,
+    ev: Evaluation,
+    radius: float,
+    curvature: Curvature | None = None,
+    bend: bool = True,
+) -> _Model:
     """The Gauss-Newton model of ``squared``, in its trust region ``|d| <= radius``.
+
+    With ``curvature`` (and ``bend``), its positive part is added: ``|res + Jr d|^2 +
+    |W^T d|^2``; without ``bend`` it only supplies the residuals it holds.
 
     Each step variable is in units of its column of the residual Jacobian, times the
     residual's norm (Jacobi scaling): a node of a short element moves the jerk by ~ 1/h^3,
@@ -392,7 +442,7 @@ def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Mod
     unscaled, Clarabel resolves the weak directions so poorly that the steps crawl. In
     these units the model's Hessian has a unit diagonal and the step is of order one.
     """
-    res, Jr = _residuals(problem, ev)
+    res, Jr = curvature.residuals(problem, ev) if curvature is not None else _residuals(problem, ev)
     nz = problem.nz
     norms = np.linalg.norm(Jr, axis=0)
     norms = np.maximum(norms, 1e-12 * max(float(norms.max()), 1.0))
@@ -404,11 +454,19 @@ def _gauss_newton(problem: WindowProblem, ev: Evaluation, radius: float) -> _Mod
     P[np.diag_indices(nz)] += _RIDGE
     qv = 2.0 * (Js.T @ res) / size
     now = float(res @ res)
+    W = curvature.factor() if curvature is not None and bend else None
+    if W is not None and not W.shape[1]:
+        W = None
 
     def predicted(d: FloatArray) -> float:
-        return now - float(np.sum((res + Jr @ d) ** 2))
+        bend = float(np.sum((W.T @ d) ** 2)) if W is not None else 0.0
+        return now - float(np.sum((res + Jr @ d) ** 2)) - bend
 
-    return _Model(P, qv, unit, radius / unit, None, np.zeros(0), [], predicted, max(now, 1e-300))
+    # in the step's units x = d / unit, scaled like the rest by 1 / size^2
+    lift = W * (unit / size)[:, None] if W is not None else None
+    return _Model(
+        P, qv, unit, radius / unit, None, np.zeros(0), [], predicted, max(now, 1e-300), lift
+    )
 
 
 def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Model:
@@ -461,6 +519,94 @@ def _prox_linear(problem: WindowProblem, ev: Evaluation, t_prox: float) -> _Mode
     )
 
 
+class Curvature:
+    r"""A secant estimate of the residuals' curvature, what Gauss-Newton leaves out.
+
+    That is :math:`S \approx \sum_i \rho_i \nabla^2 \rho_i`: the cost's Hessian is
+    :math:`2 (J^T J + S)`. Where the residuals stay large (the jerk on the manifold cannot
+    vanish) S is not small, the Gauss-Newton model mispredicts the decrease, and the trust
+    region closes in on steps that gain less and less: the tail of a solve, most of its
+    steps (each a Clarabel QP) on rrrrr's windows. After each accepted step s the estimate
+    takes the update of
+    Dennis, Gay and Welsch (NL2SOL, ACM TOMS 7(3), 1981): sized down first by
+    :math:`\min(1, |s^T y^\#| / |s^T S s|)`, then the least change that makes
+    :math:`S s = y^\# = (J_+ - J)^T \rho_+` (y the change of the gradient / 2). It is kept
+    in its eigenbasis, of rank at most :attr:`RANK` (twice the steps taken), so the
+    subproblem takes its positive part as a few lifted variables (:class:`_Model`'s
+    ``lift``), not a dense Hessian. Its negative part is left out: the model stays convex,
+    and in those directions it is Gauss-Newton's. Where S is mostly negative that makes the
+    model too curved, so :func:`solve` takes NL2SOL's choice: each step's model is the one
+    that predicted the last step's actual decrease better.
+
+    Attributes:
+        U: Orthonormal eigenvectors, shape (nz, k). lam: Their eigenvalues, shape (k,).
+    """
+
+    #: The most eigenpairs kept (the largest in magnitude).
+    RANK = 40
+
+    def __init__(self, nz: int) -> None:
+        self.U = np.zeros((nz, 0))
+        self.lam = np.zeros(0)
+        # the residuals of the latest evaluations: the model and the update both need them
+        self._residuals: list[tuple[Evaluation, FloatArray, FloatArray]] = []
+
+    def residuals(self, problem: WindowProblem, ev: Evaluation) -> tuple[FloatArray, FloatArray]:
+        """Return :func:`_residuals` of ``ev``, computed once per evaluation."""
+        for old, res, J in self._residuals:
+            if old is ev:
+                return res, J
+        res, J = _residuals(problem, ev)
+        self._residuals = [*self._residuals[-1:], (ev, res, J)]
+        return res, J
+
+    def times(self, s: FloatArray) -> FloatArray:
+        """Return S s."""
+        return self.U @ (self.lam * (self.U.T @ s))
+
+    def bend(self, s: FloatArray) -> float:
+        """Return the curvature term's part of the model's change on s, |W^T s|^2."""
+        return float(np.sum((self.factor().T @ s) ** 2))
+
+    def factor(self) -> FloatArray:
+        """Return W with W W^T the positive part of S, shape (nz, k+)."""
+        keep = self.lam > 0.0
+        return self.U[:, keep] * np.sqrt(self.lam[keep])[None, :]
+
+    def update(
+        self, problem: WindowProblem, before: Evaluation, after: Evaluation, s: FloatArray
+    ) -> None:
+        """Take the accepted step ``s`` from ``before`` to ``after`` (both with gradients)."""
+        r0, J0 = self.residuals(problem, before)
+        r1, J1 = self.residuals(problem, after)
+        sharp = (J1 - J0).T @ r1
+        y = J1.T @ r1 - J0.T @ r0
+        ys = float(y @ s)
+        if not ys > 1e-12 * float(np.linalg.norm(y) * np.linalg.norm(s)):
+            return  # no curvature along s to learn from
+        Ss = self.times(s)
+        sSs = float(s @ Ss)
+        if sSs > 0.0:
+            tau = min(1.0, abs(float(s @ sharp)) / sSs)
+            self.lam = tau * self.lam
+            Ss = tau * Ss
+        w = sharp - Ss
+        # S + (w y' + y w')/ys - (w's) y y'/ys^2, written in the basis [U, y, w]
+        B = np.column_stack([self.U, y, w])
+        k = self.lam.size
+        M = np.zeros((k + 2, k + 2))
+        M[np.arange(k), np.arange(k)] = self.lam
+        M[k, k] = -float(w @ s) / ys**2
+        M[k, k + 1] = M[k + 1, k] = 1.0 / ys
+        Qb, R = np.linalg.qr(B)
+        lam, V = np.linalg.eigh(R @ M @ R.T)
+        big = np.abs(lam)
+        order = np.argsort(-big)[: self.RANK]
+        order = order[big[order] > 1e-12 * max(float(big.max()), 1e-300)]
+        self.U = Qb @ V[:, order]
+        self.lam = lam[order]
+
+
 class _StepOutcome(NamedTuple):
     """What :func:`_step` returns.
 
@@ -502,11 +648,12 @@ def _relax(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> _Relaxat
     rows). ``equalities``: the step's (:func:`_equalities`). Returns inf when the KKT solve
     is not accurate enough to bound anything.
     """
-    n = model.P.shape[0]
+    H = model.hessian()
+    n = H.shape[0]
     Aeq, beq = equalities
     m = Aeq.shape[0]
     K = np.zeros((n + m, n + m))
-    K[:n, :n] = model.P
+    K[:n, :n] = H
     K[:n, n:] = Aeq.T
     K[n:, :n] = Aeq
     try:
@@ -514,14 +661,14 @@ def _relax(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> _Relaxat
     except np.linalg.LinAlgError:  # redundant equalities: Clarabel decides
         return _Relaxation(np.inf, None)
     x, lam = sol[:n], sol[n:]
-    stationarity = float(np.linalg.norm(model.P @ x + model.q + Aeq.T @ lam))
+    stationarity = float(np.linalg.norm(H @ x + model.q + Aeq.T @ lam))
     primal = float(np.linalg.norm(Aeq @ x - beq))
     if not (stationarity <= 1e-9 and primal <= 1e-9):
         return _Relaxation(np.inf, None)
     # in units of the model's value, 1 + q'x + x'Px/2 (see _gauss_newton); what the solve
     # leaves open: |s|^2 / (2 ridge) for the stationarity residual s, |lambda| |Aeq x - beq|
     # to first order for the primal one
-    decrease = -(float(model.q @ x) + 0.5 * float(x @ model.P @ x))
+    decrease = -(float(model.q @ x) + 0.5 * float(x @ H @ x))
     decrease += 0.5 * stationarity**2 / _RIDGE + float(np.linalg.norm(lam)) * primal
     decrease = max(decrease, 0.0)
     size = float(np.linalg.norm(x))
@@ -558,6 +705,8 @@ def _step(
     inequalities: Sequence[StepRows] = (),
     weight: float | None = None,
     enough: float | None = None,
+    curvature: Curvature | None = None,
+    bend: bool = True,
 ) -> _StepOutcome:
     """Solve one step's subproblem: the step d, the model's predicted decrease, and how.
 
@@ -573,7 +722,7 @@ def _step(
     it is the subproblem's solution (:func:`_relaxed_step`), and Clarabel is not called
     either.
     """
-    model = _model(problem, ev, radius, t_prox)
+    model = _model(problem, ev, radius, t_prox, curvature, bend)
     equalities = _equalities(problem, model, z)
     zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
     relaxation = None
@@ -606,6 +755,7 @@ def solve(
     tol: float = 1e-5,
     max_iter: int = 60,
     deadline: float | None = None,
+    secant: bool = True,
 ) -> SolveResult:
     """Minimize the window's transcribed cost from ``z0`` (feasible for A z = F).
 
@@ -618,6 +768,8 @@ def solve(
         deadline: Wall time (:func:`time.time`) to end by: no step is started that would
             end after it (by the last step's duration), with time left to evaluate the
             result a few times; the current iterate is returned with status ``time_budget``.
+        secant: For ``squared``, add the secant estimate of the residuals' curvature to
+            the Gauss-Newton model (:class:`Curvature`); False: Gauss-Newton alone.
     """
     start = time.perf_counter()
     z = z0.copy()
@@ -638,6 +790,10 @@ def solve(
     current = merit(ev)
     result = SolveResult(z=z, cost=ev.cost, status="max_iter", history=[ev.cost])
     squared = problem.objective == "squared"
+    curvature = Curvature(problem.nz) if squared and secant else None
+    # NL2SOL's choice of model: the next step's model is the one (with the curvature or
+    # Gauss-Newton's) whose prediction of the last step's actual decrease was nearer
+    bend_in = False
     radius = max(1e-3, 0.1 * float(np.max(np.abs(z)) + 1.0))
     t_prox = 1.0  # prox weight: 1/(2t) ||d||^2 relative to the cost; adapted by the ratio
     failures = 0
@@ -653,7 +809,15 @@ def solve(
         enough = tol * max(current, 1e-12)
         try:
             d, predicted, solved = _step(
-                problem, ev, z, radius, t_prox, weight=weight, enough=enough
+                problem,
+                ev,
+                z,
+                radius,
+                t_prox,
+                weight=weight,
+                enough=enough,
+                curvature=curvature,
+                bend=bend_in,
             )
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up
@@ -679,13 +843,20 @@ def solve(
         except ClosureError:
             actual, trial, trial_merit = -np.inf, ev, current
         ratio = actual / predicted
+        if curvature is not None and np.isfinite(actual):
+            bend = curvature.bend(d)  # what the curvature's term predicts on d
+            with_bend = predicted - (0.0 if bend_in else bend)
+            bend_in = abs(actual - with_bend) <= abs(actual - (with_bend + bend))
         if ratio > 0.1:
+            before = ev
             z, ev, current = z + d, trial, trial_merit
             result.history.append(ev.cost)
             if actual <= tol * max(current, 1e-12):  # the step no longer pays
                 result.status = "converged"
                 break
             ev = problem.evaluate(z)  # the next step's model: the trial's closure differentiated
+            if curvature is not None:
+                curvature.update(problem, before, ev, d)
             step = float(np.max(np.abs(d)))
             if squared:
                 radius = max(radius, 2.0 * step) if ratio > 0.75 else radius

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,6 +62,7 @@ from mjplan.trajectory import TaskSample, TaskTrajectory
 FloatArray = NDArray[np.float64]
 
 Splice = Literal["c2", "c3"]
+SqpModel = Literal["secant", "gauss_newton"]
 # What stopped a window; ``WindowResult.status`` says it in words.
 STOPS = (
     "converged",
@@ -91,6 +92,14 @@ class OptimizerSettings:
     minima on one RRRRR window (see ``bench/bench_optimum.py``), but on no other window of
     the shipped configs, nor on any of 66 random plans by more than 0.1 %, while it adds a
     quarter to a third of every window's time: none by default.
+
+    ``sqp_model``: the ``squared`` SQP's model (:func:`~mjplan.optimize.solver.solve`):
+    ``secant`` adds to Gauss-Newton a secant estimate of the residuals' own curvature
+    (:class:`~mjplan.optimize.solver.Curvature`), ``gauss_newton`` is without it. The
+    secant model's steps predict the decrease better where the jerk stays large, which
+    cuts most of the solve's tail of short steps on rrrrr's windows (see
+    ``bench/bench_sqp_model.py``); an ``nlp`` other than mjplan's SQP is passed
+    ``secant=False`` for ``gauss_newton`` and nothing for ``secant``.
 
     ``splice``: ``c3`` also matches the jerk at both window ends (no jerk step where the
     window joins the nominal); ``c2`` matches position, velocity and acceleration only.
@@ -133,6 +142,7 @@ class OptimizerSettings:
     confirm: bool = True
     splice: Splice = "c3"
     extra_starts: tuple[int, ...] = ()
+    sqp_model: SqpModel = "secant"
     chart_min: float = 0.02
     end_length: float = 0.1
     end_order: int = 6
@@ -144,6 +154,10 @@ class OptimizerSettings:
     def __post_init__(self) -> None:
         if self.splice not in ("c2", "c3"):
             raise ShapeError(f"optimizer.splice = {self.splice!r} must be 'c3' or 'c2'")
+        if self.sqp_model not in ("secant", "gauss_newton"):
+            raise ShapeError(
+                f"optimizer.sqp_model = {self.sqp_model!r} must be 'secant' or 'gauss_newton'"
+            )
         bad = [k for k in self.extra_starts if not MIN_ORDER <= k <= self.max_order]
         if bad:
             raise ShapeError(
@@ -856,8 +870,12 @@ def _solve_once(
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
         if tol is None:
             tol = s.sqp_tol if measure else s.start_tol
-        budget = {"deadline": ctx.deadline - ctx.reserve()} if ctx.deadline is not None else {}
-        sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **budget)
+        extra: dict[str, Any] = {}
+        if ctx.deadline is not None:
+            extra["deadline"] = ctx.deadline - ctx.reserve()
+        if s.sqp_model == "gauss_newton":  # the secant model is the SQP's default
+            extra["secant"] = False
+        sol = ctx.nlp(problem, z0, tol=tol, max_iter=s.sqp_max_iter, **extra)
         qp_solves = sol.qp_solves
         p = _Pass(problem, sol.z, sol)
         if not measure:

@@ -438,15 +438,33 @@ class TaskTrajectory:
 
     # ------------------------------------------------------------------ evaluation
     def _chart_jet(self, t: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
-        """Chart position and its 3 derivatives at times t; the primitive index per time."""
+        """Chart position and its 3 derivatives at times t; the primitive index per time.
+
+        Primitive by primitive: gathering each time's own coefficients would copy 4 x width
+        x dims numbers per time (11 MB for the nominal's 19,716 samples), where a
+        primitive's broadcast over its times costs nothing. Horner's rule as numpy's
+        polyval runs it (the zero padding adds exact zeros).
+        """
         idx = np.searchsorted(self._t0, t, side="right") - 1
         idx = np.clip(idx, 0, len(self.primitives) - 1)
-        tau = (t - self._t0[idx])[None, :, None]
-        coef = self._coef[:, idx]  # (4, len(t), width, dims)
-        # Horner's rule, as numpy's polyval runs it (the zero padding adds exact zeros)
-        out = coef[:, :, -1].copy()
-        for j in range(coef.shape[2] - 2, -1, -1):
-            out = coef[:, :, j] + out * tau
+        coef = self._coef  # (4, primitives, width, dims)
+        out = np.empty((4, t.size, coef.shape[3]))
+        if not t.size:
+            return out, idx
+        # sorted times (what every caller passes) hold each primitive's as one run
+        ordered = bool(np.all(idx[1:] >= idx[:-1]))
+        order = np.arange(t.size) if ordered else np.argsort(idx, kind="stable")
+        ks = idx[order]
+        cuts = np.flatnonzero(np.diff(ks)) + 1
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, t.size], strict=True):
+            k = ks[a]
+            rows = slice(int(a), int(b)) if ordered else order[a:b]
+            tau = (t[rows] - self._t0[k])[None, :, None]
+            c = coef[:, k]  # (4, width, dims)
+            o = np.repeat(c[:, None, -1], b - a, axis=1)
+            for j in range(c.shape[1] - 2, -1, -1):
+                o = c[:, None, j] + o * tau
+            out[:, rows] = o
         return out, idx
 
     def kind_at(self, t: float) -> str:

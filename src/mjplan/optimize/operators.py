@@ -47,9 +47,11 @@ class Operators:
         return V @ _derivative_of_coefficients(self.n, derivative) @ self.Linv
 
     def evaluations(self, tau: FloatArray, count: int = 4) -> list[FloatArray]:
-        """Return :meth:`evaluation` for derivatives 0 .. count-1 (one Vandermonde)."""
+        """Return :meth:`evaluation` for derivatives 0 .. count-1 (one Vandermonde), count <= 4."""
+        if not 1 <= count <= 4:
+            raise ValueError(f"evaluations of derivatives 0 .. 3 only; got count {count}")
         V = leg.legvander(np.atleast_1d(tau), self.n)
-        return [V @ (_derivative_of_coefficients(self.n, d) @ self.Linv) for d in range(count)]
+        return [V @ M for M in _node_maps(self.n)[:count]]
 
     def at_gauss(self) -> tuple[FloatArray, ...]:
         """:meth:`evaluations` at the Gauss points (cached: every transcription asks)."""
@@ -71,6 +73,19 @@ def _at_gauss(n: int) -> tuple[FloatArray, ...]:
     out = tuple(ops.evaluations(ops.nodes[1:]))
     for E in out:
         E.setflags(write=False)  # shared by every caller
+    return out
+
+
+@cache
+def _node_maps(n: int) -> tuple[FloatArray, ...]:
+    """Maps from node values to the Legendre coefficients of derivatives 0 .. 3.
+
+    Cached: every evaluation of z between the nodes takes them.
+    """
+    ops = operators(n)
+    out = tuple(_derivative_of_coefficients(n, d) @ ops.Linv for d in range(4))
+    for M in out:
+        M.setflags(write=False)  # shared by every caller
     return out
 
 

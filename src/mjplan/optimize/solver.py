@@ -527,16 +527,16 @@ class Curvature:
     vanish) S is not small, the Gauss-Newton model mispredicts the decrease, and the trust
     region closes in on steps that gain less and less: the tail of a solve, most of its
     steps (each a Clarabel QP) on rrrrr's windows. After each accepted step s the estimate
-    takes the update of
-    Dennis, Gay and Welsch (NL2SOL, ACM TOMS 7(3), 1981): sized down first by
-    :math:`\min(1, |s^T y^\#| / |s^T S s|)`, then the least change that makes
-    :math:`S s = y^\# = (J_+ - J)^T \rho_+` (y the change of the gradient / 2). It is kept
-    in its eigenbasis, of rank at most :attr:`RANK` (twice the steps taken), so the
-    subproblem takes its positive part as a few lifted variables (:class:`_Model`'s
-    ``lift``), not a dense Hessian. Its negative part is left out: the model stays convex,
-    and in those directions it is Gauss-Newton's. Where S is mostly negative that makes the
-    model too curved, so :func:`solve` takes NL2SOL's choice: each step's model is the one
-    that predicted the last step's actual decrease better.
+    takes the update of Dennis, Gay and Welsch (NL2SOL, ACM TOMS 7(3), 1981): sized down
+    first by :math:`\min(1, |s^T y^\#| / |s^T S s|)`, then the least change (in the
+    metric of :math:`y = J_+^T \rho_+ - J^T \rho`, half the gradient's change) that makes
+    :math:`S s = y^\# = (J_+ - J)^T \rho_+`. It is kept in its eigenbasis, of rank two per
+    step taken up to :attr:`RANK`, so the subproblem takes its positive part
+    as a few lifted variables (:class:`_Model`'s ``lift``), not a dense Hessian. Its
+    negative part is left out: the model stays convex, and in those directions it is
+    Gauss-Newton's. Where S is mostly negative that makes the model too curved, so
+    :func:`solve` takes NL2SOL's choice: each step's model is the one that predicted the
+    last step's actual decrease better.
 
     Attributes:
         U: Orthonormal eigenvectors, shape (nz, k). lam: Their eigenvalues, shape (k,).

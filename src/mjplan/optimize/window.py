@@ -88,10 +88,12 @@ class OptimizerSettings:
     ``extra_starts``: line orders of further starts. Each is solved on its own first mesh,
     carried onto the first mesh of ``line_order`` and solved there to ``start_tol``; only if
     its spliced samples then measure lower in the objective than the best start's is it
-    solved on to ``sqp_tol``, and it continues. A cubic start (3) finds the better of two
-    minima on one RRRRR window (see ``bench/bench_optimum.py``), but on no other window of
-    the shipped configs, nor on any of 66 random plans by more than 0.1 %, while it adds a
-    quarter to a third of every window's time: none by default.
+    solved on to ``sqp_tol``, and it continues. With ``sqp_model`` ``gauss_newton`` a cubic
+    start (3) finds the better of two minima on one RRRRR window (see
+    ``bench/bench_optimum.py --starts-only``), but on no other window of the shipped
+    configs, nor on any of 66 random plans by more than 0.1 %; with the secant model it
+    finds the same minimum as the quintic start on every thesis window. It adds about a
+    third to every window's time: none by default.
 
     ``sqp_model``: the ``squared`` SQP's model (:func:`~mjplan.optimize.solver.solve`):
     ``secant`` adds to Gauss-Newton a secant estimate of the residuals' own curvature
@@ -411,8 +413,9 @@ def optimize_window(
         Q: Joint weight diagonal.
         settings: Optimizer settings.
         nlp: The NLP solver for one mesh, ``nlp(problem, z0, tol=, max_iter=)`` (and
-            ``deadline=`` when a time budget is set); the benchmarks pass the thesis's way
-            (SLSQP with finite differences) here.
+            ``deadline=`` when a time budget is set, ``secant=False`` with ``sqp_model``
+            ``gauss_newton``); the benchmarks pass the thesis's way (SLSQP with finite
+            differences) here.
         deadline: Wall time (:func:`time.time`) by which the run's windows must end
             (``settings.time_budget``); ``settings.window_time_budget`` may end it earlier.
 

@@ -13,6 +13,7 @@ from mjplan.config import load_config
 from mjplan.exceptions import ShapeError
 from mjplan.kinematics import task_value_jacobian
 from mjplan.metrics import find_windows, jerk_samples, junction_samples, junction_steps
+from mjplan.nominal import tracking_errors
 from mjplan.optimize.manifold import (
     ClosureError,
     Parametrization,
@@ -24,7 +25,7 @@ from mjplan.optimize.mesh import hold_ends, initial_mesh
 from mjplan.optimize.problem import WindowProblem
 from mjplan.optimize.solver import solve
 from mjplan.optimize.window import STOPS, OptimizerSettings, optimize_window
-from mjplan.planner import PlanResult, build, plan
+from mjplan.planner import PlanResult, build, plan, plan_tracking_errors
 from mjplan.tasks import TaskSpace
 
 # the five-point jerk of a C3 splice at a window's end sample may differ from the nominal's
@@ -196,6 +197,22 @@ def test_c3_splices_match_the_nominal_jerk_at_both_ends(c3_plans, name):
     assert len(ends) >= 4
     for w, j, step, scale in ends:
         assert step <= C3_END_TOLERANCE * scale, (w.t0, w.tf, j, step, scale)
+
+
+@pytest.mark.parametrize("name", ["rrrrr_constrained", "rrrtt random 3", "rrrtt random 4"])
+def test_the_plans_tracking_reuses_the_nominals_errors_exactly(c3_plans, name):
+    """The plan's tracking error is measured by forward kinematics on the samples the
+    windows changed and taken from the nominal elsewhere: every sample's error is the one
+    a whole recomputation gives, to the byte, and the plan's worst is their max."""
+    res = c3_plans[name]
+    problem = res.problem
+    changed = np.any(res.q != res.nominal.q, axis=1)
+    assert 0 < changed.sum() < len(res.q)  # both kinds of sample are there
+    whole = tracking_errors(problem.robot, problem.task, res.q, res.nominal.x)
+    np.testing.assert_array_equal(plan_tracking_errors(problem, res.nominal, res.q), whole)
+    assert res.plan_tracking_error == float(whole.max())
+    assert res.nominal.errors is not None
+    assert res.nominal.tracking_error == float(res.nominal.errors.max())
 
 
 @pytest.mark.parametrize("name", ["rrrrr_constrained", "rrrtt random 3", "rrrtt random 4"])

@@ -191,6 +191,8 @@ class NominalTrajectory:
         filter_error: Largest task error norm of the filter's own state (before each
             sample is moved onto the task), the T^2 |x''| / 2 of the explicit step.
         saturated: Samples at which a joint was held at a position or speed limit.
+        errors: Task error norm of each written sample [m or rad], shape (N,), or None:
+            a plan that keeps most samples reuses them (``tracking_error`` is their max).
     """
 
     t: FloatArray
@@ -201,6 +203,7 @@ class NominalTrajectory:
     q_start: FloatArray
     filter_error: float = 0.0
     saturated: int = 0
+    errors: FloatArray | None = None
 
 
 class TrackingError(MjplanError):
@@ -450,6 +453,7 @@ def plan_nominal(
         q_start=start,
         filter_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
         saturated=saturated,
+        errors=errors,
     )
 
 

@@ -570,7 +570,7 @@ def plan(
     usage_plan = limit_usage(q, T, limits)
     if usage_plan.violations:
         raise _limit_error(problem, usage_plan.violations[0], nominal.t)
-    track = tracking_errors(problem.robot, problem.task, q, nominal.x)
+    track = plan_tracking_errors(problem, nominal, q)
     return PlanResult(
         problem=problem,
         nominal=nominal,
@@ -594,6 +594,23 @@ def plan(
         plan_tracking_error=float(track.max()),
         junctions=junctions,
     )
+
+
+def plan_tracking_errors(problem: Problem, nominal: NominalTrajectory, q: FloatArray) -> FloatArray:
+    """Task error norm of every sample of a plan ``q`` [m or rad], shape (N,).
+
+    Forward kinematics of the samples the windows changed; the others are the nominal's
+    own samples, whose errors the nominal measured (each sample's error is its own: the
+    same numbers a whole recomputation gives).
+    """
+    errors = nominal.errors
+    if errors is None or errors.shape[0] != q.shape[0]:
+        return tracking_errors(problem.robot, problem.task, q, nominal.x)
+    out = errors.copy()
+    changed = np.flatnonzero(np.any(q != nominal.q, axis=1))
+    if changed.size:
+        out[changed] = tracking_errors(problem.robot, problem.task, q[changed], nominal.x[changed])
+    return out
 
 
 def _worst_ratio(usage: LimitUsage) -> float:

@@ -180,7 +180,7 @@ class _Model:
 
     def hessian(self) -> FloatArray:
         """The model's whole Hessian in the step's units, lift included (dense)."""
-        if self.lift is None or not self.lift.shape[1]:
+        if self.lift is None:
             return self.P
         P = self.P.copy()
         P[: self.lift.shape[0], : self.lift.shape[0]] += 2.0 * (self.lift @ self.lift.T)
@@ -330,7 +330,7 @@ def _assemble(
     dense(Aeq, 0)
     b = [beq]
     row = n_eq
-    if model.lift is not None and n_lift:  # u - W^T x = 0, with the equalities
+    if model.lift is not None:  # u - W^T x = 0, with the equalities
         dense(-model.lift.T, row)
         diagonal(n_lift, row, lift0, 1.0)
         b.append(np.zeros(n_lift))
@@ -456,11 +456,11 @@ def _gauss_newton(
     now = float(res @ res)
     W = curvature.factor() if curvature is not None and bend else None
     if W is not None and not W.shape[1]:
-        W = None
+        W = None  # no positive curvature yet: Gauss-Newton's model, no lifted variables
 
     def predicted(d: FloatArray) -> float:
-        bend = float(np.sum((W.T @ d) ** 2)) if W is not None else 0.0
-        return now - float(np.sum((res + Jr @ d) ** 2)) - bend
+        curve = float(np.sum((W.T @ d) ** 2)) if W is not None else 0.0
+        return now - float(np.sum((res + Jr @ d) ** 2)) - curve
 
     # in the step's units x = d / unit, scaled like the rest by 1 / size^2
     lift = W * (unit / size)[:, None] if W is not None else None

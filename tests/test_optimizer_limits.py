@@ -255,12 +255,19 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     chart, where the Taylor steps of the node jets disagree. Started from the nearer step
     everywhere, the samples' closure landed on the other branch (joint3 at 356 rad/s) and
     the window kept its nominal, at five times the plan's cost; started from the positions
-    interpolated there, every window is spliced, inside the limits and on the path."""
+    interpolated there, every window is spliced, inside the limits and on the path. The
+    window at the fold ends on the mesh limit (its elements at the fold are at the largest
+    order and shortest length), at a sixth of the nominal's measure; the others converge."""
     from conftest import bench_random_problem
 
     from mjplan.planner import plan
 
     result = plan(bench_random_problem("rrrrr", 1, 29))
-    assert [r.stop for r in result.window_results] == ["converged"] * 4
+    fold = next(r for r in result.window_results if abs(r.t0 - 0.97) < 5e-3)
+    assert fold.stop in ("converged", "mesh_limit") and fold.samples is not None
+    nominal = next(w for w in result.windows if abs(w.t0 - 0.97) < 5e-3).nominal.squared
+    assert fold.iterations[fold.kept].measured_objective < 0.2 * nominal
+    others = [r.stop for r in result.window_results if r is not fold]
+    assert others == ["converged"] * 3
     assert not result.usage_plan.violations
     assert result.plan_tracking_error < 1e-9

@@ -225,6 +225,12 @@ def test_no_splice_lifts_a_sample_outside_the_windows_above_the_threshold(c3_pla
         inside[w.i0 + 2 : w.i_f - 1] = True
         if w.i0 == 2:
             inside[: w.i_f + 2] = True
+        if w.i0 == 3:
+            # a window at the first sample with a jerk (windows start at 3 since 012d637,
+            # which left the exemption above dead): its start junction samples are the
+            # motion's first, where the jerk turns from the nominal's rest at the rate the
+            # snap price sets, and the junction bound below checks them
+            inside[w.i0 - 1 : w.i0 + 2] = True
     outside = ~inside
     created = (
         outside
@@ -284,7 +290,7 @@ def test_matching_z_jerk_matches_every_joint_jerk():
     s = OptimizerSettings()
     tr = problem.trajectory
     mesh = initial_mesh(w.t0, w.tf, tr.breakpoints, lambda t: tr.kind_at(t) == "blend")
-    mesh = hold_ends(mesh, s.end_length, s.end_order)
+    mesh = hold_ends(mesh, s.end_length, s.held_order)
     prob = WindowProblem(
         problem.robot,
         problem.task,
@@ -321,6 +327,33 @@ def _optimize(problem, base, w, nlp=solve, **settings):
     Q = np.array(problem.settings.Q)
     ref = (base.nominal.t, base.nominal.q)
     return optimize_window(problem.robot, problem.task, problem.trajectory, w, ref, Q, s, nlp)
+
+
+@pytest.mark.parametrize("source", ["rrrtt_constrained", "rrrtt 5 5", "rrrtt 5 3"])
+def test_held_end_elements_leave_the_jerk_room_to_turn(source):
+    """A window at the trajectory's start turns the nominal's start transient on its held
+    start element. At order 6 the jerk there is a cubic, too stiff to turn and then follow
+    the window's own: the jerk stepped at the held element's inner end, each refinement of
+    its neighbour sharpened the step, and the window crawled through five or six mesh
+    iterations to an optimum 8-9 % above what order 8 (the default) finds in two or three.
+    Here on rrrtt_constrained and two random RRRTT paths (bench_random's generator)."""
+    from conftest import bench_random_problem
+
+    if source.startswith("rrrtt "):
+        _, seed, index = source.split()
+        problem = bench_random_problem("rrrtt", int(seed), int(index))
+    else:
+        problem = build(load_config(ROOT / "configs" / f"{source}.yaml"))
+    base = plan(problem, optimize=False)
+    w = base.windows[0]
+    assert w.t0 < 0.01
+    default = _optimize(problem, base, w)
+    stiff = _optimize(problem, base, w, end_order=6)
+    assert problem.optimizer.held_order == 8  # squared: the snap price sets the turn
+    assert default.stop == "converged" and len(default.iterations) <= 3
+    assert len(stiff.iterations) >= 5
+    ours = default.iterations[default.kept].measured_objective
+    assert ours < 0.95 * stiff.iterations[stiff.kept].measured_objective
 
 
 def test_a_mesh_iteration_whose_closure_fails_steps_back():

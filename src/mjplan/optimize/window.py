@@ -114,8 +114,9 @@ class OptimizerSettings:
     than ``eps`` (relative) when the whole mesh is refined once more.
 
     ``end_length``, ``end_order``, ``end_turn``: a C3 window's held end elements [s], their
-    order, and the time over which the snap penalty on them lets the jerk turn [s] (see
-    :func:`~mjplan.optimize.mesh.hold_ends` and ``WindowProblem._snap_rows``).
+    order (None: :attr:`held_order`), and the time over which the snap penalty on them lets
+    the jerk turn [s] (see :func:`~mjplan.optimize.mesh.hold_ends` and
+    ``WindowProblem._snap_rows``).
 
     ``start_tol``: SQP tolerance of an extra start on its own mesh and, at first, on the
     first mesh (it only picks a basin; one that wins is solved to ``sqp_tol`` there).
@@ -147,7 +148,7 @@ class OptimizerSettings:
     sqp_model: SqpModel = "secant"
     chart_min: float = 0.02
     end_length: float = 0.1
-    end_order: int = 6
+    end_order: int | None = None
     end_turn: float = 0.02
     start_tol: float = 1e-3
     time_budget: float | None = None
@@ -168,6 +169,24 @@ class OptimizerSettings:
             )
         if not 0.0 <= self.chart_min < 1.0:
             raise ShapeError(f"optimizer.chart_min = {self.chart_min} must be in [0, 1)")
+
+    @property
+    def held_order(self) -> int:
+        """The held end elements' order: ``end_order``, or 8 for ``squared`` and 6 for ``norm``.
+
+        ``squared`` prices the snap on them, and that price sets how fast the jerk turns; the
+        order only has to leave the turn room. At 6 the jerk on a held element is a cubic,
+        too stiff to turn the jerk and then follow the window's own: the jerk stepped where
+        the held element meets its neighbour, and every refinement of that neighbour
+        sharpened the step a little more (a C3 join cannot hold a jerk the cost does not
+        price) and lowered the cost by about 1e-3, so one RRRTT window took six mesh
+        iterations and ended 9 % above what order 8 finds in two. ``norm`` prices no snap
+        (a squared term would swamp it), so there the order is what bounds the turn: at 8,
+        rrrtt_constrained's ``norm`` peak rose from 2488 to 4745.
+        """
+        if self.end_order is not None:
+            return self.end_order
+        return 8 if self.objective == "squared" else 6
 
     @property
     def continuity(self) -> int:
@@ -386,7 +405,7 @@ class _Context:
             max_elements=max(4, s.max_elements // 3),
         )
         if 4 in ends:
-            mesh = hold_ends(mesh, s.end_length, s.end_order, (ends[0] == 4, ends[1] == 4))
+            mesh = hold_ends(mesh, s.end_length, s.held_order, (ends[0] == 4, ends[1] == 4))
         return ensure_freedom(mesh, ends, s.max_order)
 
 
@@ -554,6 +573,7 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 )
             except ClosureError as e:
                 errors.append(str(e))
+    other: Parametrization | None = None
     if not candidates and not ctx.out_of_time():
         nominal = ctx.reference[1][ctx.window.i0 : ctx.window.i_f + 1]
         other = _along(ctx, nominal, par)
@@ -564,6 +584,23 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 candidates.append(_solve_pass(ctx, mesh, other))
             except ClosureError as e:
                 errors.append(str(e))
+    # a long element cannot follow the nominal near a fold of the chart: there even the
+    # nominal's z, moved onto A z = F, can leave the region where q_m closes
+    finer = mesh
+    for _ in range(_FINER_FIRST_MESHES):
+        if candidates or ctx.out_of_time():
+            break
+        finer = ensure_freedom(
+            refine_all(finer, s.order_step, s.max_order), ctx.ends(), s.max_order
+        )
+        try:
+            candidates.append(_solve_pass(ctx, finer, other or par))
+        except ClosureError as e:
+            errors.append(str(e))
+            continue
+        ctx.result.notes.append(
+            f"a finer first mesh ({len(finer)} elements): on the first mesh no start closed"
+        )
     if not candidates:
         if ctx.out_of_time():
             ctx.result.finish(
@@ -722,6 +759,8 @@ class _GapError(ClosureError):
 
 
 _GAP_SPLITS = 3
+# first meshes refined everywhere once more, when no start closed on the first
+_FINER_FIRST_MESHES = 2
 # the settings a window's status names when a time budget stops it
 _BUDGET_KEYS = "optimizer.time_budget or window_time_budget"
 # how often one pass is solved again with its limit margins raised

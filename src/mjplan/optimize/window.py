@@ -521,7 +521,9 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     ``line_order`` and solved there, so every start is measured on the same transcription.
     When no start closes, the first start is tried on the first mesh with short end
     elements (:func:`~mjplan.optimize.remesh.split_ends`), then with z re-chosen along the
-    nominal's motion.
+    nominal's motion, then (with that z) on the first mesh refined everywhere, once and
+    twice: near a fold of the chart a long element cannot follow the nominal, and even the
+    nominal's z moved onto ``A z = F`` can leave the region where q_m closes.
     """
     s = ctx.settings
     mesh = ctx.first_mesh(s.line_order)
@@ -584,8 +586,6 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
                 candidates.append(_solve_pass(ctx, mesh, other))
             except ClosureError as e:
                 errors.append(str(e))
-    # a long element cannot follow the nominal near a fold of the chart: there even the
-    # nominal's z, moved onto A z = F, can leave the region where q_m closes
     finer = mesh
     for _ in range(_FINER_FIRST_MESHES):
         if candidates or ctx.out_of_time():

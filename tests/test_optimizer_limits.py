@@ -265,8 +265,8 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     result = plan(bench_random_problem("rrrrr", 1, 29))
     fold = next(r for r in result.window_results if abs(r.t0 - 0.97) < 5e-3)
     assert fold.stop in ("converged", "mesh_limit") and fold.samples is not None
-    nominal = next(w for w in result.windows if abs(w.t0 - 0.97) < 5e-3).nominal.squared
-    assert fold.iterations[fold.kept].measured_objective < 0.2 * nominal
+    spliced = slice(fold.i0, fold.i_f + 1)  # the plan's own samples there, both measured
+    assert np.sum(result.inst_plan[spliced] ** 2) < 0.2 * np.sum(result.inst_nominal[spliced] ** 2)
     others = [r.stop for r in result.window_results if r is not fold]
     assert others == ["converged"] * 3
     assert not result.usage_plan.violations

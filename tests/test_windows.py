@@ -220,16 +220,13 @@ def test_no_splice_lifts_a_sample_outside_the_windows_above_the_threshold(c3_pla
     res = c3_plans[name]
     inside = np.zeros(len(res.q), dtype=bool)
     for w in res.windows:
-        # stencils that see window samples only; a window at the trajectory's start is all
-        # start transient (see _jerk_ends)
+        # stencils that see window samples only
         inside[w.i0 + 2 : w.i_f - 1] = True
-        if w.i0 == 2:
-            inside[: w.i_f + 2] = True
         if w.i0 == 3:
-            # a window at the first sample with a jerk (windows start at 3 since 012d637,
-            # which left the exemption above dead): its start junction samples are the
-            # motion's first, where the jerk turns from the nominal's rest at the rate the
-            # snap price sets, and the junction bound below checks them
+            # a window at the first sample with a jerk (windows start there since 012d637;
+            # this exempted the whole window at 2 before): its start junction samples are
+            # the motion's first, where the jerk turns from the nominal's rest at the rate
+            # the snap price sets, and the junction bound below checks them
             inside[w.i0 - 1 : w.i0 + 2] = True
     outside = ~inside
     created = (
@@ -344,12 +341,12 @@ def test_held_end_elements_leave_the_jerk_room_to_turn(source):
         problem = bench_random_problem("rrrtt", int(seed), int(index))
     else:
         problem = build(load_config(ROOT / "configs" / f"{source}.yaml"))
+    assert problem.optimizer.held_order == 8  # squared: the snap price sets the turn
     base = plan(problem, optimize=False)
     w = base.windows[0]
     assert w.t0 < 0.01
     default = _optimize(problem, base, w)
     stiff = _optimize(problem, base, w, end_order=6)
-    assert problem.optimizer.held_order == 8  # squared: the snap price sets the turn
     assert default.stop == "converged" and len(default.iterations) <= 3
     assert len(stiff.iterations) >= 5
     ours = default.iterations[default.kept].measured_objective
@@ -371,6 +368,26 @@ def test_a_mesh_iteration_whose_closure_fails_steps_back():
     assert r.status.startswith("closure failed on mesh iteration 3 (injected")
     assert r.samples is not None and r.kept is not None and r.kept < len(r.iterations)
     assert "kept mesh iteration" in r.status
+
+
+def test_a_first_mesh_that_closes_nowhere_is_refined_everywhere():
+    """When no start closes on the first mesh (nor with short ends or another z), the
+    first mesh refined everywhere is tried: the window is spliced from there, and says so."""
+    problem, base, w = _window("rrrrr_constrained", 6.18)
+    first: list[WindowProblem] = []
+
+    def failing(prob, z0, **kw):
+        if not first:
+            first.append(prob)
+        if prob.nz <= first[0].nz:  # every solve on a mesh no larger than the first
+            raise ClosureError("injected: the closure of q_m did not converge")
+        return solve(prob, z0, **kw)
+
+    r = _optimize(problem, base, w, failing, extra_starts=())
+    assert r.samples is not None and r.stop in ("converged", "element_budget"), r.status
+    assert any(n.startswith("a finer first mesh") for n in r.notes), r.notes
+    coarse = [(e.t0, e.t1, e.order) for e in first[0].mesh]
+    assert r.iterations[0].elements != coarse  # the first kept mesh is the refined one
 
 
 def test_a_closure_failure_in_the_re_meshing_refines_everywhere(monkeypatch):

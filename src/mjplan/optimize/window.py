@@ -172,7 +172,9 @@ class OptimizerSettings:
 
     @property
     def held_order(self) -> int:
-        """The held end elements' order: ``end_order``, or 8 for ``squared`` and 6 for ``norm``.
+        """The held end elements' order: ``end_order``, or 8 (``squared``) or 6 (``norm``).
+
+        Neither above ``max_order``.
 
         ``squared`` prices the snap on them, and that price sets how fast the jerk turns; the
         order only has to leave the turn room. At 6 the jerk on a held element is a cubic,
@@ -186,7 +188,7 @@ class OptimizerSettings:
         """
         if self.end_order is not None:
             return self.end_order
-        return 8 if self.objective == "squared" else 6
+        return min(8 if self.objective == "squared" else 6, self.max_order)
 
     @property
     def continuity(self) -> int:
@@ -521,9 +523,10 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     ``line_order`` and solved there, so every start is measured on the same transcription.
     When no start closes, the first start is tried on the first mesh with short end
     elements (:func:`~mjplan.optimize.remesh.split_ends`), then with z re-chosen along the
-    nominal's motion, then (with that z) on the first mesh refined everywhere, once and
-    twice: near a fold of the chart a long element cannot follow the nominal, and even the
-    nominal's z moved onto ``A z = F`` can leave the region where q_m closes.
+    nominal's motion, then (with that z, where one was chosen) on the first mesh refined
+    everywhere, once and twice (within ``max_elements``): near a fold of the chart a long
+    element cannot follow the nominal, and even the nominal's z moved onto ``A z = F`` can
+    leave the region where q_m closes.
     """
     s = ctx.settings
     mesh = ctx.first_mesh(s.line_order)
@@ -593,6 +596,8 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
         finer = ensure_freedom(
             refine_all(finer, s.order_step, s.max_order), ctx.ends(), s.max_order
         )
+        if len(finer) > s.max_elements:
+            break
         try:
             candidates.append(_solve_pass(ctx, finer, other or par))
         except ClosureError as e:

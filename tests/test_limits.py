@@ -9,7 +9,14 @@ from conftest import URDF
 from test_runs import _config, _plan
 
 from mjplan.exceptions import ShapeError
-from mjplan.limits import JointLimits, LimitError, limit_usage, motion_rates
+from mjplan.limits import (
+    CHECK_SLACK,
+    JointLimits,
+    LimitError,
+    limit_usage,
+    motion_rates,
+    onto_position_limits,
+)
 from mjplan.nominal import JointLimitPenalty, NominalSettings, plan_nominal
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
@@ -32,6 +39,51 @@ def _inside(robot: Robot, q: np.ndarray, T: float, limits: JointLimits) -> None:
     assert np.all(q >= limits.lower - 1e-12) and np.all(q <= limits.upper + 1e-12)
     vel = (q[2:] - q[:-2]) / (2 * T)
     assert np.all(np.abs(vel) <= limits.velocity * (1 + 1e-9))
+
+
+def test_round_off_past_a_position_limit_is_put_on_it_and_nothing_else_moves():
+    lim = JointLimits(
+        ("a", "b"),
+        np.array([-1.0, -np.inf]),
+        np.array([0.5, np.inf]),
+        np.array([2.0, 3.0]),
+        np.array([np.inf, 40.0]),
+        np.array([np.inf, np.inf]),
+        (False, True),
+    )
+    slack = CHECK_SLACK * 0.75  # of a's half-stroke
+    q = np.array(
+        [
+            [0.5 + 0.5 * slack, 1e9],  # past a's upper limit by round-off; b has none
+            [-1.0 - 0.9 * slack, -1e9],  # past a's lower one by round-off
+            [0.5 + 2.0 * slack, 0.0],  # farther: left for the checks to find
+            [0.2, 0.3],  # inside: untouched
+        ]
+    )
+    out = onto_position_limits(q, lim)
+    assert out[0, 0] == 0.5 and out[1, 0] == -1.0
+    assert (
+        out[2, 0] == q[2, 0] and np.array_equal(out[3], q[3]) and np.array_equal(out[:, 1], q[:, 1])
+    )
+    assert q[0, 0] > 0.5  # the input is not written
+
+
+def test_a_random_gantry_plan_riding_a_position_limit_stays_inside_it():
+    """bench_random's gantry_arm path 28 (seed 0): the nominal holds shoulder_pan_joint on
+    its lower limit, and the closure of a window riding it landed 2.1e-9 rad past it
+    (inside the checks' relative slack, outside the URDF limit). The spliced plan is inside
+    every position limit exactly, and on the path."""
+    from conftest import bench_random_problem
+
+    from mjplan.planner import plan
+
+    problem = bench_random_problem("gantry_arm", 0, 28)
+    result = plan(problem)
+    robot = problem.robot
+    assert any(r.samples is not None for r in result.window_results)
+    assert np.all(result.q >= robot.lower) and np.all(result.q <= robot.upper)
+    assert result.plan_tracking_error < 1e-8
+    assert not result.usage_plan.violations
 
 
 def test_usage_against_a_direct_computation():

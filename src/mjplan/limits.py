@@ -304,6 +304,25 @@ def limit_usage(q: ArrayLike, period: float, limits: JointLimits) -> LimitUsage:
     return LimitUsage(fraction=fraction, worst=worst)
 
 
+def onto_position_limits(q: ArrayLike, limits: JointLimits) -> FloatArray:
+    """``q`` (N, n) with the positions that pass a limit by round-off put on it.
+
+    A closure solved to the task's tolerance lands a joint that rides its position limit
+    (where the nominal is held on it) a few 1e-9 to either side of it: inside the checks'
+    :data:`CHECK_SLACK`, but outside the URDF limit a controller enforces. Positions past a
+    limit by no more than that slack of the half-stroke are put on the limit (the tool
+    moves by the joint's share of a few 1e-9); farther ones are left for the checks.
+    """
+    qq = np.array(q, dtype=float)
+    _, half = stroke(limits.lower, limits.upper)
+    slack = CHECK_SLACK * half
+    low = (qq < limits.lower) & (qq >= limits.lower - slack)
+    high = (qq > limits.upper) & (qq <= limits.upper + slack)
+    qq[low] = np.broadcast_to(limits.lower, qq.shape)[low]
+    qq[high] = np.broadcast_to(limits.upper, qq.shape)[high]
+    return qq
+
+
 def outside_limits(q: ArrayLike, period: float, limits: JointLimits) -> NDArray[np.bool_]:
     """The samples at which some joint is outside a limit (see the module doc), shape (N,)."""
     qq = np.asarray(q, dtype=float)

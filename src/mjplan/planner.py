@@ -38,6 +38,7 @@ from mjplan.limits import (
     LimitViolation,
     fit_speed,
     limit_usage,
+    onto_position_limits,
     outside_limits,
 )
 from mjplan.metrics import (
@@ -705,7 +706,7 @@ def _splice(
             costs.append((before, before))
             continue
         trial = q.copy()
-        trial[w.i0 : w.i_f + 1] = res.samples
+        trial[w.i0 : w.i_f + 1] = res.samples = onto_position_limits(res.samples, limits)
         inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
         after = jerk_cost(inst_after, T)
         # "better" in the objective that was minimized, measured the same way on samples

@@ -41,8 +41,9 @@ def _inside(robot: Robot, q: np.ndarray, T: float, limits: JointLimits) -> None:
     assert np.all(np.abs(vel) <= limits.velocity * (1 + 1e-9))
 
 
-def test_round_off_past_a_position_limit_is_put_on_it_and_nothing_else_moves():
-    lim = JointLimits(
+def _two_joints() -> JointLimits:
+    """Joint a: position, speed limits; joint b (prismatic): speed and acceleration only."""
+    return JointLimits(
         ("a", "b"),
         np.array([-1.0, -np.inf]),
         np.array([0.5, np.inf]),
@@ -51,6 +52,10 @@ def test_round_off_past_a_position_limit_is_put_on_it_and_nothing_else_moves():
         np.array([np.inf, np.inf]),
         (False, True),
     )
+
+
+def test_round_off_past_a_position_limit_is_put_on_it_and_nothing_else_moves():
+    lim = _two_joints()
     slack = CHECK_SLACK * 0.75  # of a's half-stroke
     q = np.array(
         [
@@ -90,15 +95,7 @@ def test_usage_against_a_direct_computation():
     rng = np.random.default_rng(0)
     T = 0.01
     q = np.cumsum(rng.normal(size=(50, 2)), axis=0) * 0.01
-    lim = JointLimits(
-        ("a", "b"),
-        np.array([-1.0, -np.inf]),
-        np.array([0.5, np.inf]),
-        np.array([2.0, 3.0]),
-        np.array([np.inf, 40.0]),
-        np.array([np.inf, np.inf]),
-        (False, True),
-    )
+    lim = _two_joints()
     use = limit_usage(q, T, lim)
     vel = np.array([(q[k + 1] - q[k - 1]) / (2 * T) for k in range(1, 49)])
     acc = np.array([(q[k + 1] - 2 * q[k] + q[k - 1]) / T**2 for k in range(1, 49)])

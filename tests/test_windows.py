@@ -171,16 +171,14 @@ def c3_plans() -> dict[str, PlanResult]:
 def _jerk_ends(res: PlanResult):
     """Per spliced window end with a jerk condition: (plan - nominal jerk, scale) there.
 
-    Windows that begin at the trajectory's start are left out: they hold the nominal's start
-    transient (jerks of 1e5 in the first samples, which issue 10's start removes), their
-    optimum still turns thousands of jerk units within 20 ms of their far end, and their
-    start is C2.
+    Windows start at sample 3 or later (where the nominal has a seven-point jerk), so the
+    trajectory's first and last windows are checked too.
     """
     T = res.problem.settings.period
     Q = np.array(res.problem.settings.Q)
     jn, jp = jerk_samples(res.nominal.q, T), jerk_samples(res.q, T)
     for w, r in zip(res.windows, res.window_results, strict=True):
-        if r.samples is None or w.i0 == 2:
+        if r.samples is None:
             continue
         interior = res.inst_plan[w.i0 + 2 : w.i_f - 1].max()
         for j, state in ((w.i0, w.start), (w.i_f, w.end)):

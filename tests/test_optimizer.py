@@ -66,6 +66,17 @@ def test_operators_are_exact_on_polynomials(n):
     )
 
 
+def test_the_compiled_vandermonde_is_numpys_bit_for_bit():
+    """The interpolation's Legendre Vandermonde matrix (compiled) is numpy's legvander,
+    every bit, at every order a mesh uses and at points inside, on and beyond [-1, 1]."""
+    from mjplan.optimize.operators import vandermonde
+
+    rng = np.random.default_rng(3)
+    for n in range(0, 15):
+        x = np.concatenate([rng.uniform(-1.0, 1.0, 40), [-1.0, 0.0, 1.0, -1.5, 2.0]])
+        np.testing.assert_array_equal(vandermonde(x, n), np.polynomial.legendre.legvander(x, n))
+
+
 # --------------------------------------------------------------------------- window problems
 SIX = """<?xml version="1.0"?>
 <robot name="planar6">
@@ -264,6 +275,38 @@ def test_a_taylor_start_is_taken_only_where_both_neighbours_agree():
     off = cubic.copy()
     off[1, 1, 0] = -50.0  # the right node's speed says the motion turns back between
     np.testing.assert_allclose(_positions_at(t, off, at)[:, 0], at, atol=1e-12)
+
+
+def test_taylor_starts_match_each_time_worked_out_alone():
+    """Many joints, unsorted times, times on and beyond the nodes, steps that agree and
+    steps that do not: each start is the one the rule gives for that time alone."""
+    from mjplan.optimize.problem import TAYLOR_AGREEMENT, _positions_at
+
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0.0, 0.2, 12))
+    w = np.array([1.0, 2.0, 3.0, 5.0])  # q_j = sin(w_j t + j) and its derivatives
+    phase = w[None, :] * t[:, None] + np.arange(4)
+    jets = np.stack([np.sin(phase), w * np.cos(phase), -(w**2) * np.sin(phase)])
+    jets = np.concatenate([jets, [-(w**3) * np.cos(phase)]])
+    jets[1, 6] += 0.5  # the steps from node 6 disagree with its neighbours'
+    at = rng.permutation(np.concatenate([rng.uniform(-0.02, 0.22, 80), t[[0, 3, 11]]]))
+    got = _positions_at(t, jets, at)
+    taken = set()
+    for b, tb in enumerate(at):
+        r = min(max(int(np.searchsorted(t, tb)), 1), t.size - 1)
+        steps = []
+        for k in (r - 1, r):
+            h = tb - t[k]
+            taylor = jets[0, k] + h * jets[1, k] + h**2 / 2 * jets[2, k] + h**3 / 6 * jets[3, k]
+            steps.append(taylor)
+        agree = bool(np.abs(steps[0] - steps[1]).max() <= TAYLOR_AGREEMENT)
+        taken.add(agree)
+        if agree:
+            want = steps[0] if tb - t[r - 1] <= t[r] - tb else steps[1]
+        else:
+            want = np.array([np.interp(tb, t, jets[0, :, j]) for j in range(4)])
+        np.testing.assert_allclose(got[b], want, rtol=0, atol=1e-12, err_msg=f"time {tb}")
+    assert taken == {True, False}  # both rules were exercised
 
 
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])

@@ -83,6 +83,24 @@ def test_c2_at_every_boundary(name):
 
 
 @pytest.mark.parametrize("name", list(TRAJ))
+def test_the_chart_is_each_primitives_polynomial_bit_for_bit(name):
+    """The compiled evaluation of the chart and its three derivatives, at unsorted times
+    across every primitive, is numpy's polyval of that time's own primitive's polynomial
+    and its derivatives, every bit (the coefficients' zero padding adds exact zeros)."""
+    traj = TRAJ[name]
+    rng = np.random.default_rng(1)
+    t = rng.permutation(np.concatenate([rng.uniform(0.0, traj.duration, 200), traj.breakpoints]))
+    y, idx = traj._chart_jet(t)
+    for b, k in enumerate(idx):
+        prim = traj.primitives[k]
+        assert prim.t0 <= t[b] <= prim.t1 or t[b] == traj.duration
+        for d in range(4):
+            c = np.polynomial.polynomial.polyder(prim.coef, d, axis=0)
+            want = np.polynomial.polynomial.polyval(t[b] - prim.t0, c)
+            np.testing.assert_array_equal(y[d, b], want, err_msg=f"{prim.kind} d={d}")
+
+
+@pytest.mark.parametrize("name", list(TRAJ))
 def test_derivatives_against_finite_differences(name):
     traj = TRAJ[name]
     rng = np.random.default_rng(0)

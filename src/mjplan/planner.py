@@ -61,7 +61,7 @@ from mjplan.nominal import (
     tracking_errors,
     unreachable,
 )
-from mjplan.optimize.manifold import load_kernels
+from mjplan.optimize.problem import load_kernels
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
 from mjplan.robot import Robot, example_urdf

@@ -36,6 +36,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan import jets
+from mjplan._jit import njit
 from mjplan.exceptions import MjplanError
 from mjplan.tasks import TaskSpace, quaternion_coeffs
 
@@ -440,31 +441,12 @@ class TaskTrajectory:
     def _chart_jet(self, t: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
         """Chart position and its 3 derivatives at times t; the primitive index per time.
 
-        Primitive by primitive: gathering each time's own coefficients would copy 4 x width
-        x dims numbers per time (11 MB for the nominal's 19,716 samples), where a
-        primitive's broadcast over its times costs nothing. Horner's rule as numpy's
-        polyval runs it (the zero padding adds exact zeros).
+        Each time by its own primitive's coefficients, compiled (:func:`_horner`).
         """
         idx = np.searchsorted(self._t0, t, side="right") - 1
         idx = np.clip(idx, 0, len(self.primitives) - 1)
-        coef = self._coef  # (4, primitives, width, dims)
-        out = np.empty((4, t.size, coef.shape[3]))
-        if not t.size:
-            return out, idx
-        # sorted times (what every caller passes) hold each primitive's as one run
-        ordered = bool(np.all(idx[1:] >= idx[:-1]))
-        order = np.arange(t.size) if ordered else np.argsort(idx, kind="stable")
-        ks = idx[order]
-        cuts = np.flatnonzero(np.diff(ks)) + 1
-        for a, b in zip(np.r_[0, cuts], np.r_[cuts, t.size], strict=True):
-            k = ks[a]
-            rows = slice(int(a), int(b)) if ordered else order[a:b]
-            tau = (t[rows] - self._t0[k])[None, :, None]
-            c = coef[:, k]  # (4, width, dims)
-            o = np.repeat(c[:, None, -1], b - a, axis=1)
-            for j in range(c.shape[1] - 2, -1, -1):
-                o = c[:, None, j] + o * tau
-            out[:, rows] = o
+        out = np.empty((4, t.size, self._coef.shape[3]))
+        _horner(self._coef, self._t0, np.ascontiguousarray(t, dtype=float), idx, out)
         return out, idx
 
     def kind_at(self, t: float) -> str:
@@ -518,6 +500,28 @@ class TaskTrajectory:
         """Return ``(x, x', x'', x''')`` at one time [s]."""
         s = self.sample(np.array([t]))
         return s.value[0], s.xd[0, 0], s.xd[1, 0], s.xd[2, 0]
+
+
+@njit
+def _horner(
+    coef: FloatArray, t0: FloatArray, t: FloatArray, idx: NDArray[np.intp], out: FloatArray
+) -> None:  # pragma: no cover - compiled; tested through TaskTrajectory.sample
+    """Write ``out[d, b] = sum_j coef[d, idx[b], j] (t[b] - t0[idx[b]])^j``, Horner's rule.
+
+    Horner's rule as numpy's ``polyval`` runs it (the coefficients' zero padding above a
+    primitive's degree adds exact zeros). Compiled: the windows sample a few dozen times
+    at once, where numpy's array operations per primitive cost more than the arithmetic.
+    """
+    width = coef.shape[2]
+    for b in range(t.size):
+        k = idx[b]
+        tau = t[b] - t0[k]
+        for d in range(coef.shape[0]):
+            for m in range(coef.shape[3]):
+                o = coef[d, k, width - 1, m]
+                for j in range(width - 2, -1, -1):
+                    o = coef[d, k, j, m] + o * tau
+                out[d, b, m] = o
 
 
 def _turn(u: FloatArray, v: FloatArray) -> FloatArray:

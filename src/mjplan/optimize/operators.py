@@ -17,6 +17,8 @@ import numpy as np
 import numpy.polynomial.legendre as leg
 from numpy.typing import NDArray
 
+from mjplan._jit import njit
+
 FloatArray = NDArray[np.float64]
 
 
@@ -43,14 +45,14 @@ class Operators:
 
         Derivatives are with respect to tau; divide by (h/2)^d for time.
         """
-        V = leg.legvander(np.atleast_1d(tau), self.n)
+        V = vandermonde(np.atleast_1d(np.asarray(tau, dtype=float)), self.n)
         return V @ _derivative_of_coefficients(self.n, derivative) @ self.Linv
 
     def evaluations(self, tau: FloatArray, count: int = 4) -> list[FloatArray]:
         """Return :meth:`evaluation` for derivatives 0 .. count-1 (one Vandermonde), count <= 4."""
         if not 1 <= count <= 4:
             raise ValueError(f"evaluations of derivatives 0 .. 3 only; got count {count}")
-        V = leg.legvander(np.atleast_1d(tau), self.n)
+        V = vandermonde(np.atleast_1d(np.asarray(tau, dtype=float)), self.n)
         return [V @ M for M in _node_maps(self.n)[:count]]
 
     def at_gauss(self) -> tuple[FloatArray, ...]:
@@ -60,6 +62,27 @@ class Operators:
     def end_row(self, tau: float, derivative: int) -> FloatArray:
         """Row of :meth:`evaluation` at a single point (cached: the element ends recur)."""
         return _end_row(self.n, float(tau), derivative)
+
+
+@njit
+def vandermonde(x: FloatArray, n: int) -> FloatArray:  # pragma: no cover - compiled
+    """The Legendre Vandermonde matrix ``V[k, i] = P_i(x[k])``, shape (len(x), n + 1).
+
+    numpy's ``legvander``, compiled: the same forward recurrence in the same order, so the
+    same bits (a test holds it to that). numpy's runs each degree as a few array
+    operations, 45 us for 112 points at order 8 against 1 us here, and every evaluation of
+    z between the nodes (the splice's samples, the mesh test's points) asks for one per
+    element.
+    """
+    k = x.size
+    v = np.empty((k, n + 1))
+    for j in range(k):
+        v[j, 0] = 1.0
+        if n > 0:
+            v[j, 1] = x[j]
+        for i in range(2, n + 1):
+            v[j, i] = (v[j, i - 1] * x[j] * (2 * i - 1) - v[j, i - 2] * (i - 1)) / i
+    return v
 
 
 @cache

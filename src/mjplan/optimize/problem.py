@@ -20,13 +20,14 @@ the cost gradient is its contraction.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cache, cached_property
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
+from mjplan._jit import njit
 from mjplan.exceptions import ShapeError
 from mjplan.limits import JointLimits
 from mjplan.metrics import BoundaryState
@@ -41,8 +42,9 @@ from mjplan.optimize.manifold import (
     minimum_jerk,
     project_batch,
 )
+from mjplan.optimize.manifold import load_kernels as load_closure_kernels
 from mjplan.optimize.mesh import Element
-from mjplan.optimize.operators import operators
+from mjplan.optimize.operators import operators, vandermonde
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskSample, TaskTrajectory
@@ -339,25 +341,32 @@ class WindowProblem:
         ``turn`` seconds (the two terms balance at that width). The quadrature is exact:
         z'''' is a polynomial of degree n - 4 on an element of order n.
         """
-        rows, cols, vals = [], [], []
+        rows: list[NDArray[np.intp]] = []
+        cols: list[NDArray[np.intp]] = []
+        vals: list[FloatArray] = []
         Qz = self.Q[list(self.par.z)]
         row = 0
         for i, el in enumerate(self.mesh):
             if not el.held or turn <= 0.0 or el.order < 4:
                 continue
             ops = operators(el.order)
-            E4 = ops.evaluation(ops.nodes[1:], 4) * (2.0 / el.h) ** 4
+            E4 = _snap_at_gauss(el.order) * (2.0 / el.h) ** 4
             w = 0.5 * el.h * ops.weights
             base = int(self._offsets[i])
-            for b in range(el.order):
-                for c in range(self.r):
-                    scale = turn * np.sqrt(w[b] * Qz[c])
-                    for j, v in enumerate(E4[b]):
-                        rows.append(row)
-                        cols.append((base + j) * self.r + c)
-                        vals.append(scale * v)
-                    row += 1
-        return sparse.csr_matrix((vals, (rows, cols)), shape=(row, self.nz))
+            n, r = el.order, self.r
+            # row b * r + c: Gauss point b, z joint c, over the element's node columns j
+            scale = turn * np.sqrt(w[:, None] * Qz[None, :])  # (n, r)
+            vals.append((scale[:, :, None] * E4[:, None, :]).reshape(-1))
+            rows.append(np.repeat(row + np.arange(n * r), n + 1))
+            node_cols = (base + np.arange(n + 1))[None, :] * r + np.arange(r)[:, None]  # (r, n+1)
+            cols.append(np.broadcast_to(node_cols, (n, r, n + 1)).reshape(-1))
+            row += n * r
+        if not vals:
+            return sparse.csr_matrix((row, self.nz))
+        return sparse.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(row, self.nz),
+        )
 
     def constraint_residual(self, z: FloatArray) -> FloatArray:
         """Return ``A z - F`` (each derivative row in a time unit of its element)."""
@@ -707,6 +716,21 @@ class WindowProblem:
 TAYLOR_AGREEMENT = 1e-3
 
 
+def load_kernels(robot: Robot, task: TaskSpace) -> None:
+    """Load the windows' compiled kernels into this process (from numba's cache).
+
+    The closure's (:func:`mjplan.optimize.manifold.load_kernels`), the interpolation's
+    (:func:`~mjplan.optimize.operators.vandermonde`) and the closure's warm starts'
+    (:func:`_taylor_starts`). A pool's workers forked afterwards share them; otherwise
+    each loads them on its first window (60 ms on a slow machine), inside that window's
+    time and budget.
+    """
+    load_closure_kernels(robot, task)
+    vandermonde(np.zeros(1), 1)
+    right = np.ones(1, dtype=np.intp)
+    _taylor_starts(np.zeros(2), np.zeros((4, 2, 1)), np.zeros(1), right, 1.0, np.zeros((1, 1)))
+
+
 def _positions_at(t: FloatArray, q: FloatArray, at: FloatArray) -> FloatArray:
     """Positions at times ``at`` from positions (N, n) or jets (4, N, n) known at ``t``.
 
@@ -722,18 +746,60 @@ def _positions_at(t: FloatArray, q: FloatArray, at: FloatArray) -> FloatArray:
     if qq.ndim == 2:
         return between
     right = np.clip(np.searchsorted(t, at), 1, t.size - 1)
+    _taylor_starts(
+        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(qq),
+        np.ascontiguousarray(at, dtype=float), right, TAYLOR_AGREEMENT, between,
+    )  # fmt: skip
+    return between
 
-    def taylor(k: NDArray[np.intp]) -> FloatArray:
-        h = (at - t[k])[:, None]
-        return np.asarray(qq[0][k] + h * (qq[1][k] + h / 2.0 * (qq[2][k] + h / 3.0 * qq[3][k])))
 
-    left_step, right_step = taylor(right - 1), taylor(right)
-    nearer = np.where((at - t[right - 1] <= t[right] - at)[:, None], left_step, right_step)
-    # where the steps from the two nodes disagree the jets do not describe the motion
-    # between them (a fold of the chart near: Newton started there can land on the other
-    # branch), and the positions interpolated are the safer start
-    agree = np.max(np.abs(left_step - right_step), axis=1) <= TAYLOR_AGREEMENT
-    return np.where(agree[:, None], nearer, between)
+@njit
+def _taylor_starts(
+    t: FloatArray,
+    jets: FloatArray,
+    at: FloatArray,
+    right: NDArray[np.intp],
+    agreement: float,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested through _positions_at
+    """Put the nearer node's Taylor step into ``out[b]`` where both neighbours' agree.
+
+    ``right[b]`` is the node after ``at[b]`` (at least 1); ``out`` holds the positions
+    interpolated, kept where the steps disagree: there the jets do not describe the motion
+    between the nodes (a fold of the chart near: Newton started there can land on the
+    other branch), and the positions interpolated are the safer start. Compiled: the
+    splice's hundreds of samples make the array expression's temporaries cost more than
+    the closure it starts (the same operations in the same order: the same bits).
+    """
+    n = jets.shape[2]
+    left_step = np.empty(n)
+    right_step = np.empty(n)
+    for b in range(at.size):
+        r = right[b]
+        for side in range(2):
+            k = r - 1 + side
+            h = at[b] - t[k]
+            step = left_step if side == 0 else right_step
+            for j in range(n):
+                step[j] = jets[0, k, j] + h * (
+                    jets[1, k, j] + h / 2.0 * (jets[2, k, j] + h / 3.0 * jets[3, k, j])
+                )
+        worst = 0.0
+        for j in range(n):
+            worst = max(worst, abs(left_step[j] - right_step[j]))
+        if worst <= agreement:
+            nearer = left_step if at[b] - t[r - 1] <= t[r] - at[b] else right_step
+            for j in range(n):
+                out[b, j] = nearer[j]
+
+
+@cache
+def _snap_at_gauss(n: int) -> FloatArray:
+    """The fourth derivative in tau at the Gauss points from the node values, order n."""
+    ops = operators(n)
+    out = ops.evaluation(ops.nodes[1:], 4)
+    out.setflags(write=False)  # shared by every problem
+    return out
 
 
 def _jets(state: BoundaryState) -> tuple[FloatArray, ...]:

@@ -1,7 +1,7 @@
 """mjplan's windows against the tool a user would pick instead: CasADi + IPOPT, exact Hessian.
 
 Run: .venv/bin/pip install -e ".[bench]" && .venv/bin/python bench/bench_peer.py
-     [--configs NAME ...] [--tol 1e-8] [--ends c3|positions]
+     [--configs NAME ...] [--tol 1e-8] [--ends c3|positions] [--repeats 3]
 
 For every high-jerk window of each config (default: the four thesis configs), mjplan's plan
 is made with default settings (one worker, so each window's ``solve_s`` is its own time).
@@ -33,6 +33,9 @@ paid.
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
 times and their ratio; then the medians and how many windows are within 1 % (or lower).
+The machine is shared and noisy, so each time is the median of ``--repeats`` runs: the
+plan made that many times (its windows' ``solve_s``), each peer's NLP solved that many
+times from the same start (IPOPT's wall time); the plans must come out the same.
 """
 
 from __future__ import annotations
@@ -127,8 +130,11 @@ def peer_window(
     tol: float,
     inside: int = C3_INSIDE,
     limits: JointLimits | None = None,
+    repeats: int = 1,
 ) -> tuple[np.ndarray, float, str]:
     """Solve one window on the sample grid; return the samples, IPOPT's wall time, status.
+
+    The NLP is solved ``repeats`` times from the same start; the wall time is their median.
 
     ``inside`` window samples next to each end are held at the nominal's besides the end
     samples themselves (3: the five-point jerk at the junction samples is the nominal's).
@@ -199,11 +205,14 @@ def peer_window(
         "ipopt.max_iter": 500,
     }
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
-    start = time.perf_counter()
-    sol = solver(
-        x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=ca.DM(lbg), ubg=ca.DM(ubg), lbx=lbx, ubx=ubx
-    )
-    wall = time.perf_counter() - start
+    walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        sol = solver(
+            x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=ca.DM(lbg), ubg=ca.DM(ubg), lbx=lbx, ubx=ubx
+        )
+        walls.append(time.perf_counter() - start)
+    wall = statistics.median(walls)
     out = q_nom.copy()
     out[a : b + 1] = np.asarray(sol["x"]).reshape(n, b - a + 1).T
     return out, wall, str(solver.stats()["return_status"])
@@ -249,6 +258,7 @@ def main() -> None:
     parser.add_argument("--configs", nargs="+", default=THESIS)
     parser.add_argument("--tol", type=float, default=1e-8)
     parser.add_argument("--ends", choices=("c3", "positions"), default="c3")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per time (median)")
     args = parser.parse_args()
     inside = C3_INSIDE if args.ends == "c3" else 0
     cost_ratios, time_ratios = [], []
@@ -256,7 +266,7 @@ def main() -> None:
     steps: list[tuple[float, float]] = []
     peaks: list[tuple[float, float]] = []
     jumps: list[tuple[float, float]] = []
-    print(f"peer's ends: {args.ends}")
+    print(f"peer's ends: {args.ends}; times: medians of {args.repeats} runs")
     print(
         f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
         f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s} "
@@ -265,16 +275,24 @@ def main() -> None:
     )
     for name in args.configs:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
-        result = plan(dataclasses.replace(problem, workers=1))
+        serial = dataclasses.replace(problem, workers=1)
+        runs = [plan(serial) for _ in range(args.repeats)]
+        result = runs[0]
+        if any(not np.array_equal(r.q, result.q) for r in runs[1:]):
+            raise SystemExit(f"{name}: the repeated plans differ")
+        solve_s = [
+            statistics.median(r.window_results[k].solve_s for r in runs)
+            for k in range(len(result.windows))
+        ]
         fk = casadi_tool(problem.robot)
         T, Q = problem.settings.period, np.asarray(problem.settings.Q)
         limits = problem.settings.limits_of(problem.robot)
         nominal = result.nominal
-        for w, wr in zip(result.windows, result.window_results, strict=True):
+        for w, ours_s in zip(result.windows, solve_s, strict=True):
             ours = _squared(result.q, T, Q, w.i0, w.i_f)
             q_peer, wall, status = peer_window(
                 fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside,
-                limits,
+                limits, args.repeats,
             )  # fmt: skip
             theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
             # the peer's samples are a motion too: on the path, inside the limits
@@ -282,7 +300,7 @@ def main() -> None:
             usage = limit_usage(q_peer, T, limits)
             checks.append((track, not usage.violations))
             cost_ratios.append(ours / theirs)
-            time_ratios.append(wall / wr.solve_s)
+            time_ratios.append(wall / ours_s)
             # how far each moves the jerk off the nominal's where it joins it (the plan's
             # junction measure): mjplan's C3 splice matches it at the junction instant, the
             # peer's c3 ends at the junction samples, its positions ends not at all
@@ -297,7 +315,7 @@ def main() -> None:
             jumps.append((jump[0] / peak[0], jump[1] / peak[1]))
             print(
                 f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
-                f"{ours / theirs:7.4f} {wr.solve_s:10.3f} {wall:9.3f} {wall / wr.solve_s:11.1f} "
+                f"{ours / theirs:7.4f} {ours_s:10.3f} {wall:9.3f} {wall / ours_s:11.1f} "
                 f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g} "
                 f"{jump[0] / peak[0]:11.3f} {jump[1] / peak[1]:10.3f}  {status}",
                 flush=True,

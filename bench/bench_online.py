@@ -8,7 +8,11 @@ For each config (default: every shipped one), planned K times with default setti
 the median over the runs of the slowest window's solve time over its traverse time
 (tf - t0), of the median window's, of the latency from the start of ``plan()`` to the
 first window being solved (what a controller could start executing once the nominal's
-first samples are out), and of ``total_s``.
+first samples are out), and of ``total_s``. Beside the first, the same ratio read the
+other way round: each window's median over the runs, and the slowest of those. A run's
+slowest window is a maximum, and on this shared machine one window in a run can take
+twice its time (the same window, the same work, a second later: half); the median of
+each window is its typical time, and its slowest the window that is slowest typically.
 
 Then the time budget: the budget config is planned K times without a budget, and K times
 with ``optimizer.time_budget`` set to ``budget-fraction`` of the unbudgeted runs' median
@@ -53,11 +57,13 @@ def online(names: list[str], repeat: int) -> None:
     print("per config, medians over the runs [s or ratio]")
     print(
         f"{'config':22s} {'windows':>7s} {'slowest solve/traverse':>23s} "
-        f"{'median solve/traverse':>22s} {'first window ready':>19s} {'total_s':>8s}"
+        f"{'slowest window median':>22s} {'median solve/traverse':>22s} "
+        f"{'first window ready':>19s} {'total_s':>8s}"
     )
     for name in names:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
         slowest, typical, latency, total = [], [], [], []
+        per_window: list[list[float]] = []
         count = 0
         for _ in range(repeat):
             result, first = timed_plan(problem)
@@ -66,11 +72,15 @@ def online(names: list[str], repeat: int) -> None:
             if ratios:
                 slowest.append(max(ratios))
                 typical.append(statistics.median(ratios))
+                per_window.append(ratios)
             if first is not None:
                 latency.append(first)
             total.append(result.timings["total_s"])
+        # the plans' windows are the same in every run: each one's median over the runs
+        window_medians = [statistics.median(r) for r in zip(*per_window, strict=True)]
         print(
-            f"{name:22s} {count:7d} {_median(slowest):23.3f} {_median(typical):22.3f} "
+            f"{name:22s} {count:7d} {_median(slowest):23.3f} "
+            f"{max(window_medians, default=float('nan')):22.3f} {_median(typical):22.3f} "
             f"{_median(latency):19.3f} {_median(total):8.3f}"
         )
 

@@ -100,6 +100,27 @@ def test_the_chart_is_each_primitives_polynomial_bit_for_bit(name):
             np.testing.assert_array_equal(y[d, b], want, err_msg=f"{prim.kind} d={d}")
 
 
+def test_the_rotation_series_are_numpys_polyval_bit_for_bit():
+    """The compiled polynomial evaluation behind the pose charts' exp map (its series and
+    their derivatives, at rotations up to a turn and beyond) is numpy's polyval, every bit;
+    and the series are what they stand for, sin(sqrt u) / sqrt u and (1 - cos(sqrt u)) / u."""
+    from mjplan.jets import _COSC, _SINC, _polyval
+
+    rng = np.random.default_rng(2)
+    u = np.concatenate([[0.0], rng.uniform(0.0, (2 * np.pi) ** 2, 300)])
+    for coef in (_SINC, _COSC):
+        c = coef.copy()
+        for _ in range(4):
+            want = np.polynomial.polynomial.polyval(u, c)
+            np.testing.assert_array_equal(_polyval(u, c), want)
+            c = c[1:] * np.arange(1, len(c))
+    s = np.sqrt(u[1:])
+    np.testing.assert_allclose(_polyval(u[1:], _SINC), np.sin(s) / s, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        _polyval(u[1:], _COSC), (1 - np.cos(s)) / u[1:], rtol=1e-10, atol=1e-14
+    )
+
+
 @pytest.mark.parametrize("name", list(TRAJ))
 def test_derivatives_against_finite_differences(name):
     traj = TRAJ[name]

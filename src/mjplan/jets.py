@@ -13,6 +13,8 @@ from math import comb
 import numpy as np
 from numpy.typing import NDArray
 
+from mjplan._jit import njit
+
 FloatArray = NDArray[np.float64]
 
 
@@ -124,9 +126,28 @@ _COSC = _series_coefficients(2)  # (1 - cos(sqrt u)) / u
 def _series_derivatives(coef: FloatArray, u: FloatArray, order: int) -> list[FloatArray]:
     out: list[FloatArray] = []
     c = coef.copy()
+    flat = np.ascontiguousarray(u, dtype=float).reshape(-1)
     for _ in range(order + 1):
-        out.append(np.asarray(np.polynomial.polynomial.polyval(u, c), dtype=float))
+        out.append(_polyval(flat, c).reshape(np.shape(u)))
         c = c[1:] * np.arange(1, len(c))
+    return out
+
+
+@njit
+def _polyval(x: FloatArray, c: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """Evaluate the polynomial ``c`` at a flat x: numpy's ``polyval``, compiled.
+
+    Horner's rule with the same operations in the same order, so the same bits (a test
+    holds it to that). The series have 30 terms, and numpy runs each as an array
+    operation; a pose trajectory's sample takes 8 of them (A, B and their derivatives),
+    and gantry_arm_pose's windows spent 8 % of their time there.
+    """
+    out = np.empty(x.size)
+    for b in range(x.size):
+        acc = c[-1] + x[b] * 0.0
+        for i in range(2, c.size + 1):
+            acc = c[-i] + acc * x[b]
+        out[b] = acc
     return out
 
 

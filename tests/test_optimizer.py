@@ -77,6 +77,28 @@ def test_the_compiled_vandermonde_is_numpys_bit_for_bit():
         np.testing.assert_array_equal(vandermonde(x, n), np.polynomial.legendre.legvander(x, n))
 
 
+def test_the_constraint_matrix_is_scipys_own_construction():
+    """A window problem's CSC matrices, built from their sorted entries, are what scipy's
+    construction from (row, col) pairs makes: the same entries in the same order (so the
+    same products), with empty columns and rows kept."""
+    from scipy import sparse
+
+    from mjplan.optimize.problem import _csc
+
+    rng = np.random.default_rng(4)
+    shape = (30, 90)
+    key = rng.choice(shape[0] * shape[1], 240, replace=False)  # distinct (row, col)
+    rows, cols = key // shape[1], key % shape[1]
+    data = rng.normal(size=key.size)
+    ours, theirs = _csc(data, rows, cols, shape), sparse.csc_matrix((data, (rows, cols)), shape)
+    for a, b in ((ours.data, theirs.data), (ours.indices, theirs.indices)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ours.indptr, theirs.indptr)
+    assert np.any(np.diff(ours.indptr) == 0)  # some columns are empty
+    z = rng.normal(size=shape[1])
+    np.testing.assert_array_equal(ours @ z, theirs @ z)
+
+
 # --------------------------------------------------------------------------- window problems
 SIX = """<?xml version="1.0"?>
 <robot name="planar6">

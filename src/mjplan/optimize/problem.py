@@ -319,17 +319,9 @@ class WindowProblem:
                 ze[d][c] * last**d for d in range(len(ze))
             ]
         rr, cc, vv = np.array(rows), np.array(cols), np.array(vals)
-        A = sparse.csc_matrix(
-            (
-                np.tile(vv, r),
-                (
-                    np.concatenate([rr + c * per for c in range(r)]),
-                    np.concatenate([cc + c for c in range(r)]),
-                ),
-            ),
-            shape=(r * per, self.nz),
-        )
-        return A, F
+        all_rows = np.concatenate([rr + c * per for c in range(r)])
+        all_cols = np.concatenate([cc + c for c in range(r)])
+        return _csc(np.tile(vv, r), all_rows, all_cols, (r * per, self.nz)), F
 
     def _snap_rows(self, turn: float) -> sparse.csr_matrix:
         r"""Rows R with :math:`\|R z\|^2 = turn^2 \int_{held} \|z''''\|_{Q_z}^2 dt`.
@@ -363,10 +355,10 @@ class WindowProblem:
             row += n * r
         if not vals:
             return sparse.csr_matrix((row, self.nz))
-        return sparse.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(row, self.nz),
-        )
+        # every row holds its element's n + 1 node columns, ascending: CSR as it stands
+        data, indices = np.concatenate(vals), np.concatenate(cols)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(np.concatenate(rows), minlength=row))])
+        return sparse.csr_matrix((data, indices, indptr), shape=(row, self.nz))
 
     def constraint_residual(self, z: FloatArray) -> FloatArray:
         """Return ``A z - F`` (each derivative row in a time unit of its element)."""
@@ -791,6 +783,19 @@ def _taylor_starts(
             nearer = left_step if at[b] - t[r - 1] <= t[r] - at[b] else right_step
             for j in range(n):
                 out[b, j] = nearer[j]
+
+
+def _csc(
+    data: FloatArray, rows: NDArray[np.intp], cols: NDArray[np.intp], shape: tuple[int, int]
+) -> sparse.csc_matrix:
+    """The CSC matrix of distinct (row, col) entries, sorted as scipy sorts them itself.
+
+    Column by column, rows ascending in each: what ``csc_matrix((data, (rows, cols)))``
+    makes, without its COO conversion (half a window problem's construction time).
+    """
+    order = np.lexsort((rows, cols))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
+    return sparse.csc_matrix((data[order], rows[order], indptr), shape=shape)
 
 
 @cache

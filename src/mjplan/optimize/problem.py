@@ -221,6 +221,12 @@ class WindowProblem:
 
     def _reference_q(self, t: FloatArray) -> FloatArray:
         ts, qs = self.reference
+        # the samples around t only: np.interp copies each (strided) column it is given,
+        # and the reference is the whole nominal (a column of the thesis's is 160 kB)
+        if t.size:
+            lo = max(int(np.searchsorted(ts, t.min())) - 1, 0)
+            hi = min(int(np.searchsorted(ts, t.max())) + 2, ts.size)
+            ts, qs = ts[lo:hi], qs[lo:hi]
         return np.stack([np.interp(t, ts, qs[:, j]) for j in range(qs.shape[1])], axis=1)
 
     def warm_start(self, t: FloatArray) -> FloatArray:
@@ -276,7 +282,9 @@ class WindowProblem:
         C2 where elements meet, C3 next to a held element (:func:`joint_conditions`).
         """
         r, E = self.r, len(self.mesh)
-        rows, cols, vals = [], [], []
+        rows: list[NDArray[np.intp]] = []
+        cols: list[NDArray[np.intp]] = []
+        vals: list[FloatArray] = []
         zi = list(self.par.z)
         zs = [np.asarray(v)[zi] for v in _jets(self.start)[: self.continuity]]
         ze = [np.asarray(v)[zi] for v in _jets(self.end)[: self.continuity]]
@@ -288,37 +296,33 @@ class WindowProblem:
         # otherwise 1e6 times its position row, and the projection onto A z = F and the QP
         # lose the constraints to round-off). The rows of every z joint are alike: written
         # once for the first, then repeated for the others, their columns shifted by one.
-        def put(row: int, el: int, tau: float, d: int, sign: float, unit: float) -> None:
+        def put(row: int, el: int, side: int, k: int, sign: float, unit: float) -> None:
+            """Rows row .. row + k - 1: derivatives 0 .. k - 1 at element el's end ``side``."""
             e = self.mesh[el]
-            w = operators(e.order).end_row(tau, d) * (unit * 2.0 / e.h) ** d
-            base = int(self._offsets[el])
-            for j, v in enumerate(w):
-                if v != 0.0:
-                    rows.append(row)
-                    cols.append((base + j) * r)
-                    vals.append(sign * v)
+            scales = np.array([(unit * 2.0 / e.h) ** d for d in range(k)])
+            w = _end_rows(e.order)[side, :k] * scales[:, None]
+            d, j = np.nonzero(w)
+            rows.append(row + d)
+            cols.append((int(self._offsets[el]) + j) * r)
+            vals.append(-w[d, j] if sign < 0 else w[d, j])
 
         first, last = self.mesh[0].h / 2, self.mesh[-1].h / 2
-        row = 0
-        for d in range(len(zs)):
-            put(row, 0, -1.0, d, 1.0, first)
-            row += 1
+        put(0, 0, 0, len(zs), 1.0, first)
+        row = len(zs)
         for b in range(E - 1):
             unit = 0.25 * (self.mesh[b].h + self.mesh[b + 1].h)
-            for d in range(joins[b]):
-                put(row, b, 1.0, d, 1.0, unit)
-                put(row, b + 1, -1.0, d, -1.0, unit)
-                row += 1
-        for d in range(len(ze)):
-            put(row, E - 1, 1.0, d, 1.0, last)
-            row += 1
+            put(row, b, 1, joins[b], 1.0, unit)
+            put(row, b + 1, 0, joins[b], -1.0, unit)
+            row += joins[b]
+        put(row, E - 1, 1, len(ze), 1.0, last)
+        row += len(ze)
         per = row  # rows per z joint
         for c in range(r):
             F[c * per : c * per + len(zs)] = [zs[d][c] * first**d for d in range(len(zs))]
             F[(c + 1) * per - len(ze) : (c + 1) * per] = [
                 ze[d][c] * last**d for d in range(len(ze))
             ]
-        rr, cc, vv = np.array(rows), np.array(cols), np.array(vals)
+        rr, cc, vv = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         all_rows = np.concatenate([rr + c * per for c in range(r)])
         all_cols = np.concatenate([cc + c for c in range(r)])
         return _csc(np.tile(vv, r), all_rows, all_cols, (r * per, self.nz)), F
@@ -796,6 +800,19 @@ def _csc(
     order = np.lexsort((rows, cols))
     indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
     return sparse.csc_matrix((data[order], rows[order], indptr), shape=shape)
+
+
+@cache
+def _end_rows(n: int) -> FloatArray:
+    """Rows of derivatives 0 .. 3 at an element's ends from its node values, (2, 4, n + 1).
+
+    Side 0 is the left end (tau = -1), side 1 the right (tau = 1); in tau, as
+    :meth:`~mjplan.optimize.operators.Operators.end_row` gives them.
+    """
+    ops = operators(n)
+    out = np.stack([[ops.end_row(tau, d) for d in range(4)] for tau in (-1.0, 1.0)])
+    out.setflags(write=False)  # shared by every problem
+    return out
 
 
 @cache

@@ -116,6 +116,22 @@ def test_partials_against_finite_differences(robots, robot_name, task_name, seed
             assert rel_err(kin.partials[k - 1, j, 0], fd) <= TOL, (k, j)
 
 
+@pytest.mark.parametrize("task_name", TASKS)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_the_closures_partials_are_the_kinematics_own(robots, robot_name, task_name):
+    """The partials the closure's sensitivity takes (task_partials: no task value, no
+    derivatives) are task_kinematics', bit for bit, on a batch of random states; the
+    finite-difference test above holds those."""
+    from mjplan.kinematics import task_partials
+
+    robot, task = robots[robot_name], TaskSpace(task_name)
+    states = [random_state(robot.nq, seed) for seed in range(5)]
+    jets = np.stack([np.stack([s[k] for s in states]) for k in range(4)])  # (4, B, n)
+    kin = task_kinematics(robot, task, *jets)
+    assert kin.partials is not None
+    np.testing.assert_array_equal(task_partials(robot, task, jets), kin.partials)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("robot_name", ["rrrrr", "panda"])
 def test_axis_chart_derivatives_against_finite_differences(robots, robot_name, seed):

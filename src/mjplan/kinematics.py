@@ -623,6 +623,27 @@ def task_kinematics(
     return TaskKinematics(value=value, xd=xd, J=J, partials=part, chain=cj)
 
 
+def task_partials(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray:
+    r"""Return :math:`\partial x^{(k)}/\partial q^{(j)}` at a batch of joint jets.
+
+    What :func:`task_kinematics` returns as ``partials``, without the task's value and its
+    derivatives, which the closure's sensitivity (the only caller) does not use; nor are
+    the jets checked: they come from a closure.
+
+    Args:
+        robot: The robot.
+        task: The task space.
+        qjet: Joint positions, velocities, accelerations and jerks, shape (4, B, n).
+
+    Returns:
+        ``P[k-1, j]``, shape (3, 4, B, m, n).
+    """
+    qjet = np.ascontiguousarray(qjet, dtype=float)
+    cj = chain_jets(robot, qjet)
+    J = task.jacobian_jet(cj.Jv, cj.Jw, cj.R)
+    return _partials(task, cj, J, qjet)
+
+
 def _partials(task: TaskSpace, cj: ChainJets, J: FloatArray, qjet: FloatArray) -> FloatArray:
     """Return ``P[k-1, j] = d x^(k) / d q^(j)``, shape (3, 4, B, m, n)."""
     out = np.zeros((ORDER, ORDER + 1, *J.shape[1:]))

@@ -34,7 +34,7 @@ from mjplan.kinematics import (
     state_error_jacobian,
     state_work,
     task_kernel_args,
-    task_kinematics,
+    task_partials,
     task_value_jacobian,
 )
 from mjplan.projection import weight_factor
@@ -501,10 +501,7 @@ def closure_sensitivity(
     B, n = q.shape[1], q.shape[2]
     Jz: FloatArray = J[:, :, zi]
     inverse = np.linalg.inv(J[:, :, mi]) if Jm_inv is None else Jm_inv
-    k3 = task_kinematics(robot, task, q[0], q[1], q[2], q[3], partials=True)
-    P = k3.partials  # P[k-1, j] = dx^(k)/dq^(j), (B, m, n)
-    if P is None:  # pragma: no cover - asked for above
-        raise MjplanError("kinematics returned no partials")
+    P = task_partials(robot, task, q)  # P[k-1, j] = dx^(k)/dq^(j), (B, m, n)
     r = len(zi)
     dq = np.zeros((4, B, n, 4 * r))  # d q^(k) / d (z^(0..3))
     for k in range(4):

@@ -45,14 +45,14 @@ class Operators:
 
         Derivatives are with respect to tau; divide by (h/2)^d for time.
         """
-        V = vandermonde(np.atleast_1d(np.asarray(tau, dtype=float)), self.n)
+        V = vandermonde(np.ascontiguousarray(np.atleast_1d(tau), dtype=float), self.n)
         return V @ _derivative_of_coefficients(self.n, derivative) @ self.Linv
 
     def evaluations(self, tau: FloatArray, count: int = 4) -> list[FloatArray]:
         """Return :meth:`evaluation` for derivatives 0 .. count-1 (one Vandermonde), count <= 4."""
         if not 1 <= count <= 4:
             raise ValueError(f"evaluations of derivatives 0 .. 3 only; got count {count}")
-        V = vandermonde(np.atleast_1d(np.asarray(tau, dtype=float)), self.n)
+        V = vandermonde(np.ascontiguousarray(np.atleast_1d(tau), dtype=float), self.n)
         return [V @ M for M in _node_maps(self.n)[:count]]
 
     def at_gauss(self) -> tuple[FloatArray, ...]:

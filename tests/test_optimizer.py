@@ -405,6 +405,29 @@ def test_initial_guess_is_feasible_and_c2(problems, name):
     )
 
 
+@pytest.mark.parametrize("name", ["rrrtt", "panda"])
+def test_z_between_the_nodes_does_not_depend_on_the_order_of_the_times(problems, name):
+    """z and its derivatives at a time are the same whether the times come in order (each
+    element's a run), shuffled, or one at a time, on element boundaries and beyond the
+    window's ends too (clamped to the end elements)."""
+    prob = problems[name, "squared"]
+    z = prob.initial_guess()
+    t0, t1 = prob.mesh[0].t0, prob.mesh[-1].t1
+    rng = np.random.default_rng(7)
+    bounds = [e.t0 for e in prob.mesh] + [t1]
+    t = np.sort(np.concatenate([rng.uniform(t0 - 0.01, t1 + 0.01, 60), bounds]))
+    ordered = prob.z_at(z, t)
+    # to round-off: BLAS sums a product's rows in blocks, so a time's rounding depends on
+    # which others share its product (the jerk rows sum terms far larger than the sum)
+    scale = np.abs(ordered).max(axis=(1, 2))[:, None, None]
+    shuffle = rng.permutation(t.size)
+    shuffled = prob.z_at(z, t[shuffle])
+    assert np.all(np.abs(shuffled - ordered[:, shuffle]) <= 1e-9 * scale)
+    for k in rng.choice(t.size, 8, replace=False):
+        alone = prob.z_at(z, t[k : k + 1])[:, 0]
+        assert np.all(np.abs(alone - ordered[:, k]) <= 1e-9 * scale[:, 0])
+
+
 @pytest.mark.parametrize("objective", ["squared", "norm"])
 def test_solve_lowers_the_cost_and_keeps_the_constraints(problems, objective):
     prob = problems["rrrtt", objective]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cache, cached_property
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -187,6 +188,7 @@ class WindowProblem:
         self.quad_weights = np.concatenate(weights)
         self.gauss_times = np.concatenate(times)
         self._owner = np.concatenate(owner)
+        self._inner_bounds = np.array([e.t0 for e in self.mesh[1:]])  # where elements meet
         # rows of the Gauss nodes among all nodes (each element: left end, then Gauss points)
         self._gauss_rows = np.concatenate(
             [self._offsets[i] + np.arange(1, el.order + 1) for i, el in enumerate(self.mesh)]
@@ -382,12 +384,17 @@ class WindowProblem:
         Z = z.reshape(self.n_nodes, self.r)
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.zeros((count, tt.size, self.r))
-        bounds = np.array([e.t0 for e in self.mesh[1:]])
-        idx = np.searchsorted(bounds, tt, side="right")
-        for i in np.unique(idx):
-            sel = idx == i
+        idx = np.searchsorted(self._inner_bounds, tt, side="right")
+        groups: list[tuple[int, slice | NDArray[np.bool_]]]
+        if tt.size < 2 or bool(np.all(idx[1:] >= idx[:-1])):
+            # times in order (every caller's): each element's are one run, a slice
+            cuts = np.searchsorted(idx, np.arange(len(self.mesh) + 1))
+            groups = [(i, slice(a, b)) for i, (a, b) in enumerate(pairwise(cuts)) if b > a]
+        else:
+            groups = [(int(i), idx == i) for i in np.unique(idx)]
+        for i, sel in groups:
             el = self.mesh[i]
-            tau = np.clip(2.0 * (tt[sel] - el.t0) / el.h - 1.0, -1.0, 1.0)
+            tau = np.minimum(np.maximum(2.0 * (tt[sel] - el.t0) / el.h - 1.0, -1.0), 1.0)
             Zi = Z[self.element_slice(i)]
             for d, E_d in enumerate(operators(el.order).evaluations(tau, count)):
                 out[d, sel] = E_d * (2.0 / el.h) ** d @ Zi

@@ -33,9 +33,12 @@ paid.
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
 times and their ratio; then the medians and how many windows are within 1 % (or lower).
-The machine is shared and noisy, so each time is the median of ``--repeats`` runs: the
-plan made that many times (its windows' ``solve_s``), each peer's NLP solved that many
-times from the same start (IPOPT's wall time); the plans must come out the same.
+The machine is shared and its speed varies by up to 2x within seconds, so each time is
+the median of ``--repeats`` rounds, and a round makes the plan once (its windows'
+``solve_s``) and then solves every peer window once from the same start (IPOPT's wall
+time): both sides' times come from the same stretch of the machine's speed. One plan
+before the rounds finds the windows (and warms the process, as building the NLPs warms
+CasADi); the rounds' plans must come out the same.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import argparse
 import dataclasses
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -130,11 +134,11 @@ def peer_window(
     tol: float,
     inside: int = C3_INSIDE,
     limits: JointLimits | None = None,
-    repeats: int = 1,
-) -> tuple[np.ndarray, float, str]:
-    """Solve one window on the sample grid; return the samples, IPOPT's wall time, status.
+) -> Callable[[], tuple[np.ndarray, float, str]]:
+    """Write one window's NLP on the sample grid; return a function that solves it.
 
-    The NLP is solved ``repeats`` times from the same start; the wall time is their median.
+    Each call solves the NLP from the same start (the nominal) and returns the samples,
+    IPOPT's wall time and its status.
 
     ``inside`` window samples next to each end are held at the nominal's besides the end
     samples themselves (3: the five-point jerk at the junction samples is the nominal's).
@@ -205,17 +209,18 @@ def peer_window(
         "ipopt.max_iter": 500,
     }
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
-    walls = []
-    for _ in range(repeats):
+
+    def solve_once() -> tuple[np.ndarray, float, str]:
         start = time.perf_counter()
         sol = solver(
             x0=ca.vec(ca.DM(q_nom[a : b + 1])), lbg=ca.DM(lbg), ubg=ca.DM(ubg), lbx=lbx, ubx=ubx
         )
-        walls.append(time.perf_counter() - start)
-    wall = statistics.median(walls)
-    out = q_nom.copy()
-    out[a : b + 1] = np.asarray(sol["x"]).reshape(n, b - a + 1).T
-    return out, wall, str(solver.stats()["return_status"])
+        wall = time.perf_counter() - start
+        out = q_nom.copy()
+        out[a : b + 1] = np.asarray(sol["x"]).reshape(n, b - a + 1).T
+        return out, wall, str(solver.stats()["return_status"])
+
+    return solve_once
 
 
 def _window_jerk(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> np.ndarray:
@@ -276,31 +281,43 @@ def main() -> None:
     for name in args.configs:
         problem = build(load_config(ROOT / "configs" / f"{name}.yaml"))
         serial = dataclasses.replace(problem, workers=1)
-        runs = [plan(serial) for _ in range(args.repeats)]
-        result = runs[0]
-        if any(not np.array_equal(r.q, result.q) for r in runs[1:]):
-            raise SystemExit(f"{name}: the repeated plans differ")
-        solve_s = [
-            statistics.median(r.window_results[k].solve_s for r in runs)
-            for k in range(len(result.windows))
-        ]
+        result = plan(serial)  # the windows (and a warm process for the timed rounds)
         fk = casadi_tool(problem.robot)
         T, Q = problem.settings.period, np.asarray(problem.settings.Q)
         limits = problem.settings.limits_of(problem.robot)
         nominal = result.nominal
-        for w, ours_s in zip(result.windows, solve_s, strict=True):
+        task = problem.task.name
+        peers = [
+            peer_window(fk, task, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside, limits)
+            for w in result.windows
+        ]
+        # rounds of the plan and then every peer window, so that both sides' times are
+        # taken over the same stretch of this shared machine's (varying) speed
+        ours_s: list[list[float]] = [[] for _ in result.windows]
+        peer_s: list[list[float]] = [[] for _ in result.windows]
+        solved: list[tuple[np.ndarray, str]] = []
+        for _ in range(args.repeats):
+            again = plan(serial)
+            if not np.array_equal(again.q, result.q):
+                raise SystemExit(f"{name}: the repeated plans differ")
+            for k, wr in enumerate(again.window_results):
+                ours_s[k].append(wr.solve_s)
+            solved = []
+            for k, solve_once in enumerate(peers):
+                q_k, wall_k, status_k = solve_once()
+                peer_s[k].append(wall_k)
+                solved.append((q_k, status_k))
+        for k, w in enumerate(result.windows):
             ours = _squared(result.q, T, Q, w.i0, w.i_f)
-            q_peer, wall, status = peer_window(
-                fk, problem.task.name, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside,
-                limits, args.repeats,
-            )  # fmt: skip
+            q_peer, status = solved[k]
+            mine, wall = statistics.median(ours_s[k]), statistics.median(peer_s[k])
             theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
             # the peer's samples are a motion too: on the path, inside the limits
             track = float(tracking_errors(problem.robot, problem.task, q_peer, nominal.x).max())
             usage = limit_usage(q_peer, T, limits)
             checks.append((track, not usage.violations))
             cost_ratios.append(ours / theirs)
-            time_ratios.append(wall / ours_s)
+            time_ratios.append(wall / mine)
             # how far each moves the jerk off the nominal's where it joins it (the plan's
             # junction measure): mjplan's C3 splice matches it at the junction instant, the
             # peer's c3 ends at the junction samples, its positions ends not at all
@@ -315,7 +332,7 @@ def main() -> None:
             jumps.append((jump[0] / peak[0], jump[1] / peak[1]))
             print(
                 f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
-                f"{ours / theirs:7.4f} {ours_s:10.3f} {wall:9.3f} {wall / ours_s:11.1f} "
+                f"{ours / theirs:7.4f} {mine:10.3f} {wall:9.3f} {wall / mine:11.1f} "
                 f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g} "
                 f"{jump[0] / peak[0]:11.3f} {jump[1] / peak[1]:10.3f}  {status}",
                 flush=True,

@@ -70,7 +70,7 @@ def vandermonde(x: FloatArray, n: int) -> FloatArray:  # pragma: no cover - comp
 
     numpy's ``legvander``, compiled: the same forward recurrence in the same order, so the
     same bits (a test holds it to that). numpy's runs each degree as a few array
-    operations, 45 us for 112 points at order 8 against 1 us here, and every evaluation of
+    operations, 42 us for 112 points at order 8 against 3.4 us here, and every evaluation of
     z between the nodes (the splice's samples, the mesh test's points) asks for one per
     element.
     """

@@ -265,6 +265,8 @@ def main() -> None:
     parser.add_argument("--ends", choices=("c3", "positions"), default="c3")
     parser.add_argument("--repeats", type=int, default=3, help="runs per time (median)")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats {args.repeats}: need at least 1 round")
     inside = C3_INSIDE if args.ends == "c3" else 0
     cost_ratios, time_ratios = [], []
     checks: list[tuple[float, bool]] = []

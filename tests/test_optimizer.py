@@ -329,6 +329,12 @@ def test_taylor_starts_match_each_time_worked_out_alone():
             want = np.array([np.interp(tb, t, jets[0, :, j]) for j in range(4)])
         np.testing.assert_allclose(got[b], want, rtol=0, atol=1e-12, err_msg=f"time {tb}")
     assert taken == {True, False}  # both rules were exercised
+    # a jet that is not a number agrees with nothing: its neighbourhood is interpolated
+    broken = jets.copy()
+    broken[2, 3, 1] = np.nan
+    near = np.array([0.5 * (t[2] + t[3]), 0.5 * (t[3] + t[4])])
+    interpolated = np.stack([np.interp(near, t, jets[0, :, j]) for j in range(4)], 1)
+    np.testing.assert_array_equal(_positions_at(t, broken, near), interpolated)
 
 
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])

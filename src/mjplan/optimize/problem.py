@@ -225,7 +225,7 @@ class WindowProblem:
         ts, qs = self.reference
         # the samples around t only: np.interp copies each (strided) column it is given,
         # and the reference is the whole nominal (a column of the thesis's is 160 kB)
-        if t.size:
+        if t.size and np.isfinite(t).all():  # (a NaN's slice would be the last sample)
             lo = max(int(np.searchsorted(ts, t.min())) - 1, 0)
             hi = min(int(np.searchsorted(ts, t.max())) + 2, ts.size)
             ts, qs = ts[lo:hi], qs[lo:hi]
@@ -789,7 +789,11 @@ def _taylor_starts(
                 )
         worst = 0.0
         for j in range(n):
-            worst = max(worst, abs(left_step[j] - right_step[j]))
+            gap = abs(left_step[j] - right_step[j])
+            if gap != gap:  # not a number (max() would drop it): no agreement, as np.max
+                worst = gap
+                break
+            worst = max(worst, gap)
         if worst <= agreement:
             nearer = left_step if at[b] - t[r - 1] <= t[r] - at[b] else right_step
             for j in range(n):

@@ -339,7 +339,7 @@ class WindowProblem:
         ``turn`` seconds (the two terms balance at that width). The quadrature is exact:
         z'''' is a polynomial of degree n - 4 on an element of order n.
         """
-        rows: list[NDArray[np.intp]] = []
+        counts: list[NDArray[np.intp]] = []  # entries per row
         cols: list[NDArray[np.intp]] = []
         vals: list[FloatArray] = []
         Qz = self.Q[list(self.par.z)]
@@ -355,7 +355,7 @@ class WindowProblem:
             # row b * r + c: Gauss point b, z joint c, over the element's node columns j
             scale = turn * np.sqrt(w[:, None] * Qz[None, :])  # (n, r)
             vals.append((scale[:, :, None] * E4[:, None, :]).reshape(-1))
-            rows.append(np.repeat(row + np.arange(n * r), n + 1))
+            counts.append(np.full(n * r, n + 1))
             node_cols = (base + np.arange(n + 1))[None, :] * r + np.arange(r)[:, None]  # (r, n+1)
             cols.append(np.broadcast_to(node_cols, (n, r, n + 1)).reshape(-1))
             row += n * r
@@ -363,7 +363,7 @@ class WindowProblem:
             return sparse.csr_matrix((row, self.nz))
         # every row holds its element's n + 1 node columns, ascending: CSR as it stands
         data, indices = np.concatenate(vals), np.concatenate(cols)
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(np.concatenate(rows), minlength=row))])
+        indptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))])
         return sparse.csr_matrix((data, indices, indptr), shape=(row, self.nz))
 
     def constraint_residual(self, z: FloatArray) -> FloatArray:

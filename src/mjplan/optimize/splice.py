@@ -54,8 +54,8 @@ def nominal_offset(
     problem: WindowProblem,
     window: Window,
     reference: tuple[FloatArray, FloatArray],
+    target: TaskSample,
     ramp: float = 0.05,
-    target: TaskSample | None = None,
 ) -> Fade:
     """Return the nominal's offset from the manifold near the window's ends, and its fade.
 
@@ -67,8 +67,8 @@ def nominal_offset(
     continuity (:func:`smoothstep_down`): the spliced plan then matches the nominal's
     derivatives at the ends as far as z does, and the fade adds a jerk of order
     ``|d| / ramp^3``. The offset has no z components, so it depends on the choice of z.
-    ``target`` is the task at the window's samples when the caller keeps it (the closure
-    near the ends then takes its rows instead of sampling the trajectory again).
+    ``target`` is the task at the window's samples, which the caller samples once for every
+    pass: the closure near the ends takes its rows.
     """
     ts, qs = reference
     t = ts[window.i0 : window.i_f + 1]
@@ -79,10 +79,7 @@ def nominal_offset(
     if not near.any():
         return Fade(near, np.zeros(0), np.zeros((0, q_nom.shape[1])))
     z_nom = q_nom[near][:, list(problem.par.z)]
-    if target is None:
-        x = problem.trajectory.sample(t[near])
-    else:  # the window's samples, sampled once by the caller
-        x = TaskSample(t=target.t[near], value=target.value[near], xd=target.xd[:, near])
+    x = TaskSample(t=target.t[near], value=target.value[near], xd=target.xd[:, near])
     closed = _close_positions(problem, z_nom, x, q_nom[near])
     w = smoothstep_down(u[near], problem.continuity)
     return Fade(near, w, q_nom[near] - closed)

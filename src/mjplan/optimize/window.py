@@ -940,7 +940,7 @@ def _solve_once(
             for el, a, b in zip(mesh, p.element_costs, p.checked, strict=True)
         ]
         if par.z not in ctx.fades:
-            ctx.fades[par.z] = nominal_offset(problem, w, ctx.reference, target=ctx.target())
+            ctx.fades[par.z] = nominal_offset(problem, w, ctx.reference, ctx.target())
         try:
             p.samples = splice_samples(
                 problem, p.z, w, ctx.reference, ctx.fades[par.z], ctx.target()

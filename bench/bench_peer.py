@@ -2,6 +2,7 @@
 
 Run: .venv/bin/pip install -e ".[bench]" && .venv/bin/python bench/bench_peer.py
      [--configs NAME ...] [--tol 1e-8] [--ends c3|positions] [--repeats 3]
+     [--objective squared|priced]
 
 For every high-jerk window of each config (default: the four thesis configs), mjplan's plan
 is made with default settings (one worker, so each window's ``solve_s`` is its own time).
@@ -30,6 +31,16 @@ its jerk from stepping right after the held samples, where mjplan's held end ele
 their snap price) make it turn over tens of milliseconds: the jump shows what a lower cost
 paid.
 
+The objective (``--objective``): ``squared`` (the default) is the jerk's measure alone;
+mjplan's own objective also prices the snap of z on its held end elements
+(``optimizer.end_turn``), which is what makes its jerk turn over tens of milliseconds
+rather than step. ``priced`` gives the peer that price too, on the same z joints and the
+same held spans (the five-point snap at the samples inside them), and measures both by the
+whole objective, the like-for-like comparison; the jerk's part alone is printed beside it.
+The snap term makes the NLP stiffer, and IPOPT ends in a failed step on most windows
+(printed as its status); where it ends more than 1 % above mjplan it fell short of the
+optimum, and the summary counts those windows.
+
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
 times and their ratio; then the medians and how many windows are within 1 % (or lower).
@@ -49,15 +60,17 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Literal, cast
 
 import numpy as np
 import pinocchio as pin
 
 from mjplan.config import load_config
 from mjplan.limits import JointLimits, limit_usage
-from mjplan.metrics import instantaneous_cost, jerk_samples, junction_steps
+from mjplan.metrics import Window, instantaneous_cost, jerk_samples, junction_steps
 from mjplan.nominal import tracking_errors
-from mjplan.planner import build, plan
+from mjplan.optimize.window import WindowResult
+from mjplan.planner import Problem, build, plan
 from mjplan.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,6 +78,7 @@ THESIS = ["rrrtt_unconstrained", "rrrtt_constrained", "rrrrr_unconstrained", "rr
 STENCIL = 2  # the five-point jerk reaches two samples either side
 HELD = 3  # nominal samples outside each end that the measure's stencils reach
 C3_INSIDE = 3  # window samples held next to each end for --ends c3: the jerk there matches
+RateKind = Literal["position", "velocity", "acceleration", "jerk"]
 NEAR_END = 10  # samples next to each window end over which the jump is measured
 
 
@@ -134,6 +148,7 @@ def peer_window(
     tol: float,
     inside: int = C3_INSIDE,
     limits: JointLimits | None = None,
+    price: SnapPrice | None = None,
 ) -> Callable[[], tuple[np.ndarray, float, str]]:
     """Write one window's NLP on the sample grid; return a function that solves it.
 
@@ -145,6 +160,8 @@ def peer_window(
     ``limits``: the joint limits mjplan's plan keeps, as constraints on every sample the
     free samples move, with the finite differences :func:`mjplan.limits.motion_rates` uses
     (position bounds, central velocity, second difference, five-point jerk).
+    ``price``: mjplan's snap price on its held end elements, added to the objective
+    (``--objective priced``; :func:`_price` measures it).
     """
     import casadi as ca
 
@@ -156,10 +173,18 @@ def peer_window(
     rows = [ca.DM(q_nom[k]).T for k in range(lo, a)] + [free[k, :] for k in range(b - a + 1)]
     rows += [ca.DM(q_nom[k]).T for k in range(b + 1, hi + 1)]
     Qs = ca.DM(np.sqrt(Q))
-    cost = 0
+    cost: Any = 0  # a CasADi expression once a term is added
     for k in range(STENCIL, len(rows) - STENCIL):
         d3 = (rows[k + 2] - 2 * rows[k + 1] + 2 * rows[k - 1] - rows[k - 2]) / (2 * T**3)
         cost += T * ca.sumsqr(d3 * Qs.T)
+    if price is not None:
+        Qz = ca.DM(np.sqrt(Q[list(price.z)])).T
+        for k in price.samples(i0, i_f):
+            r = k - lo
+            d4 = (
+                rows[r + 2] - 4 * rows[r + 1] + 6 * rows[r] - 4 * rows[r - 1] + rows[r - 2]
+            ) / T**4
+            cost += price.turn**2 * T * ca.sumsqr(d4[0, list(price.z)] * Qz)
     g = []
     for k in range(b - a + 1):
         R, p = fk(free[k, :].T)
@@ -188,7 +213,7 @@ def peer_window(
             ),
         }
         for kind, (reach, rate) in stencils.items():
-            bound = limits.of(kind)
+            bound = limits.of(cast(RateKind, kind))
             joints = np.flatnonzero(np.isfinite(bound))
             if not joints.size:
                 continue
@@ -199,14 +224,19 @@ def peer_window(
                     lbg.append(-float(bound[j]))
                     ubg.append(float(bound[j]))
     # in units of the nominal's cost: the raw jerk terms are ~1e14 and IPOPT's steps fail
-    c0 = _squared(q_nom, T, Q, i0, i_f)
+    c0 = _squared(q_nom, T, Q, i0, i_f) + _price(q_nom, T, Q, i0, i_f, price)
     nlp = {"x": ca.vec(free), "f": cost / c0, "g": ca.vertcat(*g)}
-    opts = {
+    opts: dict[str, Any] = {
         "ipopt.tol": tol,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "print_time": False,
         "ipopt.max_iter": 500,
+        # the snap term's Hessian is (turn / T)^2 = 400 times the jerk term's: with the
+        # default monotone barrier IPOPT's steps failed far from the optimum on 4 of 13
+        # windows (rrrtt_constrained 1.279 .. 2.692: 42 times mjplan's objective; with the
+        # adaptive barrier 1.004 times)
+        **({"ipopt.mu_strategy": "adaptive"} if price is not None else {}),
     }
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
 
@@ -221,6 +251,42 @@ def peer_window(
         return out, wall, str(solver.stats()["return_status"])
 
     return solve_once
+
+
+@dataclasses.dataclass(frozen=True)
+class SnapPrice:
+    """mjplan's snap price on a window's held end elements, on the sample grid.
+
+    ``turn^2`` times the integral of the Q-weighted squared snap of the z joints over each
+    held element (``WindowProblem._snap_rows``), as ``T sum_k`` of the five-point snap
+    over the samples inside them.
+
+    Attributes:
+        z: The window's z joints (indices).
+        turn: ``optimizer.end_turn`` [s].
+        held: Samples per held element (its length over the period).
+    """
+
+    z: tuple[int, ...]
+    turn: float
+    held: int
+
+    def samples(self, i0: int, i_f: int) -> list[int]:
+        """The samples inside the two held elements whose snap stencil sees only the
+        window's samples."""
+        return [*range(i0 + 2, i0 + self.held + 1), *range(i_f - self.held, i_f - 1)]
+
+
+def _price(
+    q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int, price: SnapPrice | None
+) -> float:
+    """The snap price of samples ``q`` (0 without a price)."""
+    if price is None:
+        return 0.0
+    k = np.array(price.samples(i0, i_f))
+    z = list(price.z)
+    d4 = (q[k + 2] - 4 * q[k + 1] + 6 * q[k] - 4 * q[k - 1] + q[k - 2])[:, z] / T**4
+    return float(price.turn**2 * T * np.einsum("kn,n,kn->", d4, Q[z], d4))
 
 
 def _window_jerk(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> np.ndarray:
@@ -258,12 +324,34 @@ def _jump(q: np.ndarray, T: float, Q: np.ndarray, i0: int, i_f: int) -> float:
     return out
 
 
+def _snap_price(problem: Problem, w: Window, wr: WindowResult) -> SnapPrice | None:
+    """The snap price mjplan's window pays: on the z joints and the held end elements of
+    its kept mesh iteration (None where it pays none: ``norm``, C2, a kept nominal)."""
+    s = problem.optimizer
+    if s.objective != "squared" or s.splice != "c3" or s.end_turn <= 0.0 or wr.kept is None:
+        return None
+    kept = wr.iterations[wr.kept]
+    first, last = kept.elements[0], kept.elements[-1]
+    if abs((first[1] - first[0]) - (last[1] - last[0])) > 1e-9:
+        raise SystemExit(f"window {w.t0:.3f}: its end elements differ; are they held?")
+    names = problem.robot.joint_names
+    z = tuple(names.index(j) for j in kept.z_joints)
+    return SnapPrice(z, s.end_turn, round((first[1] - first[0]) / problem.settings.period))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--configs", nargs="+", default=THESIS)
     parser.add_argument("--tol", type=float, default=1e-8)
     parser.add_argument("--ends", choices=("c3", "positions"), default="c3")
     parser.add_argument("--repeats", type=int, default=3, help="runs per time (median)")
+    parser.add_argument(
+        "--objective",
+        choices=("squared", "priced"),
+        default="squared",
+        help="priced: the peer also pays mjplan's snap price on the held end elements, and "
+        "both are measured by that whole objective",
+    )
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats {args.repeats}: need at least 1 round")
@@ -273,7 +361,11 @@ def main() -> None:
     steps: list[tuple[float, float]] = []
     peaks: list[tuple[float, float]] = []
     jumps: list[tuple[float, float]] = []
-    print(f"peer's ends: {args.ends}; times: medians of {args.repeats} runs")
+    jerk_ratios: list[float] = []
+    print(
+        f"peer's ends: {args.ends}; objective: {args.objective}; "
+        f"times: medians of {args.repeats} runs"
+    )
     print(
         f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
         f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s} "
@@ -289,9 +381,17 @@ def main() -> None:
         limits = problem.settings.limits_of(problem.robot)
         nominal = result.nominal
         task = problem.task.name
+        prices: list[SnapPrice | None] = [None] * len(result.windows)
+        if args.objective == "priced":
+            prices = [
+                _snap_price(problem, w, wr)
+                for w, wr in zip(result.windows, result.window_results, strict=True)
+            ]
         peers = [
-            peer_window(fk, task, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside, limits)
-            for w in result.windows
+            peer_window(
+                fk, task, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside, limits, pr
+            )
+            for w, pr in zip(result.windows, prices, strict=True)
         ]
         # rounds of the plan and then every peer window, so that both sides' times are
         # taken over the same stretch of this shared machine's (varying) speed
@@ -310,10 +410,12 @@ def main() -> None:
                 peer_s[k].append(wall_k)
                 solved.append((q_k, status_k))
         for k, w in enumerate(result.windows):
-            ours = _squared(result.q, T, Q, w.i0, w.i_f)
             q_peer, status = solved[k]
+            ours_jerk, theirs_jerk = (_squared(q, T, Q, w.i0, w.i_f) for q in (result.q, q_peer))
+            jerk_ratios.append(ours_jerk / theirs_jerk)
+            ours = ours_jerk + _price(result.q, T, Q, w.i0, w.i_f, prices[k])
+            theirs = theirs_jerk + _price(q_peer, T, Q, w.i0, w.i_f, prices[k])
             mine, wall = statistics.median(ours_s[k]), statistics.median(peer_s[k])
-            theirs = _squared(q_peer, T, Q, w.i0, w.i_f)
             # the peer's samples are a motion too: on the path, inside the limits
             track = float(tracking_errors(problem.robot, problem.task, q_peer, nominal.x).max())
             usage = limit_usage(q_peer, T, limits)
@@ -346,6 +448,17 @@ def main() -> None:
         f"{within}; median cost ratio mjplan/peer {statistics.median(cost_ratios):.4f}, "
         f"worst {max(cost_ratios):.4f}"
     )
+    short = sum(r < 0.99 for r in cost_ratios)
+    print(
+        f"the peer ended more than 1 % above mjplan on {short} windows (short of the optimum "
+        f"there: see its status)"
+    )
+    if args.objective == "priced":
+        print(
+            f"the jerk's part alone (without the snap price): within 1 % on "
+            f"{sum(r <= 1.01 for r in jerk_ratios)}; median ratio "
+            f"{statistics.median(jerk_ratios):.4f}, worst {max(jerk_ratios):.4f}"
+        )
     print(
         f"peer's samples: worst tracking error {max(c[0] for c in checks):.1e} [m or rad], "
         f"inside the limits in {sum(c[1] for c in checks)} of {len(checks)} windows"

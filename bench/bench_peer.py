@@ -43,7 +43,11 @@ optimum, and the summary counts those windows.
 
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
-times and their ratio; then the medians and how many windows are within 1 % (or lower).
+times and their ratio, and the peer's setup (building its NLP: the expression graph and
+CasADi's solver, which derives the exact Hessian; once per window, before its first
+solve, measured once) with the ratio of setup and solve together to mjplan's time (a
+window of mjplan's includes building its problem); then the medians and how many windows
+are within 1 % (or lower) and at least 10 times faster.
 The machine is shared and its speed varies by up to 2x within seconds, so each time is
 the median of ``--repeats`` rounds, and a round makes the plan once (its windows'
 ``solve_s``) and then solves every peer window once from the same start (IPOPT's wall
@@ -362,6 +366,7 @@ def main() -> None:
     peaks: list[tuple[float, float]] = []
     jumps: list[tuple[float, float]] = []
     jerk_ratios: list[float] = []
+    setup_ratios: list[float] = []
     print(
         f"peer's ends: {args.ends}; objective: {args.objective}; "
         f"times: medians of {args.repeats} runs"
@@ -369,6 +374,7 @@ def main() -> None:
     print(
         f"{'config':20s} {'window [s]':>15s} {'mjplan cost':>12s} {'peer cost':>12s} "
         f"{'ratio':>7s} {'mjplan [s]':>10s} {'peer [s]':>9s} {'peer/mjplan':>11s} "
+        f"{'setup [s]':>10s} {'with setup':>11s} "
         f"{'step mjplan':>11s} {'step peer':>10s} {'peak mjplan':>11s} {'peak peer':>10s} "
         f"{'jump mjplan':>11s} {'jump peer':>10s}  status"
     )
@@ -387,12 +393,17 @@ def main() -> None:
                 _snap_price(problem, w, wr)
                 for w, wr in zip(result.windows, result.window_results, strict=True)
             ]
-        peers = [
-            peer_window(
-                fk, task, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside, limits, pr
+        peers, setup_s = [], []
+        for w, pr in zip(result.windows, prices, strict=True):
+            # what a CasADi user pays once per window before solving: the expression graph
+            # and the solver (nlpsol derives the exact Hessian); measured once, not per round
+            start = time.perf_counter()
+            peers.append(
+                peer_window(
+                    fk, task, nominal.q, nominal.x, w.i0, w.i_f, T, Q, args.tol, inside, limits, pr
+                )
             )
-            for w, pr in zip(result.windows, prices, strict=True)
-        ]
+            setup_s.append(time.perf_counter() - start)
         # rounds of the plan and then every peer window, so that both sides' times are
         # taken over the same stretch of this shared machine's (varying) speed
         ours_s: list[list[float]] = [[] for _ in result.windows]
@@ -422,6 +433,7 @@ def main() -> None:
             checks.append((track, not usage.violations))
             cost_ratios.append(ours / theirs)
             time_ratios.append(wall / mine)
+            setup_ratios.append((setup_s[k] + wall) / mine)
             # how far each moves the jerk off the nominal's where it joins it (the plan's
             # junction measure): mjplan's C3 splice matches it at the junction instant, the
             # peer's c3 ends at the junction samples, its positions ends not at all
@@ -437,6 +449,7 @@ def main() -> None:
             print(
                 f"{name:20s} {w.t0:6.3f} .. {w.tf:6.3f} {ours:12.5g} {theirs:12.5g} "
                 f"{ours / theirs:7.4f} {mine:10.3f} {wall:9.3f} {wall / mine:11.1f} "
+                f"{setup_s[k]:10.3f} {(setup_s[k] + wall) / mine:11.1f} "
                 f"{step[0]:11.4g} {step[1]:10.4g} {peak[0]:11.4g} {peak[1]:10.4g} "
                 f"{jump[0] / peak[0]:11.3f} {jump[1] / peak[1]:10.3f}  {status}",
                 flush=True,
@@ -485,7 +498,14 @@ def main() -> None:
     )
     print(
         f"median time ratio peer/mjplan {statistics.median(time_ratios):.1f} "
-        f"(min {min(time_ratios):.1f}, max {max(time_ratios):.1f}; the target is >= 10)"
+        f"(min {min(time_ratios):.1f}, max {max(time_ratios):.1f}; the target is >= 10); "
+        f"at least 10 on {sum(r >= 10 for r in time_ratios)} of {len(time_ratios)} windows"
+    )
+    print(
+        f"with the peer's setup (its NLP and solver, built once per window; one measurement "
+        f"each): median (setup + solve)/mjplan {statistics.median(setup_ratios):.1f} (min "
+        f"{min(setup_ratios):.1f}); at least 10 on {sum(r >= 10 for r in setup_ratios)} of "
+        f"{len(setup_ratios)} windows"
     )
 
 

@@ -78,19 +78,22 @@ def test_the_compiled_vandermonde_is_numpys_bit_for_bit():
 
 
 def test_the_constraint_matrix_is_scipys_own_construction():
-    """A window problem's CSC matrices, built from their sorted entries, are what scipy's
-    construction from (row, col) pairs makes: the same entries in the same order (so the
-    same products), with empty columns and rows kept."""
+    """The CSC matrices of a window problem and of an SQP step, built from their sorted
+    entries, are what scipy's construction from (row, col) pairs makes: the same entries
+    in the same order (so the same products), with empty columns and rows kept."""
     from scipy import sparse
 
-    from mjplan.optimize.problem import _csc
+    from mjplan.qp import coo_to_csc
 
     rng = np.random.default_rng(4)
     shape = (30, 90)
     key = rng.choice(shape[0] * shape[1], 240, replace=False)  # distinct (row, col)
     rows, cols = key // shape[1], key % shape[1]
     data = rng.normal(size=key.size)
-    ours, theirs = _csc(data, rows, cols, shape), sparse.csc_matrix((data, (rows, cols)), shape)
+    ours, theirs = (
+        coo_to_csc(data, rows, cols, shape),
+        sparse.csc_matrix((data, (rows, cols)), shape),
+    )
     for a, b in ((ours.data, theirs.data), (ours.indices, theirs.indices)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ours.indptr, theirs.indptr)

@@ -32,6 +32,20 @@ class QpError(MjplanError):
         self.status = status
 
 
+def coo_to_csc(
+    data: FloatArray, rows: NDArray[np.intp], cols: NDArray[np.intp], shape: tuple[int, int]
+) -> sparse.csc_matrix:
+    """The CSC matrix of distinct (row, col) entries, sorted as scipy sorts them itself.
+
+    Column by column, rows ascending in each: what ``csc_matrix((data, (rows, cols)))``
+    makes, without its COO conversion (half a window problem's construction time, and a
+    fifth of building an SQP subproblem).
+    """
+    order = np.lexsort((rows, cols))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
+    return sparse.csc_matrix((data[order], rows[order], indptr), shape=shape)
+
+
 def dense_to_csc(M: FloatArray) -> sparse.csc_matrix:
     """The nonzeros of a dense matrix as a CSC matrix, written directly.
 

@@ -46,6 +46,7 @@ from mjplan.optimize.manifold import (
 from mjplan.optimize.manifold import load_kernels as load_closure_kernels
 from mjplan.optimize.mesh import Element
 from mjplan.optimize.operators import operators, vandermonde
+from mjplan.qp import coo_to_csc
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskSample, TaskTrajectory
@@ -327,7 +328,7 @@ class WindowProblem:
         rr, cc, vv = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         all_rows = np.concatenate([rr + c * per for c in range(r)])
         all_cols = np.concatenate([cc + c for c in range(r)])
-        return _csc(np.tile(vv, r), all_rows, all_cols, (r * per, self.nz)), F
+        return coo_to_csc(np.tile(vv, r), all_rows, all_cols, (r * per, self.nz)), F
 
     def _snap_rows(self, turn: float) -> sparse.csr_matrix:
         r"""Rows R with :math:`\|R z\|^2 = turn^2 \int_{held} \|z''''\|_{Q_z}^2 dt`.
@@ -798,19 +799,6 @@ def _taylor_starts(
             nearer = left_step if at[b] - t[r - 1] <= t[r] - at[b] else right_step
             for j in range(n):
                 out[b, j] = nearer[j]
-
-
-def _csc(
-    data: FloatArray, rows: NDArray[np.intp], cols: NDArray[np.intp], shape: tuple[int, int]
-) -> sparse.csc_matrix:
-    """The CSC matrix of distinct (row, col) entries, sorted as scipy sorts them itself.
-
-    Column by column, rows ascending in each: what ``csc_matrix((data, (rows, cols)))``
-    makes, without its COO conversion (half a window problem's construction time).
-    """
-    order = np.lexsort((rows, cols))
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
-    return sparse.csc_matrix((data[order], rows[order], indptr), shape=shape)
 
 
 @cache

@@ -39,6 +39,7 @@ from scipy import sparse
 from mjplan.exceptions import MjplanError
 from mjplan.optimize.manifold import ClosureError
 from mjplan.optimize.problem import Evaluation, WindowProblem
+from mjplan.qp import coo_to_csc
 
 FloatArray = NDArray[np.float64]
 #: A unit of joint-limit violation (a whole half-stroke or rate limit, summed over the
@@ -358,16 +359,15 @@ def _assemble(
         dense(model.cone_rows, row)
         b.append(model.cone_rhs)
         row += model.cone_rows.shape[0]
-    A = sparse.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, width)
-    )
+    # every block has rows of its own, so no (row, col) repeats
+    A = coo_to_csc(np.concatenate(vals), np.concatenate(rows), np.concatenate(cols), (row, width))
     Pr, Pc = np.nonzero(np.triu(model.P))
     Pv = model.P[Pr, Pc]
     if n_lift:  # |u|^2 is the curvature's term
         Pr = np.concatenate([Pr, lift0 + np.arange(n_lift)])
         Pc = np.concatenate([Pc, lift0 + np.arange(n_lift)])
         Pv = np.concatenate([Pv, np.full(n_lift, 2.0)])
-    P = sparse.csc_matrix((Pv, (Pr, Pc)), shape=(width, width))
+    P = coo_to_csc(Pv, Pr, Pc, (width, width))
     qv = np.concatenate(
         [model.q, np.full(n_slack, elastic if elastic is not None else 0.0), np.zeros(n_lift)]
     )

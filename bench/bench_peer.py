@@ -263,7 +263,10 @@ class SnapPrice:
 
     ``turn^2`` times the integral of the Q-weighted squared snap of the z joints over each
     held element (``WindowProblem._snap_rows``), as ``T sum_k`` of the five-point snap
-    over the samples inside them.
+    over the samples inside them (:meth:`samples`). It leaves out the two samples next to
+    each end, whose stencils reach the nominal's, where the snap of a turn is largest: on
+    three rrrrr_constrained windows (their first mesh's optimum) it measured 81-88 % of
+    mjplan's own integral, so the peer pays a little less for the same motion.
 
     Attributes:
         z: The window's z joints (indices).

@@ -4,11 +4,18 @@ sample, and still splices its windows."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+import yaml
+from conftest import ROOT
 from test_runs import _config, _plan
 
+from mjplan.config import from_dict
 from mjplan.limits import motion_rates
+from mjplan.planner import build, plan
+from mjplan.random_paths import path_config, random_path
 
 CASES = [  # config, kind, joint, limit: between the nominal's largest and the optimum's
     ("rrrtt_constrained", "position", "joint5", 0.15),
@@ -270,4 +277,41 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     others = [r.stop for r in result.window_results if r is not fold]
     assert others == ["converged"] * 3
     assert not result.usage_plan.violations
+    assert result.plan_tracking_error < 1e-9
+
+
+def test_a_window_that_keeps_a_limit_the_nominal_passes_is_spliced_at_a_higher_jerk():
+    # a random path on the gantry arm (bench_random's ranges) with jerk limits at 0.8 of
+    # what its unlimited plan uses: the nominal passes wrist_1's near t = 5 s, and the window
+    # there keeps it at a squared measure 0.1 % above the nominal's. The splice once kept the
+    # nominal for that (the lower jerk wins), and the plan failed with a LimitError
+    tpath = ROOT / "configs" / "gantry_arm_pose.yaml"
+    data = yaml.safe_load(tpath.read_text())
+    data.setdefault("optimizer", {})["workers"] = 1
+    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+    rng = np.random.default_rng([21, 1])
+    path = random_path(
+        base.robot, base.task, rng, length=(0.05, 0.4), speed=(0.05, 0.3), blend=(0.01, 0.04)
+    )
+    config = path_config(data, path, "gantry_21_1")
+    jerk = [64.2, 37.8, 33.1, 98.6, 47.7, 35.3, 55.8, 92.4, 58.4]
+    config["limits"] = {"jerk": dict(zip(base.robot.joint_names, jerk, strict=True))}
+    result = plan(build(dataclasses.replace(from_dict(config, str(tpath)), path=tpath)))
+    limit = np.array(jerk)
+    rate = np.abs(motion_rates(result.q, base.settings.period)[2])
+    assert (rate <= limit * (1 + 1e-9)).all()
+    assert (np.abs(motion_rates(result.nominal.q, base.settings.period)[2]) > limit).any()
+    # the case is what it says: a window spliced where the nominal passes the limit, its
+    # jerk measure above the nominal's there
+    passing = np.abs(motion_rates(result.nominal.q, base.settings.period)[2]) > limit
+    higher = [
+        w
+        for w, r, (before, after) in zip(
+            result.windows, result.window_results, result.window_costs, strict=True
+        )
+        if r.samples is not None
+        and after.squared > before.squared
+        and passing[w.i0 : w.i_f + 1].any()
+    ]
+    assert higher
     assert result.plan_tracking_error < 1e-9

@@ -31,6 +31,7 @@ from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ShapeError
 from mjplan.ik import UnreachableError, reach
 from mjplan.limits import (
+    CHECK_SLACK,
     KINDS,
     JointLimits,
     LimitError,
@@ -618,23 +619,27 @@ def _worst_ratio(usage: LimitUsage) -> float:
     return max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
 
 
+def _excess(usage: LimitUsage) -> float:
+    """How far the worst sample passes its limit, as a fraction of it (0 inside them)."""
+    worst = _worst_ratio(usage)
+    return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
+
+
 def _splice_refusal(
     problem: Problem,
     nominal: NominalTrajectory,
-    q: FloatArray,
     trial: FloatArray,
     w: Window,
+    old: LimitUsage,
+    new: LimitUsage,
     limits: JointLimits,
 ) -> str | None:
     """Why an optimized window may not replace the plan there, or None when it may.
 
     A splice may not take the plan off the task or past a joint limit the plan keeps
-    there (where the nominal itself passes a limit, no further than it does).
+    there (where the plan itself passes a limit, no further than it does). ``old`` and
+    ``new`` are the limit usages of the plan and of ``trial`` around the window.
     """
-    # the stencils of the rates reach two samples beyond the window on either side
-    a, b = max(w.i0 - 4, 0), min(w.i_f + 5, len(q))
-    T = problem.settings.period
-    old, new = limit_usage(q[a:b], T, limits), limit_usage(trial[a:b], T, limits)
     allowed = max(1.0, _worst_ratio(old))
     for kind in KINDS:
         worst = new.worst[kind]
@@ -687,12 +692,13 @@ def _splice(
     results: list[WindowResult],
     limits: JointLimits,
 ) -> tuple[FloatArray, list[tuple[JerkCost, JerkCost]]]:
-    """Splice every window that lowers the objective; return the plan and the window costs.
+    """Splice every window that improves the plan; return the plan and the window costs.
 
     Each window is measured over its samples and those the five-point stencil sees across
-    its ends, in the objective's integrand; one that is not better, or that would take the
-    plan off the path or past a joint limit (:func:`_splice_refusal`), keeps the nominal
-    and its status says so.
+    its ends: first by how far they pass the joint limits, then in the objective's
+    integrand, as a window's own iterations are ranked. One that would take the plan off
+    the path or past a joint limit (:func:`_splice_refusal`), or that is no better, keeps
+    the nominal and its status says so.
     """
     T = problem.settings.period
     Q = np.array(problem.settings.Q)
@@ -712,12 +718,19 @@ def _splice(
         # "better" in the objective that was minimized, measured the same way on samples
         obj_before = T * float(np.sum(inst[lo:hi] ** 2)) if squared else before.cost
         obj_after = T * float(np.sum(inst_after**2)) if squared else after.cost
-        refusal = _splice_refusal(problem, nominal, q, trial, w, limits)
+        # the stencils of the rates reach two samples beyond the window on either side
+        a, b = max(w.i0 - 4, 0), min(w.i_f + 5, len(q))
+        old, new = limit_usage(q[a:b], T, limits), limit_usage(trial[a:b], T, limits)
+        refusal = _splice_refusal(problem, nominal, trial, w, old, new, limits)
+        old_excess, new_excess = _excess(old), _excess(new)
         if refusal is not None:
             res.finish("kept_nominal", f"{refusal} ({res.status})")
             res.samples = None
             costs.append((before, before))
-        elif obj_after < obj_before:
+        elif new_excess < old_excess or (new_excess == old_excess and obj_after < obj_before):
+            # the limits first, as the window's own passes are ranked: where the nominal
+            # passes a limit, a window that passes it less is spliced even if its jerk is
+            # higher (keeping the limit costs jerk; the nominal would fail the plan)
             q = trial
             costs.append((before, after))
         else:

@@ -13,11 +13,17 @@ the cases alternating so that the machine's load falls on all alike:
   ``write_run``);
 * the same run with an empty cache folder (``MJPLAN_CACHE_DIR``): the first run of a URDF,
   which imports yourdfpy to validate it.
+
+mjplan's ``.pyc`` are brought up to date first (``compileall``), as a user's second run
+finds them: with ``PYTHONDONTWRITEBYTECODE`` set, a module edited since its ``.pyc`` would
+otherwise be compiled from source in every process.
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
+import importlib.util
 import json
 import os
 import statistics
@@ -65,6 +71,17 @@ def main() -> None:
     def add(key: str, value: float) -> None:
         samples.setdefault(key, []).append(value)
 
+    # a user's second run imports mjplan from its .pyc; with PYTHONDONTWRITEBYTECODE set
+    # (as here, and on some CI machines) a module edited since its .pyc was written is
+    # compiled from source in every process (imports 0.55 s against 0.37 s), so the .pyc
+    # are brought up to date first (compileall writes them whatever the variable says)
+    stale = [
+        f.name
+        for f in sorted((ROOT / "src" / "mjplan").rglob("*.py"))
+        if not Path(importlib.util.cache_from_source(str(f))).exists()
+        or Path(importlib.util.cache_from_source(str(f))).stat().st_mtime < f.stat().st_mtime
+    ]
+    compileall.compile_dir(ROOT / "src" / "mjplan", quiet=1)
     with tempfile.TemporaryDirectory() as tmp:
         warm_env = dict(os.environ, MJPLAN_CACHE_DIR=str(Path(tmp) / "cache"))
         # the kernels compiled and the URDF's verdict kept before anything is timed
@@ -90,12 +107,10 @@ def main() -> None:
             for key, value in json.loads(text).items():
                 add(f"  phase: {key}", value)
     print(f"{args.config}, medians of {args.repeat} fresh processes [s]")
-    # with PYTHONDONTWRITEBYTECODE set (as on some CI machines) and no .pyc yet, every
-    # process compiles mjplan's modules from source (imports 0.55 s against 0.37 s here)
-    cached = any((ROOT / "src" / "mjplan").glob("__pycache__/*.pyc"))
     print(
-        f"bytecode: mjplan's .pyc {'present' if cached else 'absent'}, "
-        f"PYTHONDONTWRITEBYTECODE {'set' if os.environ.get('PYTHONDONTWRITEBYTECODE') else 'unset'}"
+        f"bytecode: mjplan's .pyc brought up to date beforehand ({len(stale)} modules were "
+        f"stale or absent), PYTHONDONTWRITEBYTECODE "
+        f"{'set' if os.environ.get('PYTHONDONTWRITEBYTECODE') else 'unset'}"
     )
     for key, values in samples.items():
         print(f"{key:40s} {statistics.median(values):7.3f}   (min {min(values):.3f})")

@@ -80,10 +80,11 @@ def test_the_compiled_vandermonde_is_numpys_bit_for_bit():
 def test_the_constraint_matrix_is_scipys_own_construction():
     """The CSC matrices of a window problem and of an SQP step, built from their sorted
     entries, are what scipy's construction from (row, col) pairs makes: the same entries
-    in the same order (so the same products), with empty columns and rows kept."""
+    in the same order, with empty columns and rows kept; and mjplan's own sparse matrices
+    multiply and densify to scipy's bits (the plans stay what they were with scipy's)."""
     from scipy import sparse
 
-    from mjplan.qp import coo_to_csc
+    from mjplan.qp import CsrMatrix, coo_to_csc
 
     rng = np.random.default_rng(4)
     shape = (30, 90)
@@ -98,8 +99,20 @@ def test_the_constraint_matrix_is_scipys_own_construction():
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ours.indptr, theirs.indptr)
     assert np.any(np.diff(ours.indptr) == 0)  # some columns are empty
-    z = rng.normal(size=shape[1])
+    z, y = rng.normal(size=shape[1]), rng.normal(size=shape[0])
     np.testing.assert_array_equal(ours @ z, theirs @ z)
+    np.testing.assert_array_equal(ours.T @ y, theirs.T @ y)
+    # densified in scipy's memory order too: BLAS rounds a product by the layout
+    dense, reference = ours.toarray(), theirs.toarray()
+    np.testing.assert_array_equal(dense, reference)
+    assert dense.flags.f_contiguous == reference.flags.f_contiguous
+    # the rows of the snap penalty: row by row
+    csr = theirs.tocsr()
+    rows = CsrMatrix(csr.data, csr.indices, csr.indptr, csr.shape)
+    np.testing.assert_array_equal(rows @ z, csr @ z)
+    np.testing.assert_array_equal(rows.T @ y, csr.T @ y)
+    np.testing.assert_array_equal(rows.toarray(), csr.toarray())
+    assert rows.toarray().flags.c_contiguous == csr.toarray().flags.c_contiguous
 
 
 # --------------------------------------------------------------------------- window problems

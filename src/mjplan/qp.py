@@ -4,16 +4,26 @@ r"""Small dense quadratic programs on Clarabel: equality rows and box bounds.
 
 Clarabel takes the constraints as :math:`A x + s = b,\ s \in K` with CSC matrices and only
 the upper triangle of P (a CSR matrix or a full P gives wrong answers without a clear
-message), so this module is the one place that builds them for the small problems of the
-start-pose search and the nominal planner.
+message), so this module is the one place that builds them: for the small problems of the
+start-pose search and the nominal planner here, and (:func:`coo_to_csc`) for the windows'
+constraints and SQP steps.
+
+The sparse matrices are mjplan's own (:class:`CscMatrix`, :class:`CsrMatrix`): Clarabel
+reads scipy's attribute names from any object, and importing ``scipy.sparse`` costs a fresh
+process about 0.2 s (scipy 1.17's array-API layer imports ``numpy.f2py``, ``numpy.testing``
+and more), an eighth of a run's wall time, for what mjplan does with them: hold three
+arrays, multiply a vector, and densify.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+from typing import ClassVar
+
 import clarabel
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import sparse
 
 from mjplan.exceptions import MjplanError
 
@@ -32,31 +42,127 @@ class QpError(MjplanError):
         self.status = status
 
 
+@dataclass(frozen=True)
+class CscMatrix:
+    """A sparse matrix, column by column (compressed sparse columns), as Clarabel takes it.
+
+    The attributes are scipy's (Clarabel reads ``data``, ``indices``, ``indptr``, ``shape``
+    and ``has_canonical_format``), and so is the order in which :meth:`__matmul__` sums a
+    row's products: the same bits as scipy's ``csc_matrix @ x``.
+
+    Attributes:
+        data: The entries, column by column, rows ascending in each column.
+        indices: The row of each entry.
+        indptr: Where each column's entries start, shape (n + 1,).
+        shape: (rows, columns).
+    """
+
+    data: FloatArray
+    indices: NDArray[np.intp]
+    indptr: NDArray[np.intp]
+    shape: tuple[int, int]
+    #: rows ascending in every column and no (row, column) twice: how every one is built
+    has_canonical_format: ClassVar[bool] = True
+
+    @property
+    def nnz(self) -> int:
+        """Number of stored entries."""
+        return int(self.indptr[-1])
+
+    @cached_property
+    def _columns(self) -> NDArray[np.intp]:
+        return np.repeat(np.arange(self.shape[1]), np.diff(self.indptr))
+
+    def __matmul__(self, x: FloatArray) -> FloatArray:
+        """The product with a vector x, shape (n,) -> (m,)."""
+        y = np.zeros(self.shape[0])
+        # unbuffered, in the entries' order: each row's products are summed as scipy sums
+        # them (column by column), so the result is the same to the bit
+        np.add.at(y, self.indices, self.data * np.asarray(x)[self._columns])
+        return y
+
+    @property
+    def T(self) -> CsrMatrix:
+        """The transpose: the same arrays read row by row."""
+        return CsrMatrix(self.data, self.indices, self.indptr, (self.shape[1], self.shape[0]))
+
+    def toarray(self) -> FloatArray:
+        """The dense matrix, in Fortran order as scipy's (BLAS rounds by the layout)."""
+        out = np.zeros(self.shape, order="F")
+        out[self.indices, self._columns] = self.data
+        return out
+
+
+@dataclass(frozen=True)
+class CsrMatrix:
+    """A sparse matrix, row by row (compressed sparse rows).
+
+    Attributes:
+        data: The entries, row by row, columns ascending in each row.
+        indices: The column of each entry.
+        indptr: Where each row's entries start, shape (m + 1,).
+        shape: (rows, columns).
+    """
+
+    data: FloatArray
+    indices: NDArray[np.intp]
+    indptr: NDArray[np.intp]
+    shape: tuple[int, int]
+
+    @classmethod
+    def empty(cls, shape: tuple[int, int]) -> CsrMatrix:
+        """A matrix of zeros (no entries stored)."""
+        return cls(np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(shape[0] + 1, np.intp), shape)
+
+    @property
+    def nnz(self) -> int:
+        """Number of stored entries."""
+        return int(self.indptr[-1])
+
+    @cached_property
+    def _rows(self) -> NDArray[np.intp]:
+        return np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
+
+    def __matmul__(self, x: FloatArray) -> FloatArray:
+        """The product with a vector x, shape (n,) -> (m,), summed as scipy's ``csr @ x``."""
+        y = np.zeros(self.shape[0])
+        np.add.at(y, self._rows, self.data * np.asarray(x)[self.indices])
+        return y
+
+    @property
+    def T(self) -> CscMatrix:
+        """The transpose: the same arrays read column by column."""
+        return CscMatrix(self.data, self.indices, self.indptr, (self.shape[1], self.shape[0]))
+
+    def toarray(self) -> FloatArray:
+        """The dense matrix (C order, as scipy's)."""
+        out = np.zeros(self.shape)
+        out[self._rows, self.indices] = self.data
+        return out
+
+
 def coo_to_csc(
     data: FloatArray, rows: NDArray[np.intp], cols: NDArray[np.intp], shape: tuple[int, int]
-) -> sparse.csc_matrix:
+) -> CscMatrix:
     """The CSC matrix of distinct (row, col) entries, sorted as scipy sorts them itself.
 
-    Column by column, rows ascending in each: what ``csc_matrix((data, (rows, cols)))``
-    makes, without its COO conversion (half a window problem's construction time, and a
-    fifth of building an SQP subproblem).
+    Column by column, rows ascending in each: what scipy's ``csc_matrix((data, (rows,
+    cols)))`` makes (the same arrays), without its COO conversion.
     """
     order = np.lexsort((rows, cols))
     indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
-    return sparse.csc_matrix((data[order], rows[order], indptr), shape=shape)
+    return CscMatrix(data[order], rows[order], indptr, shape)
 
 
-def dense_to_csc(M: FloatArray) -> sparse.csc_matrix:
-    """The nonzeros of a dense matrix as a CSC matrix, written directly.
+def dense_to_csc(M: FloatArray) -> CscMatrix:
+    """The nonzeros of a dense matrix as a CSC matrix.
 
-    The nonzeros of the transpose come in CSC order (column by column, rows ascending):
-    for the few-variable QPs of the start-pose search, scipy's conversions (dense to
-    COO to CSC, and ``sparse.triu`` through COO) cost ten times Clarabel's solve.
+    The nonzeros of the transpose come in CSC order (column by column, rows ascending).
     """
     cols, rows = np.nonzero(M.T)
-    indptr = np.zeros(M.shape[1] + 1, dtype=np.int64)
+    indptr = np.zeros(M.shape[1] + 1, dtype=np.intp)
     np.cumsum(np.bincount(cols, minlength=M.shape[1]), out=indptr[1:])
-    return sparse.csc_matrix((M.T[cols, rows], rows, indptr), shape=M.shape)
+    return CscMatrix(M.T[cols, rows], rows, indptr, (int(M.shape[0]), int(M.shape[1])))
 
 
 def _settings(tol: float) -> clarabel.DefaultSettings:

@@ -26,7 +26,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 
 from mjplan._jit import njit
 from mjplan.exceptions import ShapeError
@@ -46,7 +45,7 @@ from mjplan.optimize.manifold import (
 from mjplan.optimize.manifold import load_kernels as load_closure_kernels
 from mjplan.optimize.mesh import Element
 from mjplan.optimize.operators import operators, vandermonde
-from mjplan.qp import coo_to_csc
+from mjplan.qp import CscMatrix, CsrMatrix, coo_to_csc
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskSample, TaskTrajectory
@@ -279,7 +278,7 @@ class WindowProblem:
         self._recent = []  # from another warm start a closure may find another branch
 
     # ------------------------------------------------------------------ constraints
-    def _constraints(self) -> tuple[sparse.csc_matrix, FloatArray]:
+    def _constraints(self) -> tuple[CscMatrix, FloatArray]:
         """A z = F: z's derivatives at both ends and where elements meet, per z joint.
 
         C2 where elements meet, C3 next to a held element (:func:`joint_conditions`).
@@ -330,7 +329,7 @@ class WindowProblem:
         all_cols = np.concatenate([cc + c for c in range(r)])
         return coo_to_csc(np.tile(vv, r), all_rows, all_cols, (r * per, self.nz)), F
 
-    def _snap_rows(self, turn: float) -> sparse.csr_matrix:
+    def _snap_rows(self, turn: float) -> CsrMatrix:
         r"""Rows R with :math:`\|R z\|^2 = turn^2 \int_{held} \|z''''\|_{Q_z}^2 dt`.
 
         A C3 end pins the jerk, and the integral of the squared jerk does not price how
@@ -361,11 +360,11 @@ class WindowProblem:
             cols.append(np.broadcast_to(node_cols, (n, r, n + 1)).reshape(-1))
             row += n * r
         if not vals:
-            return sparse.csr_matrix((row, self.nz))
+            return CsrMatrix.empty((row, self.nz))
         # every row holds its element's n + 1 node columns, ascending: CSR as it stands
         data, indices = np.concatenate(vals), np.concatenate(cols)
         indptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))])
-        return sparse.csr_matrix((data, indices, indptr), shape=(row, self.nz))
+        return CsrMatrix(data, indices, indptr, (row, self.nz))
 
     def constraint_residual(self, z: FloatArray) -> FloatArray:
         """Return ``A z - F`` (each derivative row in a time unit of its element)."""

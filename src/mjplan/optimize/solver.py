@@ -34,12 +34,11 @@ from typing import NamedTuple
 import clarabel
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 
 from mjplan.exceptions import MjplanError
 from mjplan.optimize.manifold import ClosureError
 from mjplan.optimize.problem import Evaluation, WindowProblem
-from mjplan.qp import coo_to_csc
+from mjplan.qp import CscMatrix, coo_to_csc
 
 FloatArray = NDArray[np.float64]
 #: A unit of joint-limit violation (a whole half-stroke or rate limit, summed over the
@@ -98,11 +97,11 @@ class StepRows:
     them.
 
     Attributes:
-        G: Row matrix, shape (k, Nz), dense or sparse.
+        G: Row matrix, shape (k, Nz).
         h: Right-hand side, shape (k,).
     """
 
-    G: FloatArray | sparse.spmatrix
+    G: FloatArray
     h: FloatArray
 
 
@@ -126,9 +125,9 @@ class ConicSubproblem:
         slack: The elastic rows' slack variables: (offset, count) in x.
     """
 
-    P: sparse.csc_matrix
+    P: CscMatrix
     q: FloatArray
-    A: sparse.csc_matrix
+    A: CscMatrix
     b: FloatArray
     cones: list[object]
     nz: int
@@ -292,12 +291,7 @@ def _assemble(
     scale = model.step_scale
     model_width = model.P.shape[0]
     G = np.vstack(
-        [np.zeros((0, nz))]
-        + [
-            (r.G.toarray() if isinstance(r.G, sparse.spmatrix) else np.asarray(r.G, dtype=float))
-            * scale[None, :]
-            for r in inequalities
-        ]
+        [np.zeros((0, nz))] + [np.asarray(r.G, dtype=float) * scale[None, :] for r in inequalities]
     )
     h = np.concatenate([np.zeros(0)] + [np.asarray(r.h, dtype=float) for r in inequalities])
     if model.box is not None and G.shape[0]:

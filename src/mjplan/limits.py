@@ -244,6 +244,14 @@ class LimitUsage:
         vals = [float(np.nanmax(f)) for f in self.fraction.values() if np.isfinite(f).any()]
         return max(vals, default=0.0)
 
+    def excess(self) -> float:
+        """How far the worst sample passes its limit, as a fraction of it (0 inside them).
+
+        Up to :data:`CHECK_SLACK` above a limit is inside it, as in :attr:`violations`.
+        """
+        worst = max((w.ratio for w in self.worst.values() if w is not None), default=0.0)
+        return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
+
 
 def motion_rates(q: ArrayLike, period: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Velocity, acceleration and jerk of samples by finite differences (see module doc).

@@ -31,7 +31,6 @@ from mjplan.disturbance import link_lengths
 from mjplan.exceptions import ShapeError
 from mjplan.ik import UnreachableError, reach
 from mjplan.limits import (
-    CHECK_SLACK,
     KINDS,
     JointLimits,
     LimitError,
@@ -619,12 +618,6 @@ def _worst_ratio(usage: LimitUsage) -> float:
     return max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
 
 
-def _excess(usage: LimitUsage) -> float:
-    """How far the worst sample passes its limit, as a fraction of it (0 inside them)."""
-    worst = _worst_ratio(usage)
-    return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
-
-
 def _splice_refusal(
     problem: Problem,
     nominal: NominalTrajectory,
@@ -722,7 +715,7 @@ def _splice(
         a, b = max(w.i0 - 4, 0), min(w.i_f + 5, len(q))
         old, new = limit_usage(q[a:b], T, limits), limit_usage(trial[a:b], T, limits)
         refusal = _splice_refusal(problem, nominal, trial, w, old, new, limits)
-        old_excess, new_excess = _excess(old), _excess(new)
+        old_excess, new_excess = old.excess(), new.excess()
         if refusal is not None:
             res.finish("kept_nominal", f"{refusal} ({res.status})")
             res.samples = None

@@ -985,9 +985,7 @@ def _limit_excess(
     best one's cost for 2e-16 less of it.
     """
     local = _with_nominal_around(samples, window, reference)
-    usage = limit_usage(local, float(reference[0][1] - reference[0][0]), limits)
-    worst = max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
-    return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
+    return limit_usage(local, float(reference[0][1] - reference[0][0]), limits).excess()
 
 
 def _feasible_start(problem: WindowProblem, z_start: FloatArray | None) -> FloatArray:

@@ -300,10 +300,10 @@ def test_a_window_that_keeps_a_limit_the_nominal_passes_is_spliced_at_a_higher_j
     limit = np.array(jerk)
     rate = np.abs(motion_rates(result.q, base.settings.period)[2])
     assert (rate <= limit * (1 + 1e-9)).all()
-    assert (np.abs(motion_rates(result.nominal.q, base.settings.period)[2]) > limit).any()
     # the case is what it says: a window spliced where the nominal passes the limit, its
     # jerk measure above the nominal's there
     passing = np.abs(motion_rates(result.nominal.q, base.settings.period)[2]) > limit
+    assert passing.any()
     higher = [
         w
         for w, r, (before, after) in zip(

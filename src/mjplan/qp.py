@@ -43,17 +43,13 @@ class QpError(MjplanError):
 
 
 @dataclass(frozen=True)
-class CscMatrix:
-    """A sparse matrix, column by column (compressed sparse columns), as Clarabel takes it.
-
-    The attributes are scipy's (Clarabel reads ``data``, ``indices``, ``indptr``, ``shape``
-    and ``has_canonical_format``), and so is the order in which :meth:`__matmul__` sums a
-    row's products: the same bits as scipy's ``csc_matrix @ x``.
+class _Compressed:
+    """A sparse matrix compressed along one axis: scipy's three arrays and its shape.
 
     Attributes:
-        data: The entries, column by column, rows ascending in each column.
-        indices: The row of each entry.
-        indptr: Where each column's entries start, shape (n + 1,).
+        data: The entries, slice by slice of the compressed axis, ascending in each.
+        indices: The other axis's index of each entry.
+        indptr: Where each slice's entries start.
         shape: (rows, columns).
     """
 
@@ -61,8 +57,6 @@ class CscMatrix:
     indices: NDArray[np.intp]
     indptr: NDArray[np.intp]
     shape: tuple[int, int]
-    #: rows ascending in every column and no (row, column) twice: how every one is built
-    has_canonical_format: ClassVar[bool] = True
 
     @property
     def nnz(self) -> int:
@@ -70,16 +64,39 @@ class CscMatrix:
         return int(self.indptr[-1])
 
     @cached_property
-    def _columns(self) -> NDArray[np.intp]:
-        return np.repeat(np.arange(self.shape[1]), np.diff(self.indptr))
+    def _slices(self) -> NDArray[np.intp]:
+        """The compressed axis's index of each entry."""
+        return np.repeat(np.arange(self.indptr.size - 1), np.diff(self.indptr))
+
+    def _rows_cols(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        raise NotImplementedError
 
     def __matmul__(self, x: FloatArray) -> FloatArray:
-        """The product with a vector x, shape (n,) -> (m,)."""
+        """The product with a vector x, shape (n,) -> (m,), with scipy's bits.
+
+        ``np.add.at`` is unbuffered and goes in the entries' order: each row's products are
+        summed in the order scipy's own product sums them, so the result is the same to
+        the bit (CSC: column by column; CSR: along the row).
+        """
+        rows, cols = self._rows_cols()
         y = np.zeros(self.shape[0])
-        # unbuffered, in the entries' order: each row's products are summed as scipy sums
-        # them (column by column), so the result is the same to the bit
-        np.add.at(y, self.indices, self.data * np.asarray(x)[self._columns])
+        np.add.at(y, rows, self.data * np.asarray(x)[cols])
         return y
+
+
+@dataclass(frozen=True)
+class CscMatrix(_Compressed):
+    """Compressed sparse columns (``indices`` are rows, ``indptr`` column starts).
+
+    What Clarabel takes: it reads ``data``, ``indices``, ``indptr``, ``shape`` (and, in
+    older versions, ``nnz``) and ``has_canonical_format`` by scipy's names.
+    """
+
+    #: rows ascending in every column and no (row, column) twice: how every one is built
+    has_canonical_format: ClassVar[bool] = True
+
+    def _rows_cols(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        return self.indices, self._slices
 
     @property
     def T(self) -> CsrMatrix:
@@ -89,45 +106,21 @@ class CscMatrix:
     def toarray(self) -> FloatArray:
         """The dense matrix, in Fortran order as scipy's (BLAS rounds by the layout)."""
         out = np.zeros(self.shape, order="F")
-        out[self.indices, self._columns] = self.data
+        out[self.indices, self._slices] = self.data
         return out
 
 
 @dataclass(frozen=True)
-class CsrMatrix:
-    """A sparse matrix, row by row (compressed sparse rows).
-
-    Attributes:
-        data: The entries, row by row, columns ascending in each row.
-        indices: The column of each entry.
-        indptr: Where each row's entries start, shape (m + 1,).
-        shape: (rows, columns).
-    """
-
-    data: FloatArray
-    indices: NDArray[np.intp]
-    indptr: NDArray[np.intp]
-    shape: tuple[int, int]
+class CsrMatrix(_Compressed):
+    """Compressed sparse rows (``indices`` are columns, ``indptr`` row starts)."""
 
     @classmethod
     def empty(cls, shape: tuple[int, int]) -> CsrMatrix:
         """A matrix of zeros (no entries stored)."""
         return cls(np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(shape[0] + 1, np.intp), shape)
 
-    @property
-    def nnz(self) -> int:
-        """Number of stored entries."""
-        return int(self.indptr[-1])
-
-    @cached_property
-    def _rows(self) -> NDArray[np.intp]:
-        return np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
-
-    def __matmul__(self, x: FloatArray) -> FloatArray:
-        """The product with a vector x, shape (n,) -> (m,), summed as scipy's ``csr @ x``."""
-        y = np.zeros(self.shape[0])
-        np.add.at(y, self._rows, self.data * np.asarray(x)[self.indices])
-        return y
+    def _rows_cols(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        return self._slices, self.indices
 
     @property
     def T(self) -> CscMatrix:
@@ -137,7 +130,7 @@ class CsrMatrix:
     def toarray(self) -> FloatArray:
         """The dense matrix (C order, as scipy's)."""
         out = np.zeros(self.shape)
-        out[self._rows, self.indices] = self.data
+        out[self._slices, self.indices] = self.data
         return out
 
 

@@ -244,12 +244,16 @@ class LimitUsage:
         vals = [float(np.nanmax(f)) for f in self.fraction.values() if np.isfinite(f).any()]
         return max(vals, default=0.0)
 
+    def worst_ratio(self) -> float:
+        """The fraction of its limit the worst sample uses, over every kind (0 unlimited)."""
+        return max((w.ratio for w in self.worst.values() if w is not None), default=0.0)
+
     def excess(self) -> float:
         """How far the worst sample passes its limit, as a fraction of it (0 inside them).
 
         Up to :data:`CHECK_SLACK` above a limit is inside it, as in :attr:`violations`.
         """
-        worst = max((w.ratio for w in self.worst.values() if w is not None), default=0.0)
+        worst = self.worst_ratio()
         return worst - 1.0 if worst > 1.0 + CHECK_SLACK else 0.0
 
 

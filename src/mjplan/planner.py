@@ -614,10 +614,6 @@ def plan_tracking_errors(problem: Problem, nominal: NominalTrajectory, q: FloatA
     return out
 
 
-def _worst_ratio(usage: LimitUsage) -> float:
-    return max((w.ratio for w in usage.worst.values() if w is not None), default=0.0)
-
-
 def _splice_refusal(
     problem: Problem,
     nominal: NominalTrajectory,
@@ -633,7 +629,7 @@ def _splice_refusal(
     there (where the plan itself passes a limit, no further than it does). ``old`` and
     ``new`` are the limit usages of the plan and of ``trial`` around the window.
     """
-    allowed = max(1.0, _worst_ratio(old))
+    allowed = max(1.0, old.worst_ratio())
     for kind in KINDS:
         worst = new.worst[kind]
         if worst is not None and worst.ratio > allowed * (1 + 1e-9) and worst.ratio > 1.0:

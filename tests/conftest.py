@@ -86,8 +86,9 @@ RANDOM_PATHS = {
 }
 
 
-def bench_random_problem(robot: str, seed: int, index: int):
-    """bench_random's path ``index`` of ``robot`` (``seed``), built, with one worker."""
+def bench_random_config(robot: str, seed: int, index: int) -> tuple[dict, Path]:
+    """bench_random's path ``index`` of ``robot`` (``seed``) as config data, with one
+    worker, and its template's path (for :func:`build_config`)."""
     import dataclasses
 
     import yaml
@@ -110,5 +111,19 @@ def bench_random_problem(robot: str, seed: int, index: int):
         blend=blend,
         turn=0.3,
     )
-    cfg = from_dict(path_config(data, path, f"{robot}_{index}"), str(tpath))
-    return build(dataclasses.replace(cfg, path=tpath))
+    return path_config(data, path, f"{robot}_{index}"), tpath
+
+
+def build_config(data: dict, tpath: Path):
+    """Build config data whose relative paths are the template's at ``tpath``."""
+    import dataclasses
+
+    from mjplan.config import from_dict
+    from mjplan.planner import build
+
+    return build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
+
+
+def bench_random_problem(robot: str, seed: int, index: int):
+    """bench_random's path ``index`` of ``robot`` (``seed``), built, with one worker."""
+    return build_config(*bench_random_config(robot, seed, index))

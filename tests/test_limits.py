@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import URDF
+from conftest import URDF, bench_random_config, build_config
 from test_runs import _config, _plan
 
 from mjplan.exceptions import ShapeError
@@ -18,6 +20,7 @@ from mjplan.limits import (
     onto_position_limits,
 )
 from mjplan.nominal import JointLimitPenalty, NominalSettings, plan_nominal
+from mjplan.planner import plan
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
@@ -185,13 +188,53 @@ def test_a_position_limit_is_held_at_every_sample(tmp_path):
     assert again and all(r.samples is not None for r in again)
 
 
-def test_an_acceleration_limit_the_plan_passes_is_an_error(tmp_path):
+def test_an_acceleration_limit_the_plan_passes_says_a_speed_it_checked(tmp_path):
     with pytest.raises(
         LimitError,
         match=r"joint joint1 passes its acceleration limit 5 rad/s\^2 at t = \d\.\d+ s "
-        r"\(segment 0 .*would fit at about",
-    ):
+        r"\(segment 0 .*it fits at (0\.\d+) m/s instead of 1 m/s \(lower "
+        r"trajectory\.speeds\[0\]; planned again at that speed: inside every limit\)",
+    ) as e:
         _plan(_config(tmp_path, limits={"acceleration": {"joint1": 5.0}}))
+    fit = e.value.fit_speed
+    assert fit is not None and 0.5 < fit < 1.0
+    # what it says holds: with segment 0 at that speed the plan keeps the limit everywhere
+    result = _plan(
+        _config(
+            tmp_path, limits={"acceleration": {"joint1": 5.0}}, trajectory__speeds=[fit] + [1.0] * 4
+        )
+    )
+    acc = motion_rates(result.q, result.problem.settings.period)[1][:, 0]
+    assert np.abs(acc).max() <= 5.0 * (1 + 1e-9)
+    assert result.plan_tracking_error < 1e-9
+
+
+def test_where_no_speed_helps_the_error_says_what_does_and_checked_it():
+    # a random path on rrrtt (bench_random's ranges, seed [21, 0], at 3/4 of its speeds)
+    # with joint2's jerk held to 3.48 rad/s^3: the plan passes it in the first samples, where
+    # the joint-limit penalty's null-space term fades in, the same at any tool speed. The
+    # error said "it would fit at about 0.603 m/s instead of 0.621 m/s", and at 0.603 m/s
+    # (and lower) it failed the same way
+    config, tpath = bench_random_config("rrrtt", 21, 0)
+    config["trajectory"]["speeds"] = [round(0.75 * v, 3) for v in config["trajectory"]["speeds"]]
+    config["limits"] = {"jerk": {"joint2": 3.48}}
+
+    with pytest.raises(
+        LimitError,
+        match=r"joint joint2 passes its jerk limit 3\.48 rad/s\^3 at t = 0\.0\d+ s .*"
+        r"lowering the speed does not help there \(planned again at 0\.\d+ m/s: 1\.\d+ of the "
+        r"limit\); the null-space term .* it fits with planner\.ramp = ([\d.]+) s \(planned "
+        r"again: inside every limit\)",
+    ) as e:
+        plan(build_config(config, tpath))
+    assert e.value.fit_speed is None
+    ramp = float(re.search(r"planner\.ramp = ([\d.]+) s \(planned", str(e.value)).group(1))
+    # what it says holds: with that ramp, at the same speeds, the plan keeps the limit
+    config["planner"]["ramp"] = ramp
+    result = plan(build_config(config, tpath))
+    jerk = motion_rates(result.q, result.problem.settings.period)[2][:, 1]
+    assert np.abs(jerk).max() <= 3.48 * (1 + 1e-9)
+    assert result.plan_tracking_error < 1e-9
 
 
 def test_samples_are_on_the_path_where_the_explicit_step_is_not(rrrtt):

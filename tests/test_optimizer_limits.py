@@ -8,14 +8,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-import yaml
-from conftest import ROOT
+from conftest import bench_random_config, build_config
 from test_runs import _config, _plan
 
-from mjplan.config import from_dict
 from mjplan.limits import motion_rates
 from mjplan.planner import build, plan
-from mjplan.random_paths import path_config, random_path
 
 CASES = [  # config, kind, joint, limit: between the nominal's largest and the optimum's
     ("rrrtt_constrained", "position", "joint5", 0.15),
@@ -94,11 +91,10 @@ def test_limits_the_optimum_keeps_do_not_hold_the_norm_objective_back(tmp_path):
     # enter the prox-linear SOCPs; Clarabel once stalled on them (InsufficientProgress) and
     # the SQP stopped early at 2.3x the cost it reaches with the limits widened tenfold,
     # although that optimum keeps the real limits
-    import dataclasses
 
     from mjplan.config import load_config
     from mjplan.limits import limit_usage
-    from mjplan.planner import build, plan
+    from mjplan.planner import plan
 
     # the thesis's mesh settings (cubic lines, one start), two mesh iterations: enough to
     # show it (the stall was on the first mesh: 1422 against 617 before the fix)
@@ -123,7 +119,6 @@ def test_limits_the_optimum_keeps_do_not_hold_the_norm_objective_back(tmp_path):
 def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
     """``_overshoot`` (what raises a pass's margins) sees what ``limit_usage`` sees: per
     derivative the largest excess over the limit, on the side and joint where it is."""
-    import dataclasses
     from types import SimpleNamespace
 
     from mjplan.limits import JointLimits, limit_usage
@@ -285,18 +280,11 @@ def test_a_window_that_keeps_a_limit_the_nominal_passes_is_spliced_at_a_higher_j
     # what its unlimited plan uses: the nominal passes wrist_1's near t = 5 s, and the window
     # there keeps it at a squared measure 0.1 % above the nominal's. The splice once kept the
     # nominal for that (the lower jerk wins), and the plan failed with a LimitError
-    tpath = ROOT / "configs" / "gantry_arm_pose.yaml"
-    data = yaml.safe_load(tpath.read_text())
-    data.setdefault("optimizer", {})["workers"] = 1
-    base = build(dataclasses.replace(from_dict(data, str(tpath)), path=tpath))
-    rng = np.random.default_rng([21, 1])
-    path = random_path(
-        base.robot, base.task, rng, length=(0.05, 0.4), speed=(0.05, 0.3), blend=(0.01, 0.04)
-    )
-    config = path_config(data, path, "gantry_21_1")
+    config, tpath = bench_random_config("gantry_arm", 21, 1)
+    base = build_config(config, tpath)
     jerk = [64.2, 37.8, 33.1, 98.6, 47.7, 35.3, 55.8, 92.4, 58.4]
     config["limits"] = {"jerk": dict(zip(base.robot.joint_names, jerk, strict=True))}
-    result = plan(build(dataclasses.replace(from_dict(config, str(tpath)), path=tpath)))
+    result = plan(build_config(config, tpath))
     limit = np.array(jerk)
     rate = np.abs(motion_rates(result.q, base.settings.period)[2])
     assert (rate <= limit * (1 + 1e-9)).all()

@@ -259,3 +259,25 @@ def test_speed_not_positive():
 def test_blend_radius_larger_than_half_a_segment():
     with pytest.raises(TrajectoryError, match=r"larger than half of segment 1 \(length 0\.4"):
         TaskTrajectory.lspb(TaskSpace("planar"), [(0, 0, 0), (1, 0, 0), (1, 0.4, 0)], [1, 1], 0.25)
+
+
+@pytest.mark.parametrize("name", list(TRAJ))
+def test_with_speeds_is_the_same_path_at_other_speeds(name):
+    # the same via points, blends and rests: at half the speeds every time doubles, so each
+    # value comes at twice the time (LSPB scales uniformly); at the same speeds, the same
+    traj = TRAJ[name]
+    assert traj.speeds is not None
+    same = traj.with_speeds(traj.speeds)
+    t = np.linspace(0.0, traj.duration, 41)
+    assert np.array_equal(same.sample(t).value, traj.sample(t).value)
+    slow = traj.with_speeds(0.5 * traj.speeds)
+    assert slow.duration == pytest.approx(2.0 * traj.duration, rel=1e-12)
+    assert np.allclose(slow.sample(2.0 * t).value, traj.sample(t).value, atol=1e-12)
+    assert (slow.start_at_rest, slow.end_at_rest) == (traj.start_at_rest, traj.end_at_rest)
+
+
+def test_with_speeds_needs_an_lspb_trajectory():
+    traj = TRAJ["planar"]
+    bare = TaskTrajectory(traj.task, list(traj.primitives), traj.via, traj.speeds)
+    with pytest.raises(TrajectoryError, match=r"only an LSPB trajectory"):
+        bare.with_speeds(traj.speeds)

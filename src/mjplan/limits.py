@@ -377,6 +377,19 @@ class LimitError(MjplanError):
 SPEED_POWER: dict[LimitKind, int] = {"velocity": 1, "acceleration": 2, "jerk": 3}
 
 
+def tell_apart(a: float, b: float) -> tuple[str, str]:
+    """``a`` and ``b`` with the fewest significant digits, at least 3, that tell them apart.
+
+    A path a fraction of a percent too fast said it "would fit at about 0.117 m/s instead
+    of 0.117 m/s".
+    """
+    for digits in range(3, 10):
+        fa, fb = f"{a:.{digits}g}", f"{b:.{digits}g}"
+        if fa != fb:
+            return fa, fb
+    return fa, fb
+
+
 def fit_speed(kind: LimitKind, speed: float, ratio: float) -> float | None:
     """The tool speed at which a rate limit passed by ``ratio`` would just hold.
 

@@ -51,7 +51,14 @@ from mjplan.kinematics import (
     task_kernel_args,
     task_value_jacobian,
 )
-from mjplan.limits import JointLimits, LimitError, LimitViolation, motion_rates, stroke
+from mjplan.limits import (
+    JointLimits,
+    LimitError,
+    LimitViolation,
+    motion_rates,
+    stroke,
+    tell_apart,
+)
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
@@ -604,7 +611,7 @@ def _speed_error(
     which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     j = v.joint
     also = f" with {list(held)} held at their position limits" if held else ""
-    fit_s, now_s = _apart(fit, now)
+    fit_s, now_s = tell_apart(fit, now)
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
         f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
@@ -615,19 +622,6 @@ def _speed_error(
         fit,
         held,
     )
-
-
-def _apart(a: float, b: float) -> tuple[str, str]:
-    """``a`` and ``b`` with the fewest significant digits, at least 3, that tell them apart.
-
-    A path a fraction of a percent too fast said it "would fit at about 0.117 m/s instead
-    of 0.117 m/s".
-    """
-    for digits in range(3, 10):
-        fa, fb = f"{a:.{digits}g}", f"{b:.{digits}g}"
-        if fa != fb:
-            return fa, fb
-    return fa, fb
 
 
 def _segment_speed(

@@ -28,18 +28,22 @@ from numpy.typing import ArrayLike, NDArray
 from mjplan._threads import one_blas_thread
 from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
-from mjplan.exceptions import ShapeError
+from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import UnreachableError, reach
 from mjplan.limits import (
+    CHECK_SLACK,
     KINDS,
+    SPEED_POWER,
     JointLimits,
     LimitError,
     LimitUsage,
     LimitViolation,
     fit_speed,
     limit_usage,
+    motion_rates,
     onto_position_limits,
     outside_limits,
+    tell_apart,
 )
 from mjplan.metrics import (
     JerkCost,
@@ -533,7 +537,26 @@ def plan(
 
     BLAS runs on one thread meanwhile (:mod:`mjplan._threads`): the plan is the same to
     the byte in this process, in a pool and on a Dask worker.
+
+    Raises:
+        LimitError: The plan passes a joint limit. For a rate limit its hint (the speed at
+            which the place fits, or what else would) is checked by planning the path
+            again, up to :data:`HINT_PLANS` times (:func:`_limit_error`).
     """
+    result = _plan_once(problem, optimize, progress, nlp)
+    violations = result.usage_plan.violations
+    if violations:
+        raise _limit_error(result, violations[0], lambda p: _plan_once(p, optimize, None, nlp))
+    return result
+
+
+def _plan_once(
+    problem: Problem,
+    optimize: bool,
+    progress: Callable[[int, int], None] | None,
+    nlp: Callable[..., SolveResult],
+) -> PlanResult:
+    """:func:`plan` without the limit check: the plan, inside its limits or not."""
     t_start = time.perf_counter()
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start
@@ -569,8 +592,6 @@ def plan(
     ]
     inst_plan = instantaneous_cost(q, T, Q)
     usage_plan = limit_usage(q, T, limits)
-    if usage_plan.violations:
-        raise _limit_error(problem, usage_plan.violations[0], nominal.t)
     track = plan_tracking_errors(problem, nominal, q)
     return PlanResult(
         problem=problem,
@@ -649,11 +670,51 @@ def _splice_refusal(
     return None
 
 
-def _limit_error(problem: Problem, v: LimitViolation, t: FloatArray) -> LimitError:
-    """The error for a plan that passes a joint limit: where, which, and what would fit."""
+@dataclass(frozen=True)
+class _Trial:
+    """A plan of the same path made to check a hint: what changed, and how it came out.
+
+    Attributes:
+        speed: The speed the named segments were held to [m/s] (None: speeds unchanged).
+        ramp: ``planner.ramp`` [s] (None: unchanged).
+        here: The largest fraction of the limit used where the error was.
+        passes: The plan's first violation, or None (inside every limit).
+        result: The plan.
+    """
+
+    speed: float | None
+    ramp: float | None
+    here: float
+    passes: LimitViolation | None
+    result: PlanResult
+
+
+#: At most this many plans check a LimitError's speed, and as many what else would fit
+#: where the speed does not help (a longer ramp, a lower gain).
+HINT_PLANS = 3
+#: A checked speed aims this far inside the limit: the windows do not scale exactly.
+_HINT_TARGET = 0.99
+
+
+def _limit_error(
+    result: PlanResult, v: LimitViolation, replan: Callable[[Problem], PlanResult]
+) -> LimitError:
+    """The error for a plan that passes a joint limit: where, which, and what would fit.
+
+    For a rate limit the speed at which that place fits is estimated from how joint rates
+    scale with the tool speed (speed, its square, its cube) and checked by planning the
+    path again with the segments there held to it: null-space motion does not scale that
+    way (the joint-limit penalty's term, fading in over ``planner.ramp`` at the start, is
+    the same at any speed), and the windows move. The next estimate comes from the
+    fractions measured (a rate ``a v^p + b``). When lowering the speed does not lower the
+    rate there, the error says so, and at the start of a run with a null-space term a
+    longer ``planner.ramp`` is tried. With a time budget nothing is planned again, and the
+    speed is the estimate.
+    """
+    problem = result.problem
     traj = problem.trajectory
     limits = problem.settings.limits_of(problem.robot)
-    time_s = float(t[v.index])
+    time_s = float(result.nominal.t[v.index])
     place, segments = traj.where(time_s)
     units = limits.units(v.kind, v.joint)
     head = (
@@ -662,15 +723,188 @@ def _limit_error(problem: Problem, v: LimitViolation, t: FloatArray) -> LimitErr
     )
     now = max(float(traj.speeds[s]) for s in segments) if traj.speeds is not None else None
     fit = fit_speed(v.kind, now, v.ratio) if now is not None else None
-    if fit is None:
+    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
+    if fit is None or now is None:
         hint = (
             "no speed helps: move the path, choose another start (planner.seed), or keep "
             "the joint away with a penalty (planner.gain, planner.penalty)"
         )
+    elif traj.blend_radii is None or _budgeted(problem):
+        fit_s, now_s = tell_apart(fit, now)
+        why = "a run with a time budget" if _budgeted(problem) else "a path without LSPB speeds"
+        hint = (
+            f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which}; an "
+            f"estimate: {why} is not planned again to check it)"
+        )
     else:
-        which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
-        hint = f"it would fit at about {fit:.3g} m/s instead of {now:.3g} m/s (lower {which})"
+        hint, fit = _checked_hint(result, v, time_s, segments, now, which, replan)
     return LimitError(f"{head}; {hint}", v, time_s, fit)
+
+
+def _budgeted(problem: Problem) -> bool:
+    opt = problem.optimizer
+    return opt.time_budget is not None or opt.window_time_budget is not None
+
+
+def _checked_hint(
+    result: PlanResult,
+    v: LimitViolation,
+    time_s: float,
+    segments: tuple[int, ...],
+    now: float,
+    which: str,
+    replan: Callable[[Problem], PlanResult],
+) -> tuple[str, float | None]:
+    """The hint of :func:`_limit_error` for a rate limit, checked by planning again.
+
+    Returns the hint and the speed that fits there (None when none was found).
+    """
+    problem = result.problem
+    traj = problem.trajectory
+    assert traj.speeds is not None
+    k = traj.primitive_index(time_s)
+    power = SPEED_POWER[v.kind]
+    points = [(now, v.ratio)]
+    trials: list[_Trial] = []
+    while len(trials) < HINT_PLANS:
+        speed = _next_speed(points, power)
+        if speed is None or speed < 0.2 * now:
+            break
+        speeds = [
+            min(float(s), speed) if i in segments else float(s) for i, s in enumerate(traj.speeds)
+        ]
+        trial = _trial(problem, replace(problem, trajectory=traj.with_speeds(speeds)), v, k, replan)
+        if trial is None:
+            break
+        trial = replace(trial, speed=speed)
+        trials.append(trial)
+        if trial.here <= 1.0 + CHECK_SLACK:
+            fit_s, now_s = tell_apart(speed, now)
+            planned = f"lower {which}; planned again at that speed"
+            if trial.passes is None:
+                return (
+                    f"it fits at {fit_s} m/s instead of {now_s} m/s ({planned}: inside "
+                    "every limit)",
+                    speed,
+                )
+            return (
+                f"it fits there at {fit_s} m/s instead of {now_s} m/s ({planned}), but then "
+                f"{_passes(trial.result, trial.passes)}",
+                speed,
+            )
+        points.append((speed, trial.here))
+    tried = ", ".join(f"{t.speed:.3g} m/s: {t.here:.3f}" for t in trials)
+    measured = f" (planned again at {tried} of the limit)" if trials else ""
+    if not trials:  # planning again failed (another error): the estimate, unchecked
+        fit_s, now_s = tell_apart(points[0][0] * v.ratio ** (-1.0 / power), now)
+        return (
+            f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which}; an "
+            "estimate: planning again at that speed failed)",
+            None,
+        )
+    nxt = _next_speed(points, power)
+    if nxt is not None and nxt >= 0.2 * now:
+        return (
+            f"it fits only below {trials[-1].speed:.3g} m/s, about {nxt:.3g} m/s by the rates "
+            f"measured{measured} (lower {which})",
+            None,
+        )
+    floor = min(t.here for t in trials)
+    if v.ratio - floor > 0.25 * (v.ratio - 1.0):
+        slower = f"lowering the speed brings it down to {floor:.3g} of the limit, not inside"
+    else:
+        slower = "lowering the speed does not help there"
+    return f"{slower}{measured}; {_remedy(result, v, k, replan)}", None
+
+
+def _next_speed(points: list[tuple[float, float]], power: int) -> float | None:
+    """The speed at which a rate measured at ``points`` (speed, fraction) is just inside.
+
+    From one point, the fraction scales as ``v^power``; from two or more, the last two
+    fit ``a v^power + b`` (a part that does not scale: null-space motion), and the aim is
+    :data:`_HINT_TARGET` or, nearer a ``b`` close to the limit, halfway from ``b`` to it.
+    None when the part that does not scale is outside the limit, or the rate does not
+    fall with the speed.
+    """
+    v1, r1 = points[-1]
+    if len(points) == 1:
+        return float(v1 * (_HINT_TARGET / r1) ** (1.0 / power))
+    v0, r0 = points[-2]
+    a = (r0 - r1) / (v0**power - v1**power)
+    b = r1 - a * v1**power
+    if not (a > 0 and b < 1.0):
+        return None
+    aim = min(_HINT_TARGET, 0.5 * (1.0 + b))
+    return float(((aim - b) / a) ** (1.0 / power))
+
+
+def _trial(
+    problem: Problem,
+    changed: Problem,
+    v: LimitViolation,
+    k: int,
+    replan: Callable[[Problem], PlanResult],
+) -> _Trial | None:
+    """Plan ``changed`` and measure the limit of ``v`` on primitive ``k`` (None: it failed)."""
+    try:
+        res = replan(changed)
+    except MjplanError:
+        return None
+    prim = changed.trajectory.primitives[k]
+    T = problem.settings.period
+    t = res.nominal.t
+    # the five-point stencil's reach on either side: a peak may sit on the junction
+    near = (t >= prim.t0 - 2 * T) & (t <= prim.t1 + 2 * T)
+    limits = problem.settings.limits_of(problem.robot)
+    rate = motion_rates(res.q, T)[KINDS.index(v.kind) - 1]
+    here = float(np.max(np.abs(rate[near]) / limits.of(v.kind)))
+    passes = res.usage_plan.violations
+    return _Trial(None, None, here, passes[0] if passes else None, res)
+
+
+def _passes(res: PlanResult, w: LimitViolation) -> str:
+    """``w`` in a few words: the joint, its limit, when and where."""
+    t = float(res.nominal.t[w.index])
+    return (
+        f"{w.name} passes its {w.kind} limit by {w.ratio:.3g}x at t = {t:.4f} s "
+        f"({res.problem.trajectory.where(t)[0]})"
+    )
+
+
+def _remedy(
+    result: PlanResult, v: LimitViolation, k: int, replan: Callable[[Problem], PlanResult]
+) -> str:
+    """What else fits where lowering the speed does not, checked by planning again.
+
+    A rate that does not scale with the speed is null-space motion: the joint-limit
+    penalty's term, which fades in over ``planner.ramp`` from the start. A longer ramp
+    (three and nine times) is tried there, then a third of ``planner.gain``.
+    """
+    problem = result.problem
+    s = problem.settings
+    other = "move the path or choose another start (planner.seed)"
+    if s.gain <= 0:
+        return other
+    tries: list[tuple[str, NominalSettings]] = []
+    if float(result.nominal.t[v.index]) <= s.ramp:
+        ramp = max(s.ramp, 0.05)
+        tries += [(f"planner.ramp = {f * ramp:.3g} s", replace(s, ramp=f * ramp)) for f in (3, 9)]
+    tries.append((f"planner.gain = {s.gain / 3:.3g}", replace(s, gain=s.gain / 3)))
+    why = (
+        f"the null-space term (planner.gain = {s.gain:g}, faded in over planner.ramp = "
+        f"{s.ramp:g} s) moves the joints there at any speed"
+    )
+    for name, settings in tries:
+        trial = _trial(problem, replace(problem, settings=settings), v, k, replan)
+        if trial is not None and trial.here <= 1.0 + CHECK_SLACK:
+            if trial.passes is None:
+                return f"{why}: it fits with {name} (planned again: inside every limit)"
+            return (
+                f"{why}: it fits there with {name} (planned again: then "
+                f"{_passes(trial.result, trial.passes)})"
+            )
+    names = " or ".join(name for name, _ in tries)
+    return f"{why}; planned again with {names}, it still passes: {other}"
 
 
 def _splice(

@@ -162,6 +162,9 @@ class TaskTrajectory:
         via: The via points (task values) it was built from.
         speeds: The tool speed of each segment [m/s] (None when built from primitives
             without them).
+        blend_radii: The blend radius at each interior via point [m] (None when built
+            from primitives), and ``start_at_rest``, ``end_at_rest``: how :meth:`lspb`
+            built it, so that :meth:`with_speeds` can build it again.
     """
 
     def __init__(
@@ -176,6 +179,9 @@ class TaskTrajectory:
         self.via = via
         self.speeds = speeds
         self.fit: PathFit | None = None  # set by from_points
+        self.blend_radii: FloatArray | None = None  # set by lspb, as the two below
+        self.start_at_rest = False
+        self.end_at_rest = False
         self._t0 = np.array([p.t0 for p in primitives])
         self._bases = np.array(
             [np.eye(3) if p.base is None else np.asarray(p.base, dtype=float) for p in primitives]
@@ -206,7 +212,7 @@ class TaskTrajectory:
         task: TaskSpace,
         via: ArrayLike,
         speeds: ArrayLike,
-        blend_radius: float,
+        blend_radius: ArrayLike,
         *,
         start_at_rest: bool = False,
         end_at_rest: bool = False,
@@ -345,7 +351,32 @@ class TaskTrajectory:
                 t += dur
             if blended and seg < n_seg - 1:
                 t = _blend(prims, t, seg, delta_at[seg + 1], lengths, v, chart, rot_steps, rots)
-        return cls(task, prims, pts, v.copy())
+        traj = cls(task, prims, pts, v.copy())
+        traj.blend_radii = radii.copy()
+        traj.start_at_rest, traj.end_at_rest = start_at_rest, end_at_rest
+        return traj
+
+    def with_speeds(self, speeds: ArrayLike) -> TaskTrajectory:
+        """The same path at other segment speeds [m/s]: via points, blends and rests kept.
+
+        Raises:
+            TrajectoryError: A trajectory not built by :meth:`lspb`, or bad speeds (as
+                :meth:`lspb`).
+        """
+        if self.blend_radii is None:
+            raise TrajectoryError(
+                "only an LSPB trajectory (TaskTrajectory.lspb) has speeds to change"
+            )
+        traj = TaskTrajectory.lspb(
+            self.task,
+            self.via,
+            speeds,
+            self.blend_radii if self.blend_radii.size else 0.0,
+            start_at_rest=self.start_at_rest,
+            end_at_rest=self.end_at_rest,
+        )
+        traj.fit = self.fit
+        return traj
 
     @classmethod
     def from_points(
@@ -455,8 +486,11 @@ class TaskTrajectory:
 
     def primitive_at(self, t: float) -> Primitive:
         """Return the primitive that holds time t [s] (clamped to the trajectory)."""
-        i = int(np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self._t0) - 1))
-        return self.primitives[i]
+        return self.primitives[self.primitive_index(t)]
+
+    def primitive_index(self, t: float) -> int:
+        """Return the index in :attr:`primitives` of the one that holds time t [s]."""
+        return int(np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self._t0) - 1))
 
     def where(self, t: float) -> tuple[str, tuple[int, ...]]:
         """Say where on the path time t lies, for messages.

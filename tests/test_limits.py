@@ -222,8 +222,8 @@ def test_where_no_speed_helps_the_error_says_what_does_and_checked_it():
     with pytest.raises(
         LimitError,
         match=r"joint joint2 passes its jerk limit 3\.48 rad/s\^3 at t = 0\.0\d+ s .*"
-        r"lowering the speed does not help there \(planned again at 0\.\d+ m/s: 1\.\d+ of the "
-        r"limit\); the null-space term .* it fits with planner\.ramp = ([\d.]+) s \(planned "
+        r"lowering the speed does not help there \(planned again at (0\.\d+ m/s: 1\.\d+(, )?)+ of "
+        r"the limit\); the null-space term .* it fits with planner\.ramp = ([\d.]+) s \(planned "
         r"again: inside every limit\)",
     ) as e:
         plan(build_config(config, tpath))
@@ -336,3 +336,36 @@ def test_the_null_space_term_gives_way_where_it_blocks_the_path():
     assert result.nominal.saturated > 0  # the bounds did bind
     assert not result.usage_nominal.violations
     assert result.plan_tracking_error < 1e-9  # optimize=False: the plan is the nominal
+
+
+@pytest.mark.parametrize("power", [1, 2, 3])
+@pytest.mark.parametrize("b", [0.0, 0.5, 0.985, 0.999])
+def test_the_next_speed_lands_a_rate_a_v_p_plus_b_inside(power, b):
+    # the hint's model: a fraction a v^p + b (b: null-space motion, the same at any speed);
+    # from two measured points the speed found brings it inside, at 0.99 or, for a b near
+    # the limit, halfway from b to it; a b at or past the limit, or a rate that does not
+    # fall with the speed, has no speed
+    from mjplan.planner import _between, _next_speed
+
+    a = (1.3 - b) / 1.0**power  # 1.3 of the limit at 1 m/s
+
+    def rate(v):
+        return a * v**power + b
+
+    points = [(1.0, rate(1.0)), (0.97, rate(0.97))]  # both outside the limit
+    assert rate(0.97) > 1.0
+    v = _next_speed(points, power)
+    assert v is not None and 0.0 < v < 0.97
+    assert rate(v) == pytest.approx(0.5 * (1 + b) if b > 0.98 else 0.99, abs=1e-12)
+    assert rate(v) < 1.0
+    # from one point it is the v^p scaling alone (b = 0)
+    v1 = _next_speed(points[:1], power)
+    assert v1 == pytest.approx((0.99 / 1.3) ** (1 / power), rel=1e-12)
+    # between a speed that fits and one that does not, on the same model: the fraction
+    # 0.99 (or where it fits already, where it fits)
+    slow = 0.5 * v
+    mid = _between((0.97, rate(0.97)), (slow, rate(slow)), power)
+    assert slow <= mid < 0.97
+    assert rate(mid) == pytest.approx(max(0.99, rate(slow)), abs=1e-12)
+    assert _next_speed([(1.0, 1.2), (0.9, 1.2)], power) is None  # does not fall
+    assert _next_speed([(1.0, 1.2 + 0.1), (0.9, 1.2 + 0.1 * 0.9**power)], power) is None  # b 1.2

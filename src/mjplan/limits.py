@@ -353,8 +353,11 @@ class LimitError(MjplanError):
     Attributes:
         violation: The worst sample of the first limit passed.
         time: Its time [s].
-        fit_speed: The largest tool speed at which the segment would fit [m/s], or None
-            (a position limit: no speed helps).
+        fit_speed: A tool speed at which the place fits [m/s]: for an acceleration or
+            jerk limit one the plan was made again at and kept the limit there (the
+            message says whether it kept every limit), unless the run has a time budget
+            (then an estimate); for a speed limit the estimate from a run without speed
+            limits. None where no speed was found to help (the message says what does).
         held: Joints held at a position limit where the path failed.
     """
 

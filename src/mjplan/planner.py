@@ -764,12 +764,21 @@ def _checked_hint(
     assert traj.speeds is not None
     k = traj.primitive_index(time_s)
     power = SPEED_POWER[v.kind]
-    points = [(now, v.ratio)]
+    points = [(now, v.ratio)]  # (speed, fraction) where it passes, highest speed first
     trials: list[_Trial] = []
+    best: _Trial | None = None  # the fastest trial that fits there, whole plans first
     while len(trials) < HINT_PLANS:
-        speed = _next_speed(points, power)
-        if speed is None or speed < 0.2 * now:
-            break
+        if best is None:
+            speed = _next_speed(points, power)
+            if speed is None and len(points) == 2 and points[1][0] > 0.85 * now:
+                speed = 0.8 * now  # a step of a few percent is within the windows' own noise
+            if speed is None or speed < 0.2 * now:
+                break
+        else:  # it fits at best.speed and not at points[-1]: aim between them
+            assert best.speed is not None
+            speed = _between(points[-1], (best.speed, best.here), power)
+            if speed <= 1.02 * best.speed:
+                break
         speeds = [
             min(float(s), speed) if i in segments else float(s) for i, s in enumerate(traj.speeds)
         ]
@@ -778,21 +787,26 @@ def _checked_hint(
             break
         trial = replace(trial, speed=speed)
         trials.append(trial)
-        if trial.here <= 1.0 + CHECK_SLACK:
-            fit_s, now_s = tell_apart(speed, now)
-            planned = f"lower {which}; planned again at that speed"
-            if trial.passes is None:
-                return (
-                    f"it fits at {fit_s} m/s instead of {now_s} m/s ({planned}: inside "
-                    "every limit)",
-                    speed,
-                )
+        if trial.here > 1.0 + CHECK_SLACK:
+            points.append((speed, trial.here))
+        elif best is None or (trial.passes is None) >= (best.passes is None):
+            best = trial
+        if best is not None and len(points) == 1:
+            break  # it fitted at the first estimate: nothing to aim between
+    if best is not None:
+        assert best.speed is not None
+        fit_s, now_s = tell_apart(best.speed, now)
+        planned = f"lower {which}; planned again at that speed"
+        if best.passes is None:
             return (
-                f"it fits there at {fit_s} m/s instead of {now_s} m/s ({planned}), but then "
-                f"{_passes(trial.result, trial.passes)}",
-                speed,
+                f"it fits at {fit_s} m/s instead of {now_s} m/s ({planned}: inside every limit)",
+                best.speed,
             )
-        points.append((speed, trial.here))
+        return (
+            f"it fits there at {fit_s} m/s instead of {now_s} m/s ({planned}), but then "
+            f"{_passes(best.result, best.passes)}",
+            best.speed,
+        )
     tried = ", ".join(f"{t.speed:.3g} m/s: {t.here:.3f}" for t in trials)
     measured = f" (planned again at {tried} of the limit)" if trials else ""
     if not trials:  # planning again failed (another error): the estimate, unchecked
@@ -834,8 +848,20 @@ def _next_speed(points: list[tuple[float, float]], power: int) -> float | None:
     b = r1 - a * v1**power
     if not (a > 0 and b < 1.0):
         return None
-    aim = min(_HINT_TARGET, 0.5 * (1.0 + b))
+    aim = _HINT_TARGET if b <= 2.0 * _HINT_TARGET - 1.0 else 0.5 * (1.0 + b)
     return float(((aim - b) / a) ** (1.0 / power))
+
+
+def _between(fails: tuple[float, float], fits: tuple[float, float], power: int) -> float:
+    """The speed between two measured (speed, fraction) where the fraction is just inside.
+
+    The fraction taken as linear in ``v^power`` between them (regula falsi), aiming at
+    :data:`_HINT_TARGET`: above ``fits``, below ``fails``.
+    """
+    (vf, rf), (vo, ro) = fails, fits
+    aim = max(min(_HINT_TARGET, rf), ro)
+    x = vo**power + (aim - ro) * (vf**power - vo**power) / (rf - ro)
+    return float(x ** (1.0 / power))
 
 
 def _trial(

@@ -660,28 +660,33 @@ def _angular_partials(cj: ChainJets) -> FloatArray:
 
     With :math:`\hat\omega = R' R^T` and the tool rotation's entries functions of ``q``,
     :math:`\partial R^{(m)}/\partial q^{(j)}_l = \binom{m}{j} G_l^{(m-j)}` where
-    :math:`G_l = \partial R/\partial q_l = [a_l]_\times R` (zero for prismatic joints).
+    :math:`G_l = \partial R/\partial q_l = [a_l]_\times R` (zero for prismatic joints), so
+    :math:`G_l^{(p)} = \sum_s \binom{p}{s} [a_l^{(s)}]_\times R^{(p-s)}`. Every term of
+    :math:`\partial\hat\omega^{(k)}/\partial q^{(j)}_l` is then
+    :math:`[a_l^{(s)}]_\times M_{pq}` or :math:`M_{pq} [a_l^{(s)}]_\times^T` with
+    :math:`M_{pq} = R^{(p)} R^{(q)T}`, the same for every joint: summed over them into
+    :math:`X_s` and :math:`Y_s`, the vee of :math:`[a]_\times X - Y [a]_\times` is
+    :math:`\tfrac12 ((\mathrm{tr} X - \mathrm{tr} Y) I - X + Y^T) a`. Per joint that is a
+    3x3 matrix times its axis' jet, where a product with each joint's :math:`G_l` took
+    8 ms for 200 nodes of a 9-joint pose robot (1.6 ms this way).
     """
     R = cj.R  # (4, B, 3, 3)
-    a = np.swapaxes(cj.Jw, 2, 3)  # (4, B, n, 3): world axes, zero for prismatic
-    G = jets.matmul(jets.skew(a), R[:, :, None])  # (4, B, n, 3, 3)
-    Rt = np.swapaxes(R, -1, -2)[:, :, None]
-
-    def dR(m: int, j: int) -> FloatArray | None:
-        return comb(m, j) * G[m - j] if m >= j else None
-
-    batch, n = G.shape[1], G.shape[2]
+    a = cj.Jw  # (4, B, 3, n): the world axes' jets (zero for prismatic joints)
+    M = R[:, None] @ np.swapaxes(R, -1, -2)[None, :]  # M[p, q] = R^(p) R^(q)T
+    batch, n = a.shape[1], a.shape[3]
     out = np.zeros((ORDER, ORDER + 1, batch, 3, n))
+    eye = np.eye(3)
     for k in range(ORDER):  # omega^(k) is the angular part of x^(k+1)
         for j in range(k + 2):
-            acc = np.zeros((batch, n, 3, 3))
-            for i in range(k + 1):
-                c = comb(k, i)
-                left = dR(i + 1, j)
-                if left is not None:
-                    acc += c * (left @ Rt[k - i])
-                right = dR(k - i, j)
-                if right is not None:
-                    acc += c * (R[i + 1][:, None] @ np.swapaxes(right, -1, -2))
-            out[k, j] = np.swapaxes(jets.vee(acc), 1, 2)
+            for s in range(k + 2 - j):
+                X = np.zeros((batch, 3, 3))
+                Y = np.zeros((batch, 3, 3))
+                for i in range(k + 1):
+                    if (p := i + 1 - j - s) >= 0:  # from d R^(i+1) / d q^(j) R^(k-i)T
+                        X += comb(k, i) * comb(i + 1, j) * comb(i + 1 - j, s) * M[p, k - i]
+                    if (q := k - i - j - s) >= 0:  # from R^(i+1) (d R^(k-i) / d q^(j))^T
+                        Y += comb(k, i) * comb(k - i, j) * comb(k - i - j, s) * M[i + 1, q]
+                tr = np.trace(X, axis1=-2, axis2=-1) - np.trace(Y, axis1=-2, axis2=-1)
+                L = 0.5 * (tr[:, None, None] * eye - X + np.swapaxes(Y, -1, -2))
+                out[k, j] += L @ a[s]
     return out

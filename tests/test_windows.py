@@ -27,6 +27,7 @@ from mjplan.optimize.solver import solve
 from mjplan.optimize.window import STOPS, OptimizerSettings, optimize_window
 from mjplan.planner import PlanResult, build, plan, plan_tracking_errors
 from mjplan.tasks import TaskSpace
+from mjplan.trajectory import TaskSample
 
 # the five-point jerk of a C3 splice at a window's end sample may differ from the nominal's
 # by this fraction of the larger of the window's interior peak and the nominal's level
@@ -630,3 +631,28 @@ def test_an_extra_start_whose_first_mesh_was_split_goes_on_from_the_split_mesh()
         assert extra.measured_objective < main.measured_objective
         assert r.iterations[0].measured_objective == extra.measured_objective
     assert result.plan_tracking_error < 1e-9
+
+
+def test_a_window_given_the_nominals_task_samples_plans_as_one_that_samples_them():
+    # the plan hands each window the task at its samples from the nominal's own sampling
+    # (NominalTrajectory.xd), where a pose window once sampled the trajectory again: the
+    # same numbers, so the same window, to the bit
+    problem = build(load_config(ROOT / "configs" / "gantry_arm_pose.yaml"))
+    base = plan(problem, optimize=False)
+    nom = base.nominal
+    assert nom.xd is not None and nom.xd.shape == (3, nom.t.size, problem.task.m)
+    w = min(base.windows, key=lambda w: w.tf - w.t0)
+    rows = slice(w.i0, w.i_f + 1)
+    target = TaskSample(nom.t[rows], nom.x[rows], nom.xd[:, rows])
+    again = problem.trajectory.sample(nom.t[rows])
+    assert np.array_equal(again.value, target.value) and np.array_equal(again.xd, target.xd)
+    Q = np.array(problem.settings.Q)
+    args = (problem.robot, problem.task, problem.trajectory, w, (nom.t, nom.q), Q)
+    given = optimize_window(*args, problem.optimizer, target=target)
+    own = optimize_window(*args, problem.optimizer)
+    assert given.samples is not None and np.array_equal(given.samples, own.samples)
+    # and the window does take them: a task 0.1 mm aside closes elsewhere
+    aside = target.value.copy()
+    aside[:, 0] += 1e-4
+    moved = optimize_window(*args, problem.optimizer, target=TaskSample(target.t, aside, target.xd))
+    assert moved.samples is not None and not np.allclose(moved.samples, own.samples, atol=1e-6)

@@ -200,6 +200,10 @@ class NominalTrajectory:
         saturated: Samples at which a joint was held at a position or speed limit.
         errors: Task error norm of each written sample [m or rad], shape (N,), or None:
             a plan that keeps most samples reuses them (``tracking_error`` is their max).
+        xd: The task's velocity, acceleration and jerk at the samples, shape (3, N, m), as
+            :meth:`TaskTrajectory.sample` gives them, or None: the windows take theirs
+            from here instead of sampling the trajectory again (a pose trajectory's
+            samples cost a pose window about a tenth of its time).
     """
 
     t: FloatArray
@@ -211,6 +215,7 @@ class NominalTrajectory:
     filter_error: float = 0.0
     saturated: int = 0
     errors: FloatArray | None = None
+    xd: FloatArray | None = None
 
 
 class TrackingError(MjplanError):
@@ -461,6 +466,7 @@ def plan_nominal(
         filter_error=float(np.sqrt((Es * Es).sum(axis=1).max())),
         saturated=saturated,
         errors=errors,
+        xd=ref.xd,
     )
 
 

@@ -71,7 +71,7 @@ from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_win
 from mjplan.robot import Robot, example_urdf
 from mjplan.study import CompensationSettings
 from mjplan.tasks import TaskSpace, axis_pole
-from mjplan.trajectory import TaskTrajectory
+from mjplan.trajectory import TaskSample, TaskTrajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -1006,6 +1006,12 @@ def _window_job(job: _Job | int) -> WindowResult:
     )
     if deadline is not None and share is not None:
         deadline = min(deadline, time.time() + share)
+    rows = slice(window.i0, window.i_f + 1)
+    target = (
+        None
+        if nominal.xd is None
+        else TaskSample(nominal.t[rows], nominal.x[rows], nominal.xd[:, rows])
+    )
     return optimize_window(
         problem.robot,
         problem.task,
@@ -1016,6 +1022,7 @@ def _window_job(job: _Job | int) -> WindowResult:
         problem.optimizer,
         nlp,
         deadline=deadline,
+        target=target,
     )
 
 

@@ -422,6 +422,7 @@ def optimize_window(
     nlp: Callable[..., SolveResult] = solve,
     *,
     deadline: float | None = None,
+    target: TaskSample | None = None,
 ) -> WindowResult:
     """Optimize one window (Algorithm 3.1) and sample the result at the window's samples.
 
@@ -439,6 +440,9 @@ def optimize_window(
             differences) here.
         deadline: Wall time (:func:`time.time`) by which the run's windows must end
             (``settings.time_budget``); ``settings.window_time_budget`` may end it earlier.
+        target: The task at the window's samples (``reference``'s times from
+            ``window.i0`` to ``window.i_f``), as ``trajectory.sample`` gives it, when the
+            caller has it (the nominal sampled it); None: sampled here.
 
     Returns:
         The result; its status says in words what stopped it, and ``samples`` is None when
@@ -456,6 +460,7 @@ def optimize_window(
         status="",
     )
     ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
+    ctx._target = target
     if settings.window_time_budget is not None:
         own = time.time() + settings.window_time_budget
         deadline = own if deadline is None else min(deadline, own)

@@ -818,15 +818,16 @@ def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
     inside (the nodes next to an end pinned on the limit cannot follow), or they pass by
     more, the pass is solved once more from its own start with every margin ``_GUARD``
     (what every node kept before margins were raised where needed), and the window keeps
-    those margins with no further raising; after that the pass is ranked and checked like
-    any other.
+    those margins, raised as above where a guarded pass still passes by a hair (a random
+    gantry path's window ended 0.0022 of wrist_1's jerk limit outside the guard, and the
+    plan failed on it); after that the pass is ranked and checked like any other.
 
     Returns:
         ``"raised"`` (solve again from ``p``), ``"guarded"`` (solve again from the pass's
         start) or ``""`` (keep ``p``).
     """
     s = ctx.settings
-    if s.limits is None or p.samples is None or p.excess <= 0.0 or ctx.guarded:
+    if s.limits is None or p.samples is None or p.excess <= 0.0:
         return ""
     over = _overshoot(p.samples, ctx.window, ctx.reference, s.limits)
     current = p.problem.margins
@@ -844,6 +845,8 @@ def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
             f"inside {passed}"
         )
         return "raised"
+    if ctx.guarded:
+        return ""
     ctx.guarded = True
     ctx.margins = np.full_like(current, _GUARD)
     ctx.result.notes.append(

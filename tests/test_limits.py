@@ -369,3 +369,27 @@ def test_the_next_speed_lands_a_rate_a_v_p_plus_b_inside(power, b):
     assert rate(mid) == pytest.approx(max(0.99, rate(slow)), abs=1e-12)
     assert _next_speed([(1.0, 1.2), (0.9, 1.2)], power) is None  # does not fall
     assert _next_speed([(1.0, 1.2 + 0.1), (0.9, 1.2 + 0.1 * 0.9**power)], power) is None  # b 1.2
+
+
+def test_a_window_ending_on_a_held_position_limit_is_spliced_on_it():
+    # a random planar6 path (bench_random's ranges, seed [22, 3]) with acceleration and jerk
+    # limits at 0.95 and 0.6 of what its unlimited plan uses: the window ending at 2.064 s
+    # joins the nominal where joint3 is held at its upper stroke end, and its samples there
+    # landed 2.4e-8 of the half-stroke past it, which no raised margin moved; the plan was
+    # refused with "joint3 passes its position limit 0.4 m ...: 0.4 m"
+    config, tpath = bench_random_config("planar6", 22, 3)
+    config["limits"] = {
+        "acceleration": {"joint1": 4.678, "joint2": 1.901, "joint3": 4.272, "joint4": 8.279,
+                         "joint5": 4.001, "joint6": 8.997},
+        "jerk": {"joint1": 124.2, "joint2": 52.75, "joint3": 106.8, "joint4": 212.6,
+                 "joint5": 112.8, "joint6": 246.4},
+    }  # fmt: skip
+    result = plan(build_config(config, tpath))
+    lim = result.problem.settings.limits_of(result.problem.robot)
+    assert (result.q >= lim.lower).all() and (result.q <= lim.upper).all()
+    assert (result.q[:, 2] == lim.upper[2]).any()  # it rides the limit, exactly on it
+    _, acc, jerk = motion_rates(result.q, result.problem.settings.period)
+    assert (np.abs(acc) <= lim.acceleration * (1 + 1e-9)).all()
+    assert (np.abs(jerk) <= lim.jerk * (1 + 1e-9)).all()
+    # on the path but for the joint's share of the snap: 2.4e-8 of its 0.2 m half-stroke
+    assert result.plan_tracking_error < 1e-8

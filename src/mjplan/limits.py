@@ -316,20 +316,30 @@ def limit_usage(q: ArrayLike, period: float, limits: JointLimits) -> LimitUsage:
     return LimitUsage(fraction=fraction, worst=worst)
 
 
-def onto_position_limits(q: ArrayLike, limits: JointLimits) -> FloatArray:
-    """``q`` (N, n) with the positions that pass a limit by round-off put on it.
+#: How far past a position limit a spliced window's sample is put on it, as a fraction of
+#: the half-stroke (:func:`onto_position_limits`).
+SPLICE_SNAP = 1e-6
+
+
+def onto_position_limits(
+    q: ArrayLike, limits: JointLimits, slack: float = CHECK_SLACK
+) -> FloatArray:
+    """``q`` (N, n) with the positions that pass a limit by a hair put on it.
 
     A closure solved to the task's tolerance lands a joint that rides its position limit
     (where the nominal is held on it) a few 1e-9 to either side of it: inside the checks'
-    :data:`CHECK_SLACK`, but outside the URDF limit a controller enforces. Positions past a
-    limit by no more than that slack of the half-stroke are put on the limit (the tool
-    moves by the joint's share of a few 1e-9); farther ones are left for the checks.
+    :data:`CHECK_SLACK`, but outside the URDF limit a controller enforces; next to a window
+    end held on the limit, a few 1e-8 (a random planar6 path with jerk limits: 2.4e-8 of
+    the stroke, and the plan failed on it). Positions past a limit by no more than
+    ``slack`` of the half-stroke are put on the limit (the tool moves by the joint's share
+    of that, and the splice checks the tracking and the rates again); farther ones are
+    left for the checks.
     """
     qq = np.array(q, dtype=float)
     _, half = stroke(limits.lower, limits.upper)
-    slack = CHECK_SLACK * half
-    low = (qq < limits.lower) & (qq >= limits.lower - slack)
-    high = (qq > limits.upper) & (qq <= limits.upper + slack)
+    room = slack * half
+    low = (qq < limits.lower) & (qq >= limits.lower - room)
+    high = (qq > limits.upper) & (qq <= limits.upper + room)
     qq[low] = np.broadcast_to(limits.lower, qq.shape)[low]
     qq[high] = np.broadcast_to(limits.upper, qq.shape)[high]
     return qq
@@ -380,13 +390,13 @@ class LimitError(MjplanError):
 SPEED_POWER: dict[LimitKind, int] = {"velocity": 1, "acceleration": 2, "jerk": 3}
 
 
-def tell_apart(a: float, b: float) -> tuple[str, str]:
-    """``a`` and ``b`` with the fewest significant digits, at least 3, that tell them apart.
+def tell_apart(a: float, b: float, least: int = 3) -> tuple[str, str]:
+    """``a`` and ``b`` with the fewest significant digits (at least ``least``) that differ.
 
     A path a fraction of a percent too fast said it "would fit at about 0.117 m/s instead
     of 0.117 m/s".
     """
-    for digits in range(3, 10):
+    for digits in range(least, 17):
         fa, fb = f"{a:.{digits}g}", f"{b:.{digits}g}"
         if fa != fb:
             return fa, fb

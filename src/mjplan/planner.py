@@ -34,6 +34,7 @@ from mjplan.limits import (
     CHECK_SLACK,
     KINDS,
     SPEED_POWER,
+    SPLICE_SNAP,
     JointLimits,
     LimitError,
     LimitUsage,
@@ -717,9 +718,11 @@ def _limit_error(
     time_s = float(result.nominal.t[v.index])
     place, segments = traj.where(time_s)
     units = limits.units(v.kind, v.joint)
+    # a hair past it said "passes its position limit 0.4 m ...: 0.4 m"
+    limit_s, value_s = tell_apart(abs(v.limit), abs(v.value), 4)
     head = (
-        f"joint {v.name} passes its {v.kind} limit {abs(v.limit):.4g} {units} at "
-        f"t = {time_s:.4f} s ({place}): {v.value:.4g} {units}"
+        f"joint {v.name} passes its {v.kind} limit {limit_s} {units} at "
+        f"t = {time_s:.4f} s ({place}): {'-' if v.value < 0 else ''}{value_s} {units}"
     )
     now = max(float(traj.speeds[s]) for s in segments) if traj.speeds is not None else None
     fit = fit_speed(v.kind, now, v.ratio) if now is not None else None
@@ -961,7 +964,8 @@ def _splice(
             costs.append((before, before))
             continue
         trial = q.copy()
-        trial[w.i0 : w.i_f + 1] = res.samples = onto_position_limits(res.samples, limits)
+        snapped = onto_position_limits(res.samples, limits, SPLICE_SNAP)
+        trial[w.i0 : w.i_f + 1] = res.samples = snapped
         inst_after = instantaneous_cost(trial[lo - 2 : hi + 2], T, Q)[2:-2]
         after = jerk_cost(inst_after, T)
         # "better" in the objective that was minimized, measured the same way on samples

@@ -775,6 +775,10 @@ def _checked_hint(
             speed = _next_speed(points, power)
             if speed is None and len(points) == 2 and points[1][0] > 0.85 * now:
                 speed = 0.8 * now  # a step of a few percent is within the windows' own noise
+            elif speed is not None and speed < 0.2 * now and len(points) == 1:
+                # a rate hundreds of times its limit is a spike where the nominal holds a
+                # joint at a limit, which does not scale: half the speed shows what does
+                speed = 0.5 * now
             if speed is None or speed < 0.2 * now:
                 break
         else:  # it fits at best.speed and not at points[-1]: aim between them
@@ -813,7 +817,8 @@ def _checked_hint(
     tried = ", ".join(f"{t.speed:.3g} m/s: {t.here:.3f}" for t in trials)
     measured = f" (planned again at {tried} of the limit)" if trials else ""
     if not trials:  # planning again failed (another error): the estimate, unchecked
-        fit_s, now_s = tell_apart(points[0][0] * v.ratio ** (-1.0 / power), now)
+        speed = _next_speed(points, power)
+        fit_s, now_s = tell_apart(max(speed or 0.0, 0.5 * now), now)
         return (
             f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which}; an "
             "estimate: planning again at that speed failed)",

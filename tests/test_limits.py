@@ -393,3 +393,32 @@ def test_a_window_ending_on_a_held_position_limit_is_spliced_on_it():
     assert (np.abs(jerk) <= lim.jerk * (1 + 1e-9)).all()
     # on the path but for the joint's share of the snap: 2.4e-8 of its 0.2 m half-stroke
     assert result.plan_tracking_error < 1e-8
+
+
+def test_the_checks_of_a_hint_stop_at_their_time_and_say_what_is_unchecked(monkeypatch):
+    # the rrrtt path of the test above, with no time for checks: the first plan again is
+    # made (at the speed estimate), and the rest is named, not claimed
+    import mjplan.planner as planner
+
+    config, tpath = bench_random_config("rrrtt", 21, 0)
+    config["trajectory"]["speeds"] = [round(0.75 * v, 3) for v in config["trajectory"]["speeds"]]
+    config["limits"] = {"jerk": {"joint2": 3.48}}
+    problem = build_config(config, tpath)
+    calls = []
+    once = planner._plan_once
+
+    def counted(*args, **kwargs):
+        calls.append(args[0])
+        return once(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "_plan_once", counted)
+    monkeypatch.setattr(planner, "HINT_TIMES", 0.0)
+    monkeypatch.setattr(planner, "_HINT_MIN_S", 0.0)
+    with pytest.raises(
+        LimitError,
+        match=r"lowering the speed does not help there \(planned again at 0\.\d+ m/s: 1\.\d+ of "
+        r"the limit\); .*: planner\.ramp = 0\.3 s or planner\.ramp = 0\.9 s or planner\.gain = "
+        r"0\.0833 might fit \(not planned again: the checks took 0 times the plan's time\)",
+    ):
+        plan(problem)
+    assert len(calls) == 2  # the plan and one check

@@ -695,6 +695,11 @@ class _Trial:
 HINT_PLANS = 3
 #: A checked speed aims this far inside the limit: the windows do not scale exactly.
 _HINT_TARGET = 0.99
+#: No check is started once the checks have taken this many times the plan's own time
+#: (at least ``_HINT_MIN_S``): slower speeds make longer plans, and a path with tight
+#: limits took a minute to check.
+HINT_TIMES = 4.0
+_HINT_MIN_S = 5.0
 
 
 def _limit_error(
@@ -740,7 +745,8 @@ def _limit_error(
             f"estimate: {why} is not planned again to check it)"
         )
     else:
-        hint, fit = _checked_hint(result, v, time_s, segments, now, which, replan)
+        until = time.perf_counter() + max(_HINT_MIN_S, HINT_TIMES * result.timings["total_s"])
+        hint, fit = _checked_hint(result, v, time_s, segments, now, which, replan, until)
     return LimitError(f"{head}; {hint}", v, time_s, fit)
 
 
@@ -757,9 +763,11 @@ def _checked_hint(
     now: float,
     which: str,
     replan: Callable[[Problem], PlanResult],
+    until: float,
 ) -> tuple[str, float | None]:
     """The hint of :func:`_limit_error` for a rate limit, checked by planning again.
 
+    No plan is started after ``until`` (:func:`time.perf_counter`) but the first.
     Returns the hint and the speed that fits there (None when none was found).
     """
     problem = result.problem
@@ -771,6 +779,8 @@ def _checked_hint(
     trials: list[_Trial] = []
     best: _Trial | None = None  # the fastest trial that fits there, whole plans first
     while len(trials) < HINT_PLANS:
+        if trials and time.perf_counter() > until:
+            break
         if best is None:
             speed = _next_speed(points, power)
             if speed is None and len(points) == 2 and points[1][0] > 0.85 * now:
@@ -836,7 +846,7 @@ def _checked_hint(
         slower = f"lowering the speed brings it down to {floor:.3g} of the limit, not inside"
     else:
         slower = "lowering the speed does not help there"
-    return f"{slower}{measured}; {_remedy(result, v, k, replan)}", None
+    return f"{slower}{measured}; {_remedy(result, v, k, replan, until)}", None
 
 
 def _next_speed(points: list[tuple[float, float]], power: int) -> float | None:
@@ -906,13 +916,18 @@ def _passes(res: PlanResult, w: LimitViolation) -> str:
 
 
 def _remedy(
-    result: PlanResult, v: LimitViolation, k: int, replan: Callable[[Problem], PlanResult]
+    result: PlanResult,
+    v: LimitViolation,
+    k: int,
+    replan: Callable[[Problem], PlanResult],
+    until: float,
 ) -> str:
     """What else fits where lowering the speed does not, checked by planning again.
 
     A rate that does not scale with the speed is null-space motion: the joint-limit
     penalty's term, which fades in over ``planner.ramp`` from the start. A longer ramp
-    (three and nine times) is tried there, then a third of ``planner.gain``.
+    (three and nine times) is tried there, then a third of ``planner.gain``; none is
+    started after ``until``.
     """
     problem = result.problem
     s = problem.settings
@@ -928,7 +943,11 @@ def _remedy(
         f"the null-space term (planner.gain = {s.gain:g}, faded in over planner.ramp = "
         f"{s.ramp:g} s) moves the joints there at any speed"
     )
+    tried: list[str] = []
     for name, settings in tries:
+        if time.perf_counter() > until:
+            break
+        tried.append(name)
         trial = _trial(problem, replace(problem, settings=settings), v, k, replan)
         if trial is not None and trial.here <= 1.0 + CHECK_SLACK:
             if trial.passes is None:
@@ -937,8 +956,15 @@ def _remedy(
                 f"{why}: it fits there with {name} (planned again: then "
                 f"{_passes(trial.result, trial.passes)})"
             )
-    names = " or ".join(name for name, _ in tries)
-    return f"{why}; planned again with {names}, it still passes: {other}"
+    untried = " or ".join(name for name, _ in tries if name not in tried)
+    if not tried:
+        return (
+            f"{why}: {untried} might fit (not planned again: the checks took {HINT_TIMES:g} "
+            f"times the plan's time), or {other}"
+        )
+    names = " or ".join(tried)
+    also = f" ({untried} not tried: the checks took their time)" if untried else ""
+    return f"{why}; planned again with {names}, it still passes{also}: {other}"
 
 
 def _splice(

@@ -677,14 +677,12 @@ class _Trial:
 
     Attributes:
         speed: The speed the named segments were held to [m/s] (None: speeds unchanged).
-        ramp: ``planner.ramp`` [s] (None: unchanged).
         here: The largest fraction of the limit used where the error was.
         passes: The plan's first violation, or None (inside every limit).
         result: The plan.
     """
 
     speed: float | None
-    ramp: float | None
     here: float
     passes: LimitViolation | None
     result: PlanResult
@@ -713,9 +711,9 @@ def _limit_error(
     way (the joint-limit penalty's term, fading in over ``planner.ramp`` at the start, is
     the same at any speed), and the windows move. The next estimate comes from the
     fractions measured (a rate ``a v^p + b``). When lowering the speed does not lower the
-    rate there, the error says so, and at the start of a run with a null-space term a
-    longer ``planner.ramp`` is tried. With a time budget nothing is planned again, and the
-    speed is the estimate.
+    rate there, the error says so, and with a null-space term a longer ``planner.ramp``
+    (at the start) or a lower ``planner.gain`` is tried (:func:`_remedy`). With a time
+    budget nothing is planned again, and the speed is the estimate.
     """
     problem = result.problem
     traj = problem.trajectory
@@ -903,7 +901,7 @@ def _trial(
     rate = motion_rates(res.q, T)[KINDS.index(v.kind) - 1]
     here = float(np.max(np.abs(rate[near]) / limits.of(v.kind)))
     passes = res.usage_plan.violations
-    return _Trial(None, None, here, passes[0] if passes else None, res)
+    return _Trial(None, here, passes[0] if passes else None, res)
 
 
 def _passes(res: PlanResult, w: LimitViolation) -> str:

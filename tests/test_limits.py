@@ -422,3 +422,40 @@ def test_the_checks_of_a_hint_stop_at_their_time_and_say_what_is_unchecked(monke
     ):
         plan(problem)
     assert len(calls) == 2  # the plan and one check
+
+
+def test_a_splice_may_not_pass_a_limit_of_a_joint_the_plan_keeps_there():
+    # each joint and kind of limit on its own: the plan passes a's jerk limit 1.7 times
+    # around the window; a window that keeps a's but passes b's stroke end, or b's jerk
+    # limit (which the plan keeps there), is refused. With one allowance for every limit
+    # (the plan's worst, 1.7) both were spliced: a random planar6 path with jerk limits was
+    # spliced 3.9 % past a stroke end
+    from mjplan.planner import _splice_refusal
+
+    lim = JointLimits(
+        ("a", "b"),
+        np.array([-1.0, -1.0]),
+        np.array([1.0, 1.0]),
+        np.array([np.inf, np.inf]),
+        np.array([np.inf, np.inf]),
+        np.array([1000.0, 1000.0]),
+        (False, False),
+    )
+    T = 0.01
+    t = np.arange(40) * T
+    smooth = np.column_stack([0.1 * np.sin(t), np.full(t.size, 0.95)])
+    old = smooth.copy()
+    old[20, 0] += 1.7 * 1000.0 * T**3  # a one-sample bump: a's jerk 1.7 times its limit
+    usage = limit_usage(old, T, lim)
+    assert usage.fraction["jerk"][0] == pytest.approx(1.7, rel=1e-2)
+    past_stroke = smooth.copy()  # b through 1.04, smoothly: its jerk well inside
+    past_stroke[:, 1] += 0.09 * np.exp(-(((t - 0.2) / 0.1) ** 2))
+    jerky = smooth.copy()
+    jerky[20, 1] += 1.2 * 1000.0 * T**3
+    for trial, kind in ((past_stroke, "position"), (jerky, "jerk")):
+        new = limit_usage(trial, T, lim)
+        assert new.worst_ratio() < usage.worst_ratio()  # what the one allowance let through
+        why = _splice_refusal(None, None, trial, None, usage, new, lim)
+        assert why is not None and why.startswith(
+            f"kept nominal: the optimized window passes the {kind} limit of b"
+        ), why

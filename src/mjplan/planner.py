@@ -648,17 +648,30 @@ def _splice_refusal(
     """Why an optimized window may not replace the plan there, or None when it may.
 
     A splice may not take the plan off the task or past a joint limit the plan keeps
-    there (where the plan itself passes a limit, no further than it does). ``old`` and
-    ``new`` are the limit usages of the plan and of ``trial`` around the window.
+    there (where the plan itself passes a joint's limit, no further than it does), each
+    joint and kind of limit on its own: with one allowance for all, a window whose
+    nominal passed a jerk limit 1.7 times was spliced 3.9 % past a position limit (a
+    random planar6 path with jerk limits), a stroke end the robot cannot pass. ``old``
+    and ``new`` are the limit usages of the plan and of ``trial`` around the window.
     """
-    allowed = max(1.0, old.worst_ratio())
     for kind in KINDS:
         worst = new.worst[kind]
-        if worst is not None and worst.ratio > allowed * (1 + 1e-9) and worst.ratio > 1.0:
+        if worst is None:
+            continue
+        allowed = np.maximum(1.0, np.nan_to_num(old.fraction[kind], nan=0.0))
+        ratio = np.nan_to_num(new.fraction[kind], nan=0.0)
+        past = np.flatnonzero((ratio > allowed * (1 + 1e-9)) & (ratio > 1.0))
+        if past.size:
+            j = int(past[np.argmax(ratio[past])])
+            how = (
+                f"{abs(worst.value):.4g} against {abs(worst.limit):.4g} "
+                f"{limits.units(kind, worst.joint)}"
+                if worst.joint == j
+                else f"{ratio[j]:.4g} of it"
+            )
             return (
                 f"kept nominal: the optimized window passes the {kind} limit of "
-                f"{worst.name} ({abs(worst.value):.4g} against {abs(worst.limit):.4g} "
-                f"{limits.units(kind, worst.joint)})"
+                f"{limits.names[j]} ({how})"
             )
     err = tracking_errors(
         problem.robot, problem.task, trial[w.i0 : w.i_f + 1], nominal.x[w.i0 : w.i_f + 1]

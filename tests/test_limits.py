@@ -395,9 +395,10 @@ def test_a_window_ending_on_a_held_position_limit_is_spliced_on_it():
     assert result.plan_tracking_error < 1e-8
 
 
-def test_the_checks_of_a_hint_stop_at_their_time_and_say_what_is_unchecked(monkeypatch):
-    # the rrrtt path of the test above, with no time for checks: the first plan again is
-    # made (at the speed estimate), and the rest is named, not claimed
+def test_the_checks_of_a_hint_stop_at_their_time(monkeypatch):
+    # the rrrtt path of the test above, with no time for checks: only the first plan of
+    # each kind is made, the speed estimate's and the first remedy's (a ramp three times
+    # as long), and the error still says only what those plans showed
     import mjplan.planner as planner
 
     config, tpath = bench_random_config("rrrtt", 21, 0)
@@ -417,11 +418,11 @@ def test_the_checks_of_a_hint_stop_at_their_time_and_say_what_is_unchecked(monke
     with pytest.raises(
         LimitError,
         match=r"lowering the speed does not help there \(planned again at 0\.\d+ m/s: 1\.\d+ of "
-        r"the limit\); .*: planner\.ramp = 0\.3 s or planner\.ramp = 0\.9 s or planner\.gain = "
-        r"0\.0833 might fit \(not planned again: the checks took 0 times the plan's time\)",
+        r"the limit\); .*: it fits with planner\.ramp = 0\.3 s \(planned again: inside every "
+        r"limit\)$",
     ):
         plan(problem)
-    assert len(calls) == 2  # the plan and one check
+    assert len(calls) == 3  # the plan, the speed's first check and the ramp's
 
 
 def test_a_splice_may_not_pass_a_limit_of_a_joint_the_plan_keeps_there():

@@ -710,7 +710,7 @@ _HINT_TARGET = 0.99
 #: (at least ``_HINT_MIN_S``): slower speeds make longer plans, and a path with tight
 #: limits took a minute to check.
 HINT_TIMES = 4.0
-_HINT_MIN_S = 5.0
+_HINT_MIN_S = 20.0
 
 
 def _limit_error(
@@ -937,8 +937,8 @@ def _remedy(
 
     A rate that does not scale with the speed is null-space motion: the joint-limit
     penalty's term, which fades in over ``planner.ramp`` from the start. A longer ramp
-    (three and nine times) is tried there, then a third of ``planner.gain``; none is
-    started after ``until``.
+    (three and nine times) is tried there, then a third of ``planner.gain``; none but the
+    first is started after ``until``.
     """
     problem = result.problem
     s = problem.settings
@@ -956,7 +956,7 @@ def _remedy(
     )
     tried: list[str] = []
     for name, settings in tries:
-        if time.perf_counter() > until:
+        if tried and time.perf_counter() > until:  # the first is tried whatever the time
             break
         tried.append(name)
         trial = _trial(problem, replace(problem, settings=settings), v, k, replan)
@@ -968,11 +968,6 @@ def _remedy(
                 f"{_passes(trial.result, trial.passes)})"
             )
     untried = " or ".join(name for name, _ in tries if name not in tried)
-    if not tried:
-        return (
-            f"{why}: {untried} might fit (not planned again: the checks took {HINT_TIMES:g} "
-            f"times the plan's time), or {other}"
-        )
     names = " or ".join(tried)
     also = f" ({untried} not tried: the checks took their time)" if untried else ""
     return f"{why}; planned again with {names}, it still passes{also}: {other}"

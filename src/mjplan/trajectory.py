@@ -371,7 +371,7 @@ class TaskTrajectory:
             self.task,
             self.via,
             speeds,
-            self.blend_radii if self.blend_radii.size else 0.0,
+            self.blend_radii,
             start_at_rest=self.start_at_rest,
             end_at_rest=self.end_at_rest,
         )

@@ -355,7 +355,9 @@ class _Context:
     # how far inside each limit the nodes keep (WindowProblem's margins); raised where the
     # samples between the nodes passed a limit, and half the raise kept for the next mesh
     margins: FloatArray | None = None
-    guarded: bool = False  # margins set to _GUARD everywhere: no further raising helped
+    # margins set to _GUARD everywhere once raising them did not help (raised from there,
+    # never reset to the guard again)
+    guarded: bool = False
     # the exact penalty's price, in units of solver.LIMIT_PRICE: raised for a second run
     # of a window whose every iteration ended outside a limit (see _solve_priced)
     price_scale: float = 1.0
@@ -460,7 +462,7 @@ def optimize_window(
         status="",
     )
     ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
-    ctx._target = target
+    ctx._target = target  # the nominal's samples, when given: target() samples no more
     if settings.window_time_budget is not None:
         own = time.time() + settings.window_time_budget
         deadline = own if deadline is None else min(deadline, own)

@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from mjplan.config import from_dict  # noqa: E402
 from mjplan.exceptions import MjplanError  # noqa: E402
 from mjplan.ik import UnreachableError  # noqa: E402
+from mjplan.limits import stroke  # noqa: E402
 from mjplan.planner import build, plan  # noqa: E402
 from mjplan.random_paths import path_config, position_template, random_path  # noqa: E402
 
@@ -205,8 +206,8 @@ def run_one(job: tuple[str, int, int, bool]) -> dict[str, Any]:
     vel = np.gradient(q, T, axis=0)
     pos_ok = bool(np.all(q >= lo - 1e-9) & np.all(q <= hi + 1e-9))
     vel_frac = float(np.max(np.abs(vel) / vel_lim))
-    half = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), np.inf)
-    pos_frac = float(np.max(np.abs(q - 0.5 * (lo + hi)) / half))
+    centre, half = stroke(lo, hi)  # a continuous joint: half-width inf, no fraction
+    pos_frac = float(np.max(np.abs(q - centre) / half))
     inst_n, inst_p = result.inst_nominal, result.inst_plan
     # a window fails when nothing of it could be spliced for a reason other than the
     # nominal being as good (closure, error); the words are in its status

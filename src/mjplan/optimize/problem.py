@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from mjplan._jit import njit
 from mjplan.exceptions import ShapeError
-from mjplan.limits import JointLimits
+from mjplan.limits import JointLimits, stroke
 from mjplan.metrics import BoundaryState
 from mjplan.optimize.manifold import (
     Closure,
@@ -604,8 +604,7 @@ class WindowProblem:
         finite = np.isfinite(lim.lower) & np.isfinite(lim.upper)
         if finite.any():
             lo, hi = np.where(finite, lim.lower, -np.inf), np.where(finite, lim.upper, np.inf)
-            centre = np.where(finite, 0.5 * (lo + hi), 0.0)
-            half = np.where(finite, 0.5 * (hi - lo), np.inf)
+            centre, half = stroke(lo, hi)  # -inf + inf would warn of a NaN
             reach = np.where(finite, half, 0.0)
             m = self.margins[0]
             out.append((0, lo + m[0] * reach, hi - m[1] * reach, centre, half))

@@ -7,9 +7,11 @@ import re
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import URDF, bench_random_config, build_config
+from conftest import ROOT, URDF, bench_random_config, build_config
 from test_runs import _config, _plan
 
+from mjplan.cli import main
+from mjplan.config import load_config
 from mjplan.exceptions import ShapeError
 from mjplan.limits import (
     CHECK_SLACK,
@@ -20,7 +22,7 @@ from mjplan.limits import (
     onto_position_limits,
 )
 from mjplan.nominal import JointLimitPenalty, NominalSettings, plan_nominal
-from mjplan.planner import plan
+from mjplan.planner import build, plan
 from mjplan.robot import Robot
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory
@@ -82,8 +84,6 @@ def test_a_random_gantry_plan_riding_a_position_limit_stays_inside_it():
     (inside the checks' relative slack, outside the URDF limit). The spliced plan is inside
     every position limit exactly, and on the path."""
     from conftest import bench_random_problem
-
-    from mjplan.planner import plan
 
     problem = bench_random_problem("gantry_arm", 0, 28)
     result = plan(problem)
@@ -148,7 +148,10 @@ def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
     with pytest.raises(
         LimitError,
         match=r"too fast .* t = \d+\.\d+ s \(the blend at via point 1\).*joint4.*"
-        r"limit 0\.1.*would fit at about (0\.\d+) m/s instead of 1 m/s",
+        r"limit 0\.1.*it fits there at (0\.\d+) m/s instead of 1 m/s \(lower "
+        r"trajectory\.speeds\[0\] and trajectory\.speeds\[1\]; planned again at that speed\), "
+        r"but then the path is too fast for the joint speed limits at t = \d+\.\d+ s \(the "
+        r"blend at via point 3\)",
     ) as e:
         _plan(_config(tmp_path, limits=limits))
     fit = e.value.fit_speed
@@ -157,6 +160,53 @@ def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
     result = _plan(_config(tmp_path, limits=limits, trajectory__speeds=[fit] * 5))
     lim = result.problem.settings.limits_of(result.problem.robot)
     _inside(result.problem.robot, result.q, 0.001, lim)
+
+
+def test_the_speed_a_speed_limit_error_names_is_checked_where_its_estimate_is_local():
+    # a random path on tiago's arm and torso (example-robot-data, pose task, 8 joints): the
+    # torso (0.07 m/s) falls behind in the blend at via point 1. The run without speed
+    # limits that sharpens the estimate stops at the torso's stroke end, so the estimate
+    # was the failing sample's alone: "it would fit at about 0.1766 m/s instead of
+    # 0.1767 m/s", and at 0.1766 m/s it failed the same way
+    via = [
+        [0.742109, -0.171305, 0.504057, 0.378181, 0.274974, -0.451002, 0.760241],
+        [0.700384, -0.283281, 0.49583, 0.377469, 0.286424, -0.438611, 0.763609],
+        [0.439072, -0.28002, 0.550629, 0.462948, 0.185104, -0.437367, 0.748416],
+    ]
+    data = {
+        "robot": {"example": "tiago_no_hand", "tool_frame": "arm_tool_link"},
+        "task_space": "pose",
+        "trajectory": {
+            "orientation": "quaternion",
+            "via": via,
+            "speeds": [0.1767, 0.0696],
+            "blend_radius": 0.0198,
+            "start_at_rest": True,
+            "end_at_rest": True,
+        },
+        "planner": {"period": 0.001},
+    }
+    with pytest.raises(
+        LimitError,
+        match=r"too fast .* \(the blend at via point 1\): torso_lift_joint would need .* it fits "
+        r"at (0\.\d+) m/s instead of 0\.177 m/s \(lower trajectory\.speeds\[0\] and "
+        r"trajectory\.speeds\[1\]; planned again at that speed: the nominal keeps the position "
+        r"and speed limits\)",
+    ) as e:
+        plan(build_config(data, ROOT / "configs" / "cfg.yaml"), optimize=False)
+    fit = e.value.fit_speed
+    assert fit is not None and fit < 0.95 * 0.1767
+    # what it says holds: with segment 0 at that speed every sample keeps the speed limits
+    data["trajectory"]["speeds"][0] = fit
+    result = plan(build_config(data, ROOT / "configs" / "cfg.yaml"), optimize=False)
+    lim = result.problem.settings.limits_of(result.problem.robot)
+    _inside(result.problem.robot, result.q, 0.001, lim)
+    assert (
+        _fk_errors(
+            result.problem.robot, result.problem.task, result.q[::50], result.nominal.x[::50]
+        ).max()
+        < 1e-9
+    )
 
 
 def test_joints_held_at_their_speed_limit_are_carried_by_the_others(tmp_path):
@@ -189,15 +239,27 @@ def test_a_position_limit_is_held_at_every_sample(tmp_path):
 
 
 def test_an_acceleration_limit_the_plan_passes_says_a_speed_it_checked(tmp_path):
+    checks: list[str] = []
     with pytest.raises(
         LimitError,
         match=r"joint joint1 passes its acceleration limit 5 rad/s\^2 at t = \d\.\d+ s "
         r"\(segment 0 .*it fits at (0\.\d+) m/s instead of 1 m/s \(lower "
         r"trajectory\.speeds\[0\]; planned again at that speed: inside every limit\)",
     ) as e:
-        _plan(_config(tmp_path, limits={"acceleration": {"joint1": 5.0}}))
+        plan(
+            build(load_config(_config(tmp_path, limits={"acceleration": {"joint1": 5.0}}))),
+            notice=checks.append,
+        )
     fit = e.value.fit_speed
     assert fit is not None and 0.5 < fit < 1.0
+    # each plan made to check it was announced, the one at the speed named among them
+    assert checks and all(
+        line.startswith("the plan passes joint1's acceleration limit") for line in checks
+    )
+    assert f"planning again at {fit:.3g} m/s to check what fits" in "\n".join(checks)
+    assert [int(re.search(r"\(check (\d+)\)", line).group(1)) for line in checks] == list(
+        range(1, len(checks) + 1)
+    )
     # what it says holds: with segment 0 at that speed the plan keeps the limit everywhere
     result = _plan(
         _config(
@@ -207,6 +269,40 @@ def test_an_acceleration_limit_the_plan_passes_says_a_speed_it_checked(tmp_path)
     acc = motion_rates(result.q, result.problem.settings.period)[1][:, 0]
     assert np.abs(acc).max() <= 5.0 * (1 + 1e-9)
     assert result.plan_tracking_error < 1e-9
+
+
+def test_the_cli_says_when_it_plans_again_to_check_a_hint(tmp_path, capsys):
+    # the checks take seconds to tens of seconds: the user sees each plan start, on stderr.
+    # The nominal alone passes joint1's acceleration limit 7.2 times in segment 1, where the
+    # joint-limit penalty's null-space term moves it: at 0.372 m/s it still passes 2.6
+    # times there (4.8 at the start), and with a third of the gain 2.1 times; the error
+    # said so and stopped, where without the term (planner.gain = 0) it fits
+    out = tmp_path / "out"
+    p = _config(tmp_path, limits={"acceleration": {"joint1": 5.0}})
+    assert main(["run", str(p), "--out", str(out), "--nominal-only"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    checks = [line for line in err if "to check what fits" in line]
+    assert len(checks) >= 2, err
+    assert all(
+        line.startswith("mjplan: the plan passes joint1's acceleration limit") for line in checks
+    )
+    assert err[-1].startswith("mjplan: error: joint joint1 passes its acceleration limit")
+    assert re.search(
+        r"it fits with planner\.gain = 0 \(planned again: inside every limit\)$", err[-1]
+    )
+    assert checks[-1].endswith(
+        f"planning again with planner.gain = 0 to check what fits (check {len(checks)})"
+    )
+    assert not out.exists()
+    # quiet: the error alone
+    assert main(["run", str(p), "--out", str(out), "--nominal-only", "--quiet"]) == 2
+    assert capsys.readouterr().err.splitlines() == err[-1:]
+    # what it says holds
+    p = _config(tmp_path, limits={"acceleration": {"joint1": 5.0}}, planner__gain=0.0)
+    assert main(["run", str(p), "--out", str(out), "--nominal-only", "--quiet"]) == 0
+    q = np.loadtxt(out / "plan.csv", delimiter=",", skiprows=1)
+    T = float(load_config(p).planner.period)
+    assert np.abs(motion_rates(q[:, 1:6], T)[1][:, 0]).max() <= 5.0 * (1 + 1e-9)
 
 
 def test_where_no_speed_helps_the_error_says_what_does_and_checked_it():
@@ -310,16 +406,25 @@ def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index)
 
     from conftest import bench_random_problem
 
-    from mjplan.planner import plan
-
     problem = bench_random_problem("gantry_arm", seed, index)
     with pytest.raises(LimitError, match="too fast for the joint speed limits") as e:
         plan(problem, optimize=False)
     v = e.value.violation
     assert e.value.held and v.name not in e.value.held
     assert abs(v.value) > v.limit and v.ratio > 1.0
-    fit, now = re.search(r"fit at about (\S+) m/s instead of (\S+) m/s", str(e.value)).groups()
-    assert fit != now and float(fit) < float(now)
+    # the speed it names was planned again: it fits there, or does not at any speed tried
+    traj = problem.trajectory
+    now = max(traj.speeds[s] for s in traj.where(e.value.time)[1])
+    said = re.search(
+        r"it fits (?:there )?at (\S+) m/s instead of (\S+) m/s|it fits only below (\S+) m/s "
+        r"\(lower trajectory\.speeds\[\d\]; planned again at .* m/s: too fast there each time\); "
+        r"with \[.*\] at their position limits",
+        str(e.value),
+    )
+    assert said is not None, str(e.value)
+    fit, shown, below = said.groups()
+    assert float(fit or below) < 0.8 * now and (shown is None or float(shown) == round(now, 3))
+    assert (e.value.fit_speed is None) == (fit is None)
 
 
 def test_the_null_space_term_gives_way_where_it_blocks_the_path():
@@ -329,8 +434,6 @@ def test_the_null_space_term_gives_way_where_it_blocks_the_path():
     too fast, although it fits at its full speed without the term. Now the term gives way
     there and the path is planned, on the path and inside the limits at every sample."""
     from conftest import bench_random_problem
-
-    from mjplan.planner import plan
 
     result = plan(bench_random_problem("gantry_arm", 2, 78), optimize=False)
     assert result.nominal.saturated > 0  # the bounds did bind

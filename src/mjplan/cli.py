@@ -190,7 +190,12 @@ def _run(args: argparse.Namespace, written: list[str]) -> int:
     if args.plots:
         _check_viz("matplotlib", "--plots")
     progress = _progress("optimizing windows", args.quiet)
-    result = plan(problem, optimize=not args.nominal_only, progress=progress)
+    result = plan(
+        problem,
+        optimize=not args.nominal_only,
+        progress=progress,
+        notice=None if args.quiet else _say,
+    )
     out = write_run(args.out, result, config_path=str(Path(args.config)), force=args.force)
     written.append(f"the run in {str(out)!r}")
     if target.notice is not None:
@@ -317,7 +322,11 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
             notice = f"replaced the run in {str(out)!r} (made from the same config, but {why})"
     reused = run is not None
     if run is None:
-        result = plan(problem, progress=_progress("optimizing windows", args.quiet))
+        result = plan(
+            problem,
+            progress=_progress("optimizing windows", args.quiet),
+            notice=None if args.quiet else _say,
+        )
         write_run(out, result, config_path=str(Path(args.config)), force=args.force)
         written.append(f"the run in {str(out)!r}")
         if notice is not None:

@@ -366,8 +366,10 @@ class LimitError(MjplanError):
         fit_speed: A tool speed at which the place fits [m/s]: for an acceleration or
             jerk limit one the plan was made again at and kept the limit there (the
             message says whether it kept every limit), unless the run has a time budget
-            (then an estimate); for a speed limit the estimate from a run without speed
-            limits. None where no speed was found to help (the message says what does).
+            (then an estimate); for a speed limit one the nominal was planned again at
+            and kept the speed limits there (the message says whether it then failed
+            elsewhere). None where no speed was found to help (the message says what
+            does, or below which speed to look).
         held: Joints held at a position limit where the path failed.
     """
 

@@ -70,6 +70,9 @@ _PLANAR_ROWS = np.array([0, 1, 5])
 #: Newton step onto the task) stay inside them.
 SPEED_MARGIN = 1e-3
 
+#: Nominal plans made at most to check the speed a speed-limit error names.
+SPEED_CHECKS = 4
+
 
 class SingularityError(MjplanError):
     """The trajectory drives the robot into (or too near) a kinematic singularity.
@@ -329,6 +332,7 @@ def plan_nominal(
     settings: NominalSettings,
     *,
     q_start: ArrayLike | None = None,
+    check_hint: bool = True,
 ) -> NominalTrajectory:
     """Run Algorithm 4.1 along a task trajectory, inside the joint limits.
 
@@ -350,6 +354,9 @@ def plan_nominal(
         settings: Period, weight, gain, penalty, limits and tolerances.
         q_start: A start pose already found (on the first via point, inside the limits);
             skips the search.
+        check_hint: Check the speed a speed-limit error names by planning again at it
+            (:func:`_checked_speed`, at most :data:`SPEED_CHECKS` times); False: the
+            estimate alone.
 
     Returns:
         The nominal trajectory.
@@ -358,7 +365,8 @@ def plan_nominal(
         ShapeError: Q has the wrong length.
         UnreachableError: No pose inside the limits reaches the first via point.
         LimitError: The path cannot be followed within the position or speed limits; the
-            message names the time, the place on the path, the joint and the limit.
+            message names the time, the place on the path, the joint and the limit, and
+            for a speed limit a tool speed at which that place fits, checked.
         SingularityError: The task Jacobian's smallest singular value falls below
             ``settings.sigma_min``; the message names the time and the value.
         TrackingError: A written sample is off the task by more than ``settings.track_tol``.
@@ -422,10 +430,13 @@ def plan_nominal(
         ub = np.minimum(vmax, (hi - q) / T)
         lb = np.maximum(-vmax, (lo - q) / T)
         err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub, vmax)
-        if err.fit_speed is not None and np.isfinite(limits.velocity).any():
+        if err.fit_speed is None or not np.isfinite(limits.velocity).any():
             # (the run without speed limits that sharpens the estimate has none)
-            raise _segment_speed(robot, task, trajectory, settings, start, err)
-        raise err
+            raise err
+        sharp = _segment_speed(robot, task, trajectory, settings, start, err)
+        if check_hint and isinstance(sharp, LimitError):
+            raise _checked_speed(robot, task, trajectory, settings, start, sharp)
+        raise sharp
     # singularity check on every sample at once, after the (cheap) filter has run
     last = failed if status == 1 else N - 1
     bad = below_singular_value(Js[: last + 1], settings.sigma_min)
@@ -610,24 +621,108 @@ def _speed_error(
     v: LimitViolation,
     time: float,
     now: float,
-    fit: float,
+    fit: float | None,
     held: tuple[str, ...] = (),
+    hint: str | None = None,
 ) -> LimitError:
+    """The error for a path too fast at ``time``: with ``hint``, or the estimate ``fit``."""
     place, segments = trajectory.where(time)
     which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     j = v.joint
     also = f" with {list(held)} held at their position limits" if held else ""
-    fit_s, now_s = tell_apart(fit, now)
+    if hint is None:
+        assert fit is not None
+        fit_s, now_s = tell_apart(fit, now)
+        hint = f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which})"
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
         f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
-        f"{v.limit:.4g}){also} and the other joints cannot take it over; it would fit at "
-        f"about {fit_s} m/s instead of {now_s} m/s (lower {which})",
+        f"{v.limit:.4g}){also} and the other joints cannot take it over; {hint}",
         v,
         time,
         fit,
         held,
     )
+
+
+def _checked_speed(
+    robot: Robot,
+    task: TaskSpace,
+    trajectory: TaskTrajectory,
+    settings: NominalSettings,
+    start: FloatArray,
+    err: LimitError,
+) -> LimitError:
+    """``err`` with the speed it names checked: the nominal planned again at it.
+
+    The estimate is the fraction of the path's speed the saturation carries at the failing
+    sample, sharpened by a run without speed limits (:func:`_segment_speed`); where that
+    run fails too, it is the failing sample's alone, and a joint that needs more speed
+    with every sample makes it a step too small: a random tiago path said "it would fit at
+    about 0.1766 m/s instead of 0.1767 m/s", and at 0.1766 m/s it failed the same way.
+    The segments there are held to the speed and the path planned again; while it fails
+    there, the next speed is the lower of that run's estimate and 0.8 of the speed tried.
+
+    Returns:
+        The error, its message saying at which speed the place fits (and ``fit_speed``
+        that speed), or below which it does not; ``fit_speed`` None when none was found
+        in :data:`SPEED_CHECKS` plans.
+    """
+    speeds = trajectory.speeds
+    if speeds is None or trajectory.blend_radii is None or err.fit_speed is None:
+        return err
+    segments = trajectory.where(err.time)[1]
+    now = max(float(speeds[s]) for s in segments)
+    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
+    speed = err.fit_speed
+    tried: list[float] = []
+    hint: str | None = None
+    fit: float | None = None
+    while len(tried) < SPEED_CHECKS and speed > 0.0:
+        slower = trajectory.with_speeds(
+            [min(float(s), speed) if i in segments else float(s) for i, s in enumerate(speeds)]
+        )
+        tried.append(speed)
+        fit_s, now_s = tell_apart(speed, now)
+        said = f"{fit_s} m/s instead of {now_s} m/s (lower {which}; planned again at that speed"
+        try:
+            plan_nominal(robot, task, slower, None, settings, q_start=start, check_hint=False)
+        except LimitError as e:
+            there = set(slower.where(e.time)[1]) & set(segments)
+            if e.violation.kind == "velocity" and there:
+                nxt = 0.8 * speed
+                speed = nxt if e.fit_speed is None else min(e.fit_speed, nxt)
+                continue
+            hint = f"it fits there at {said}), but then {_first_clause(e)}"
+        except MjplanError as e:
+            hint = f"it fits there at {said}), but then {_first_clause(e)}"
+        else:
+            hint = f"it fits at {said}: the nominal keeps the position and speed limits)"
+        fit = speed
+        break
+    if not tried:
+        return err
+    if hint is None:
+        at = ", ".join(f"{s:.3g}" for s in tried)
+        hint = (
+            f"it fits only below {tried[-1]:.3g} m/s (lower {which}; planned again at {at} "
+            "m/s: too fast there each time)"
+        )
+        if err.held:  # what the slower plans suggest: the stroke ends, not the speed
+            hint += (
+                f"; with {list(err.held)} at their position limits the other joints may not "
+                "carry the path there at any speed: move the path or choose another start "
+                "(planner.seed)"
+            )
+    v = err.violation
+    return _speed_error(
+        trajectory, settings.limits_of(robot), v, err.time, now, fit, err.held, hint
+    )
+
+
+def _first_clause(e: MjplanError) -> str:
+    """An error's message up to its hint (the first ``;``)."""
+    return str(e).split("; ")[0]
 
 
 def _segment_speed(

@@ -526,6 +526,7 @@ def plan(
     optimize: bool = True,
     progress: Callable[[int, int], None] | None = None,
     nlp: Callable[..., SolveResult] = solve,
+    notice: Callable[[str], None] | None = None,
 ) -> PlanResult:
     """Run the pipeline: nominal, jerk, windows, and (by default) the segment optimizer.
 
@@ -535,6 +536,9 @@ def plan(
         progress: Called as ``progress(done, total)`` after each window (for the CLI).
         nlp: The NLP solver of each mesh (default: mjplan's SQP on Clarabel); the
             benchmarks pass the thesis's way here. Must be picklable for the pool.
+        notice: Called with one line before each plan made to check a LimitError's hint
+            (for the CLI: those checks take up to :data:`HINT_TIMES` times the plan's
+            time, at least :data:`_HINT_MIN_S`, and would otherwise pass in silence).
 
     BLAS runs on one thread meanwhile (:mod:`mjplan._threads`): the plan is the same to
     the byte in this process, in a pool and on a Dask worker.
@@ -546,9 +550,22 @@ def plan(
     """
     result = _plan_once(problem, optimize, progress, nlp)
     violations = result.usage_plan.violations
-    if violations:
-        raise _limit_error(result, violations[0], lambda p: _plan_once(p, optimize, None, nlp))
-    return result
+    if not violations:
+        return result
+    v = violations[0]
+    checks = 0
+
+    def replan(changed: Problem, what: str) -> PlanResult:
+        nonlocal checks
+        checks += 1
+        if notice is not None:
+            notice(
+                f"the plan passes {v.name}'s {v.kind} limit ({v.ratio:.3g}x); planning again "
+                f"{what} to check what fits (check {checks})"
+            )
+        return _plan_once(changed, optimize, None, nlp)
+
+    raise _limit_error(result, v, replan)
 
 
 def _plan_once(
@@ -714,7 +731,7 @@ _HINT_MIN_S = 20.0
 
 
 def _limit_error(
-    result: PlanResult, v: LimitViolation, replan: Callable[[Problem], PlanResult]
+    result: PlanResult, v: LimitViolation, replan: Callable[[Problem, str], PlanResult]
 ) -> LimitError:
     """The error for a plan that passes a joint limit: where, which, and what would fit.
 
@@ -773,7 +790,7 @@ def _checked_hint(
     segments: tuple[int, ...],
     now: float,
     which: str,
-    replan: Callable[[Problem], PlanResult],
+    replan: Callable[[Problem, str], PlanResult],
     until: float,
 ) -> tuple[str, float | None]:
     """The hint of :func:`_limit_error` for a rate limit, checked by planning again.
@@ -810,7 +827,8 @@ def _checked_hint(
         speeds = [
             min(float(s), speed) if i in segments else float(s) for i, s in enumerate(traj.speeds)
         ]
-        trial = _trial(problem, replace(problem, trajectory=traj.with_speeds(speeds)), v, k, replan)
+        changed = replace(problem, trajectory=traj.with_speeds(speeds))
+        trial = _trial(problem, changed, v, k, replan, f"at {speed:.3g} m/s")
         if trial is None:
             break
         trial = replace(trial, speed=speed)
@@ -898,11 +916,15 @@ def _trial(
     changed: Problem,
     v: LimitViolation,
     k: int,
-    replan: Callable[[Problem], PlanResult],
+    replan: Callable[[Problem, str], PlanResult],
+    what: str,
 ) -> _Trial | None:
-    """Plan ``changed`` and measure the limit of ``v`` on primitive ``k`` (None: it failed)."""
+    """Plan ``changed`` and measure the limit of ``v`` on primitive ``k`` (None: it failed).
+
+    ``what`` says how ``changed`` differs from ``problem`` (for the notice of a check).
+    """
     try:
-        res = replan(changed)
+        res = replan(changed, what)
     except MjplanError:
         return None
     prim = changed.trajectory.primitives[k]
@@ -930,15 +952,15 @@ def _remedy(
     result: PlanResult,
     v: LimitViolation,
     k: int,
-    replan: Callable[[Problem], PlanResult],
+    replan: Callable[[Problem, str], PlanResult],
     until: float,
 ) -> str:
     """What else fits where lowering the speed does not, checked by planning again.
 
     A rate that does not scale with the speed is null-space motion: the joint-limit
     penalty's term, which fades in over ``planner.ramp`` from the start. A longer ramp
-    (three and nine times) is tried there, then a third of ``planner.gain``; none but the
-    first is started after ``until``.
+    (three and nine times) is tried there, then a third of ``planner.gain``, then no term
+    at all; none but the first is started after ``until``.
     """
     problem = result.problem
     s = problem.settings
@@ -950,6 +972,9 @@ def _remedy(
         ramp = max(s.ramp, 0.05)
         tries += [(f"planner.ramp = {f * ramp:.3g} s", replace(s, ramp=f * ramp)) for f in (3, 9)]
     tries.append((f"planner.gain = {s.gain / 3:.3g}", replace(s, gain=s.gain / 3)))
+    # without the term nothing moves in the null space; the plan made then shows whether
+    # the joints keep their position limits without it
+    tries.append(("planner.gain = 0", replace(s, gain=0.0)))
     why = (
         f"the null-space term (planner.gain = {s.gain:g}, faded in over planner.ramp = "
         f"{s.ramp:g} s) moves the joints there at any speed"
@@ -959,7 +984,7 @@ def _remedy(
         if tried and time.perf_counter() > until:  # the first is tried whatever the time
             break
         tried.append(name)
-        trial = _trial(problem, replace(problem, settings=settings), v, k, replan)
+        trial = _trial(problem, replace(problem, settings=settings), v, k, replan, f"with {name}")
         if trial is not None and trial.here <= 1.0 + CHECK_SLACK:
             if trial.passes is None:
                 return f"{why}: it fits with {name} (planned again: inside every limit)"

@@ -271,6 +271,52 @@ def test_an_acceleration_limit_the_plan_passes_says_a_speed_it_checked(tmp_path)
     assert result.plan_tracking_error < 1e-9
 
 
+def test_a_checked_speed_is_the_place_s_and_following_the_hints_plans():
+    # a random path on the Unitree z1 (example-robot-data, position task, 6 joints) with
+    # speed limits at 0.8 of its own plan's: lowering segment 0 to the speed named makes
+    # segment 0 fit, and the plan then passes in the blend at via point 1, which keeps
+    # segment 1's speed. Judged by the segments, the check counted that as segment 0 still
+    # too fast and said "it fits only below 0.112 m/s" after four plans
+    v0 = [0.4075, 0.3964, 0.4361, 0.239, 0.0922]
+    data = {
+        "robot": {"example": "z1", "tool_frame": "gripperStator"},
+        "task_space": "position",
+        "trajectory": {
+            "via": [
+                [0.058513, 0.550026, 0.283631],
+                [-0.057911, 0.480626, 0.361833],
+                [0.156694, 0.310799, 0.314852],
+            ],
+            "speeds": [0.2742, 0.2128],
+            "blend_radius": 0.0274,
+            "start_at_rest": True,
+            "end_at_rest": True,
+        },
+        "planner": {"period": 0.001},
+        "limits": {
+            "velocity": {f"joint{i + 1}": 0.8 * v for i, v in enumerate(v0)} | {"joint6": 1e-3}
+        },
+    }
+    tpath = ROOT / "configs" / "cfg.yaml"
+    places = []
+    for _ in range(4):  # what a user does: lower the speeds the error names, to its speed
+        try:
+            result = plan(build_config(data, tpath), optimize=False)
+            break
+        except LimitError as e:
+            assert e.fit_speed is not None, str(e)
+            head, hint = str(e).split("; ", 1)
+            places.append(re.search(r"\((segment \d|the blend at via point \d)", head).group(1))
+            lower = re.search(r"\(lower ([^;]+);", hint).group(1)
+            for i in map(int, re.findall(r"trajectory\.speeds\[(\d)\]", lower)):
+                data["trajectory"]["speeds"][i] = min(data["trajectory"]["speeds"][i], e.fit_speed)
+    else:
+        pytest.fail(f"not planned after following the hints at {places}")
+    assert places[:2] == ["segment 0", "the blend at via point 1"], places
+    lim = result.problem.settings.limits_of(result.problem.robot)
+    _inside(result.problem.robot, result.q, 0.001, lim)
+
+
 def test_the_cli_says_when_it_plans_again_to_check_a_hint(tmp_path, capsys):
     # the checks take seconds to tens of seconds: the user sees each plan start, on stderr.
     # The nominal alone passes joint1's acceleration limit 7.2 times in segment 1, where the

@@ -672,6 +672,7 @@ def _checked_speed(
     if speeds is None or trajectory.blend_radii is None or err.fit_speed is None:
         return err
     segments = trajectory.where(err.time)[1]
+    place = trajectory.primitive_index(err.time)
     now = max(float(speeds[s]) for s in segments)
     which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     speed = err.fit_speed
@@ -688,7 +689,9 @@ def _checked_speed(
         try:
             plan_nominal(robot, task, slower, None, settings, q_start=start, check_hint=False)
         except LimitError as e:
-            there = set(slower.where(e.time)[1]) & set(segments)
+            # the same place is the same primitive: a blend past the lowered segment keeps
+            # the next segment's speed, and lowering this one does not help there
+            there = slower.primitive_index(e.time) == place
             if e.violation.kind == "velocity" and there:
                 nxt = 0.8 * speed
                 speed = nxt if e.fit_speed is None else min(e.fit_speed, nxt)

@@ -6,6 +6,9 @@ Run: .venv/bin/python bench/bench_random.py [--paths 200] [--robots rrrtt rrrrr 
 For each robot, paths are drawn by :func:`mjplan.random_paths.random_path` (the first via
 point is where the tool is at a random configuration inside the limits; the rest is a
 random walk), put into the robot's template config and planned with default settings.
+Besides the six robots with a shipped template config (the default), ``--robots`` takes
+example-robot-data arms no config here uses (xarm7_pose, kinova_position, z1_position,
+ur10_axis, tiago_pose), each with a config of defaults and no seed.
 Every outcome is checked independently of the planner's own measures:
 
 * refusals: an ``UnreachableError`` is a *false* refusal when a bounded least-squares solve
@@ -96,11 +99,77 @@ ROBOTS: dict[str, dict[str, Any]] = {
         "blend": (0.01, 0.04),
         "turn": 0.3,
     },
+    # example-robot-data arms no shipped config uses, with default settings: no seed, no
+    # penalty, nothing tuned to them (--robots names them; the default is the six above)
+    "xarm7_pose": {
+        "example": ("xarm7", "link_eef", "pose"),
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+    "kinova_position": {  # three continuous joints
+        "example": ("kinova", "j2s6s200_end_effector", "position"),
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+    "z1_position": {
+        "example": ("z1", "gripperStator", "position"),
+        "length": (0.05, 0.3),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+    "ur10_axis": {
+        "example": ("ur10", "tool0", "axis"),
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+    "tiago_pose": {  # the torso's lift (0.07 m/s) and the arm: 8 joints
+        "example": ("tiago_no_hand", "arm_tool_link", "pose"),
+        "length": (0.05, 0.4),
+        "speed": (0.05, 0.3),
+        "blend": (0.01, 0.04),
+        "turn": 0.3,
+    },
+}
+#: What a run sweeps without --robots: the robots with a template config.
+DEFAULT_ROBOTS = [name for name, spec in ROBOTS.items() if "template" in spec]
+
+#: Via points of the right size for a template whose path random_path replaces.
+_PLACEHOLDER_VIA = {
+    "pose": [[0.0] * 6 + [1.0], [0.1] + [0.0] * 5 + [1.0]],
+    "axis": [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.1, 0.0, 0.0, 0.0, 0.0, 1.0]],
+    "position": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]],
 }
 
 
 def _template(spec: dict[str, Any]) -> tuple[dict[str, Any], Path]:
-    """A robot's template config, with its task space replaced where the spec says so."""
+    """A robot's template config, with its task space replaced where the spec says so.
+
+    An ``example`` spec is an example-robot-data robot with default settings (its path,
+    the template's via points, is replaced); its config path names no file.
+    """
+    if "example" in spec:
+        name, tool, space = spec["example"]
+        traj = {"via": _PLACEHOLDER_VIA[space], "speeds": [0.1], "blend_radius": 0.01}
+        traj.update(start_at_rest=True, end_at_rest=True)
+        if space == "pose":
+            traj["orientation"] = "quaternion"
+        data: dict[str, Any] = {
+            "name": f"{name}_{space}",
+            "robot": {"example": name, "tool_frame": tool},
+            "task_space": space,
+            "trajectory": traj,
+            "planner": {"period": 0.001},
+        }
+        if space == "axis":
+            data["tool_axis"] = [0.0, 0.0, 1.0]
+        return data, ROOT / "configs" / f"{name}_{space}.yaml"
     path = ROOT / "configs" / f"{spec['template']}.yaml"
     data = yaml.safe_load(path.read_text())
     if spec.get("task_space") == "position":
@@ -351,7 +420,7 @@ def _write_readme(text: str, command: str) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--paths", type=int, default=200)
-    ap.add_argument("--robots", nargs="*", default=list(ROBOTS))
+    ap.add_argument("--robots", nargs="*", default=DEFAULT_ROBOTS, help=f"of {', '.join(ROBOTS)}")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--nominal-only", action="store_true")

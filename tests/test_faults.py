@@ -114,10 +114,19 @@ def _wait_for(predicate: Any, timeout: float) -> bool:
 # ---------------------------------------------------------------------------- the pool
 @pytest.fixture
 def pool_config(tmp_path: Path) -> Path:
-    """The constrained RRRRR run (eight windows) with a pool of two workers."""
+    """The constrained RRRRR run with a pool of two workers, its closed path three times.
+
+    Once round (eight windows, 0.3-0.45 s of windows) a signal sent 0.3 s after the pool
+    started could find the run writing its output: SIGKILL left its temporary folder in a
+    CI run. Three times round the windows take about three times as long.
+    """
     data = yaml.safe_load((ROOT / "configs" / "rrrrr_constrained.yaml").read_text())
     data["robot"]["urdf"] = str(ROOT / "urdf" / "rrrrr.urdf")
     data["optimizer"]["workers"] = 2
+    traj = data["trajectory"]
+    assert traj["via"][0] == traj["via"][-1]  # a closed path: it can go round again
+    traj["via"] = traj["via"] + traj["via"][1:] * 2
+    traj["speeds"] = traj["speeds"] * 3
     path = tmp_path / "pool.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

@@ -281,3 +281,15 @@ def test_with_speeds_needs_an_lspb_trajectory():
     bare = TaskTrajectory(traj.task, list(traj.primitives), traj.via, traj.speeds)
     with pytest.raises(TrajectoryError, match=r"only an LSPB trajectory"):
         bare.with_speeds(traj.speeds)
+
+
+def test_held_to_caps_only_the_segments_named():
+    traj = TRAJ["planar"]
+    assert traj.speeds is not None and len(traj.speeds) >= 2
+    low = 0.5 * float(min(traj.speeds))
+    held = traj.held_to([1], low)
+    expected = np.array(traj.speeds, dtype=float)
+    expected[1] = low
+    assert np.array_equal(held.speeds, expected)
+    # a cap above a segment's speed leaves it as it is
+    assert np.array_equal(traj.held_to([0, 1], 10 * max(traj.speeds)).speeds, traj.speeds)

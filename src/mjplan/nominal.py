@@ -680,24 +680,23 @@ def _checked_speed(
     hint: str | None = None
     fit: float | None = None
     while len(tried) < SPEED_CHECKS and speed > 0.0:
-        slower = trajectory.with_speeds(
-            [min(float(s), speed) if i in segments else float(s) for i, s in enumerate(speeds)]
-        )
+        slower = trajectory.held_to(segments, speed)
         tried.append(speed)
         fit_s, now_s = tell_apart(speed, now)
         said = f"{fit_s} m/s instead of {now_s} m/s (lower {which}; planned again at that speed"
         try:
             plan_nominal(robot, task, slower, None, settings, q_start=start, check_hint=False)
-        except LimitError as e:
+        except MjplanError as e:
             # the same place is the same primitive: a blend past the lowered segment keeps
             # the next segment's speed, and lowering this one does not help there
-            there = slower.primitive_index(e.time) == place
-            if e.violation.kind == "velocity" and there:
+            if (
+                isinstance(e, LimitError)
+                and e.violation.kind == "velocity"
+                and slower.primitive_index(e.time) == place
+            ):
                 nxt = 0.8 * speed
                 speed = nxt if e.fit_speed is None else min(e.fit_speed, nxt)
                 continue
-            hint = f"it fits there at {said}), but then {_first_clause(e)}"
-        except MjplanError as e:
             hint = f"it fits there at {said}), but then {_first_clause(e)}"
         else:
             hint = f"it fits at {said}: the nominal keeps the position and speed limits)"

@@ -563,7 +563,9 @@ def plan(
                 f"the plan passes {v.name}'s {v.kind} limit ({v.ratio:.3g}x); planning again "
                 f"{what} to check what fits (check {checks})"
             )
-        return _plan_once(changed, optimize, None, nlp)
+        # a check only asks whether the place fits: a nominal that fails elsewhere on a
+        # speed limit need not check its own hint first
+        return _plan_once(changed, optimize, None, nlp, check_hint=False)
 
     raise _limit_error(result, v, replan)
 
@@ -573,8 +575,13 @@ def _plan_once(
     optimize: bool,
     progress: Callable[[int, int], None] | None,
     nlp: Callable[..., SolveResult],
+    check_hint: bool = True,
 ) -> PlanResult:
-    """:func:`plan` without the limit check: the plan, inside its limits or not."""
+    """:func:`plan` without the limit check: the plan, inside its limits or not.
+
+    ``check_hint``: a nominal's speed-limit error checks the speed it names
+    (:func:`~mjplan.nominal.plan_nominal`).
+    """
     t_start = time.perf_counter()
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start
@@ -586,6 +593,7 @@ def _plan_once(
         problem.seed,
         problem.settings,
         q_start=poses[0],
+        check_hint=check_hint,
     )
     nominal_s = time.perf_counter() - t0
     T = problem.settings.period
@@ -824,10 +832,7 @@ def _checked_hint(
             speed = _between(points[-1], (best.speed, best.here), power)
             if speed <= 1.02 * best.speed:
                 break
-        speeds = [
-            min(float(s), speed) if i in segments else float(s) for i, s in enumerate(traj.speeds)
-        ]
-        changed = replace(problem, trajectory=traj.with_speeds(speeds))
+        changed = replace(problem, trajectory=traj.held_to(segments, speed))
         trial = _trial(problem, changed, v, k, replan, f"at {speed:.3g} m/s")
         if trial is None:
             break

@@ -26,6 +26,7 @@ the trajectory stays C2) over the straight part of the first / last segment.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from itertools import pairwise
 from math import comb
@@ -377,6 +378,19 @@ class TaskTrajectory:
         )
         traj.fit = self.fit
         return traj
+
+    def held_to(self, segments: Iterable[int], speed: float) -> TaskTrajectory:
+        """The same path with the speeds of ``segments`` at most ``speed`` [m/s].
+
+        Raises:
+            TrajectoryError: As :meth:`with_speeds`.
+        """
+        if self.speeds is None:
+            raise TrajectoryError("only an LSPB trajectory (TaskTrajectory.lspb) has speeds")
+        held = set(segments)
+        return self.with_speeds(
+            [min(float(s), speed) if i in held else float(s) for i, s in enumerate(self.speeds)]
+        )
 
     @classmethod
     def from_points(

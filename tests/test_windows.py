@@ -436,11 +436,13 @@ def test_the_cubic_continuation_finds_the_better_minimum():
 
 
 def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps():
-    """rrrrr_unconstrained, window 17.19 .. 17.84 s: Gauss-Newton's steps crawl in a
+    """rrrrr_unconstrained, window 6.18 .. 6.88 s: Gauss-Newton's steps crawl in a
     shrinking trust region (most of them Clarabel QPs); with the secant estimate of the
     residuals' curvature the steps predict the decrease and the SQP reaches the same
-    optimum, to the mesh's tolerance, in fewer evaluations and fewer QPs."""
-    problem, base, w = _window("rrrrr_unconstrained", 17.185)
+    optimum, to the mesh's tolerance, in fewer evaluations and fewer QPs. (The window at
+    17.19 s was the case while ``sqp_tol`` was 1e-5; at 1e-4 Gauss-Newton's crawl there
+    is shorter, 12 evaluations against the secant's 9.)"""
+    problem, base, w = _window("rrrrr_unconstrained", 6.179)
     secant = _optimize(problem, base, w)
     plain = _optimize(problem, base, w, sqp_model="gauss_newton")
     assert secant.stop == plain.stop == "converged"

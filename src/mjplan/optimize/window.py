@@ -118,6 +118,17 @@ class OptimizerSettings:
     the jerk turn [s] (see :func:`~mjplan.optimize.mesh.hold_ends` and
     ``WindowProblem._snap_rows``).
 
+    ``sqp_tol``: the SQP's tolerance (relative decrease, predicted or achieved) on a mesh
+    that is measured: a tenth of ``eps``, the mesh's own relative accuracy, since a mesh is
+    accepted only when the next one settles within ``eps`` of it. Tighter buys nothing the
+    transcription keeps: at 1e-5, rrrrr's windows spent a third of their steps on the last
+    1e-4 of a mesh's cost, where the next mesh moves the cost by 1e-3 anyway (see
+    ``bench/bench_sqp_model.py --tol``). Once a window's margins are raised (its samples
+    passed a limit, :func:`_tighten`) its passes are solved to a tenth of it: they move
+    the motion by millionths of a stroke, below the cost's tolerance, and solved to
+    ``sqp_tol`` a random planar6 window there settled on the same three-element mesh
+    twice, with its samples 2e-7 m past a stroke end, and kept its nominal.
+
     ``start_tol``: SQP tolerance of an extra start on its own mesh and, at first, on the
     first mesh (it only picks a basin; one that wins is solved to ``sqp_tol`` there).
 
@@ -140,7 +151,7 @@ class OptimizerSettings:
     line_order: int = 5
     max_mesh_iterations: int | None = None
     max_elements: int = 60
-    sqp_tol: float = 1e-5
+    sqp_tol: float = 1e-4
     sqp_max_iter: int = 60
     confirm: bool = True
     splice: Splice = "c3"
@@ -927,6 +938,10 @@ def _solve_once(
         # a start's own mesh only picks a basin: solved loosely, it is refined on the first
         if tol is None:
             tol = s.sqp_tol if measure else s.start_tol
+            if measure and ctx.margins is not None:
+                # margins raised where samples passed a limit: the pass is to bring them in
+                # by a few millionths of the stroke, a change below the cost's tolerance
+                tol = 0.1 * s.sqp_tol
         extra: dict[str, Any] = {}
         if ctx.deadline is not None:
             extra["deadline"] = ctx.deadline - ctx.reserve()

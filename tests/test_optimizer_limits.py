@@ -157,13 +157,14 @@ def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
     assert all(passed.values()), passed  # every kind was passed in some draws
 
 
-def _random_planar6_plan(index: int):
+def _random_planar6_plan(index: int, nlp=None):
     """bench_random's planar6 path ``index`` (seed 0), planned with one worker."""
     from conftest import bench_random_problem
 
     from mjplan.planner import plan
 
-    return plan(bench_random_problem("planar6", 0, index))
+    problem = bench_random_problem("planar6", 0, index)
+    return plan(problem) if nlp is None else plan(problem, nlp=nlp)
 
 
 def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
@@ -214,8 +215,25 @@ def test_a_window_the_guard_leaves_outside_is_run_again_with_the_limits_priced_h
     nominal's 5.2) settled 5e-6 m below it. The SQP's exact penalty priced a unit of the
     violation below its multiplier there, so no raised margin and not the guard brought it
     inside, and the window kept the nominal; run again with the limits priced ten times
-    higher, it ends inside them and is spliced at a fortieth of the nominal's measure."""
-    result = _random_planar6_plan(13)
+    higher, it ends inside them and is spliced at a fortieth of the nominal's measure.
+    Those passes are solved to a tenth of ``sqp_tol``: solved to ``sqp_tol`` itself, the
+    window settled on its three-element mesh with the samples 2e-7 m past the stroke's end
+    and kept the nominal."""
+    from mjplan.optimize.solver import solve
+
+    tols: list[tuple[float, float, bool]] = []  # window start, tolerance, margins raised?
+
+    def recording(prob, z0, **kw):
+        default = prob.default_margins(prob.robot.nq)
+        tols.append((prob.start.t, kw["tol"], not np.array_equal(prob.margins, default)))
+        return solve(prob, z0, **kw)
+
+    result = _random_planar6_plan(13, recording)
+    s = result.problem.optimizer
+    here = [(tol, raised) for t0, tol, raised in tols if abs(t0 - 3.777) < 2e-3]
+    assert here[0] == (s.sqp_tol, False)  # the window's first pass, as every window's
+    assert any(raised for _, raised in here)
+    assert all(tol == 0.1 * s.sqp_tol for tol, raised in here if raised)
     pairs = list(zip(result.windows, result.window_results, strict=True))
     w, r = next((w, r) for w, r in pairs if abs(w.t0 - 3.777) < 2e-3)
     assert "solved again with every node kept 0.02 of each limit" in r.status

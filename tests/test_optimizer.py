@@ -594,6 +594,47 @@ def test_a_relaxed_step_is_the_step_clarabel_takes(problems, name, monkeypatch):
     assert abs(relaxed.cost - clarabel_only.cost) <= 1e-6 * clarabel_only.cost
 
 
+def test_a_step_that_did_what_its_model_said_ends_the_solve_without_its_gradient(problems):
+    """An accepted relaxed step whose decrease matched its model's prediction to within
+    the tolerance of the merit it reached ends the solve, its trial point closed without
+    the sensitivity. Wherever a solve ends so (on the four windows, at the tolerance a
+    window's solves take and at a tenth of it), the next model, had it been built from
+    the gradient there, promises less than the tolerance: the solve ends where it would
+    have ended one gradient later."""
+    from mjplan.optimize import solver
+    from mjplan.optimize.window import OptimizerSettings
+
+    ended_so = []
+    for name in ("rrrtt", "rrrrr", "panda", "planar6"):
+        prob = problems[name, "squared"]
+        rng = np.random.default_rng(5)
+        z0 = prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz)
+        z0 = prob.project_onto_constraints(z0)
+        for tol in (OptimizerSettings().sqp_tol, 0.1 * OptimizerSettings().sqp_tol):
+            asked: list[bool] = []
+            evaluate = prob.evaluate
+
+            def recording(z, gradient=True, asked=asked, evaluate=evaluate):
+                asked.append(gradient)
+                return evaluate(z, gradient=gradient)
+
+            prob.evaluate = recording
+            try:
+                result = solve(prob, z0, tol=tol)
+            finally:
+                del prob.evaluate  # the instance attribute; the method again
+            assert result.status == "converged"
+            paid = result.history[-2] - result.history[-1] > tol * result.history[-1]
+            if asked[-1] or not paid:  # ended on a bound, or on a step that no longer paid
+                continue
+            ended_so.append((name, tol))
+            ev = prob.evaluate(result.z)  # the gradient the solve did not ask for
+            model = solver._gauss_newton(prob, ev, 1e3)
+            bound = solver._relax(model, solver._equalities(prob, model, result.z)).bound
+            assert bound <= tol * ev.cost, (name, tol, bound / ev.cost)
+    assert len(ended_so) >= 2, ended_so
+
+
 # --------------------------------------------------------------------------- whole runs
 def _curvature_after_steps(prob, steps, seed):
     """A Curvature updated along ``steps`` Gauss-Newton steps of the SQP from a perturbed

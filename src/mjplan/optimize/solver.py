@@ -757,7 +757,8 @@ def solve(
         problem: The transcribed window.
         z0: Starting point.
         tol: Stop when the model's predicted relative decrease, or an accepted step's
-            actual relative decrease, falls below this.
+            actual relative decrease, falls below this, or when an accepted step that was
+            its model's own minimizer (no QP) missed its prediction by less than this.
         max_iter: Cap on steps (accepted or rejected).
         deadline: Wall time (:func:`time.time`) to end by: no step is started that would
             end after it (by the last step's duration), with time left to evaluate the
@@ -846,6 +847,14 @@ def solve(
             z, ev, current = z + d, trial, trial_merit
             result.history.append(ev.cost)
             if actual <= tol * max(current, 1e-12):  # the step no longer pays
+                result.status = "converged"
+                break
+            # a step that was its model's own minimizer (inside the trust region and the
+            # limit rows: no QP) and did what the model said, to within the tolerance of
+            # the merit it reached: the next model could promise only what this one
+            # missed, to second order, and its gradient (the closure's sensitivity) would
+            # only confirm that
+            if not solved and abs(actual - predicted) <= tol * max(current, 1e-12):
                 result.status = "converged"
                 break
             ev = problem.evaluate(z)  # the next step's model: the trial's closure differentiated

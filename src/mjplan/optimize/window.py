@@ -121,8 +121,8 @@ class OptimizerSettings:
     ``sqp_tol``: the SQP's tolerance (relative decrease, predicted or achieved) on a mesh
     that is measured: a tenth of ``eps``, the mesh's own relative accuracy, since a mesh is
     accepted only when the next one settles within ``eps`` of it. Tighter buys nothing the
-    transcription keeps: at 1e-5, rrrrr's 12 windows spent 40 of their 175 cost
-    evaluations (9 of 25 on the slowest) on the last 1e-4 of a mesh's cost, where the
+    transcription keeps: at 1e-5, rrrrr's 12 windows spent 36 of their 166 cost
+    evaluations (11 of 25 on the slowest) on the last 1e-4 of a mesh's cost, where the
     next mesh moves the cost by 1e-3 anyway (see
     ``bench/bench_sqp_model.py --tol``). Once a window's margins are raised (its samples
     passed a limit, :func:`_tighten`) its passes are solved to a tenth of it: they move

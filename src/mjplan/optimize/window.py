@@ -123,12 +123,12 @@ class OptimizerSettings:
     accepted only when the next one settles within ``eps`` of it. Tighter buys nothing the
     transcription keeps: at 1e-5, rrrrr's 12 windows spent 36 of their 166 cost
     evaluations (11 of 25 on the slowest) on the last 1e-4 of a mesh's cost, where the
-    next mesh moves the cost by 1e-3 anyway (see
-    ``bench/bench_sqp_model.py --tol``). Once a window's margins are raised (its samples
-    passed a limit, :func:`_tighten`) its passes are solved to a tenth of it: they move
-    the motion by millionths of a stroke, below the cost's tolerance, and solved to
-    ``sqp_tol`` a random planar6 window there settled on the same three-element mesh
-    twice, with its samples 2e-7 m past a stroke end, and kept its nominal.
+    next mesh moves the cost by 1e-3 anyway (see ``bench/bench_sqp_model.py --tol``).
+    Once a window's margins are raised (its samples passed a limit, :func:`_tighten`)
+    its passes are solved to a tenth of it: they move the motion by millionths of a
+    stroke, below the cost's tolerance, and solved to ``sqp_tol`` a random planar6
+    window there settled on the same three-element mesh twice, with its samples 2e-7 m
+    past a stroke end, and kept its nominal.
 
     ``start_tol``: SQP tolerance of an extra start on its own mesh and, at first, on the
     first mesh (it only picks a basin; one that wins is solved to ``sqp_tol`` there).

@@ -12,6 +12,7 @@ from conftest import bench_random_config, build_config
 from test_runs import _config, _plan
 
 from mjplan.limits import motion_rates
+from mjplan.optimize.solver import solve
 from mjplan.planner import build, plan
 
 CASES = [  # config, kind, joint, limit: between the nominal's largest and the optimum's
@@ -157,14 +158,13 @@ def test_the_overshoot_is_what_the_limit_check_measures(rrrtt):
     assert all(passed.values()), passed  # every kind was passed in some draws
 
 
-def _random_planar6_plan(index: int, nlp=None):
+def _random_planar6_plan(index: int, nlp=solve):
     """bench_random's planar6 path ``index`` (seed 0), planned with one worker."""
     from conftest import bench_random_problem
 
     from mjplan.planner import plan
 
-    problem = bench_random_problem("planar6", 0, index)
-    return plan(problem) if nlp is None else plan(problem, nlp=nlp)
+    return plan(bench_random_problem("planar6", 0, index), nlp=nlp)
 
 
 def test_a_window_whose_nominal_rides_a_stroke_end_is_optimized_inside_it():
@@ -219,8 +219,6 @@ def test_a_window_the_guard_leaves_outside_is_run_again_with_the_limits_priced_h
     Those passes are solved to a tenth of ``sqp_tol``: solved to ``sqp_tol`` itself, the
     window settled on its three-element mesh with the samples 2e-7 m past the stroke's end
     and kept the nominal."""
-    from mjplan.optimize.solver import solve
-
     tols: list[tuple[float, float, bool]] = []  # window start, tolerance, margins raised?
 
     def recording(prob, z0, **kw):

@@ -102,7 +102,9 @@ def test_a_fresh_process_loads_the_kernels_without_numbas_whole_context() -> Non
     The refresh imports every implementation numba has, its linear algebra first (and
     SciPy's with it): a third of a second of every fresh process. A fresh process plans a
     config from the cache without importing it, and plans the same motion to the byte. Nor
-    does it import ``scipy.sparse`` (0.2 s): the windows' sparse matrices are mjplan's own.
+    does it import ``scipy.sparse`` (0.2 s): the windows' sparse matrices are mjplan's own,
+    nor numba's array and ufunc implementations (0.05 s), which the cached environments
+    name but no nopython code reads.
     """
     import dataclasses
     import hashlib
@@ -123,7 +125,8 @@ def test_a_fresh_process_loads_the_kernels_without_numbas_whole_context() -> Non
         "from mjplan.planner import build, plan\n"
         "problem = dataclasses.replace(build(load_config(sys.argv[1])), workers=1)\n"
         "q = plan(problem).q\n"
-        "heavy = ('numba.np.linalg', 'numba.np.polynomial', 'scipy.linalg', 'scipy.sparse')\n"
+        "heavy = ('numba.np.linalg', 'numba.np.polynomial', 'numba.np.arrayobj',\n"
+        "         'numba.np.npyimpl', 'scipy.linalg', 'scipy.sparse')\n"
         "print(json.dumps([sorted(m for m in heavy if m in sys.modules),\n"
         "                  hashlib.sha1(q.tobytes()).hexdigest()]))\n"
     )

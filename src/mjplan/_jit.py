@@ -88,6 +88,8 @@ def _load_without_refresh(dispatcher: Any) -> None:
         return
     from numba.core.runtime import rtsys
 
+    _rebuild_environments_without_imports()
+
     def load_overload(sig: Any, target_context: Any) -> Any:
         rtsys.initialize(target_context)
         with guard():
@@ -95,3 +97,42 @@ def _load_without_refresh(dispatcher: Any) -> None:
         return None  # the guard swallowed an I/O error: compile instead
 
     cache.load_overload = load_overload
+
+
+def _rebuild_environments_without_imports() -> None:
+    """Unpickle the cached kernels' environments without importing numba's own modules.
+
+    Each compiled function has an environment, pickled in the cache with the name of the
+    module it was compiled in, and numba's unpickler imports that module to hold its
+    globals. Only object-mode code reads them (``numba.core.pylowering``); the nopython
+    implementations inside the kernels come from numba's array and ufunc modules
+    (``numba.np.arrayobj``, ``numba.np.npyimpl`` and the 20 modules they import), 0.05 s of
+    a fresh process that no kernel uses. An environment of a numba module not yet loaded
+    gets an empty namespace instead; mjplan's own modules are imported as before, and a
+    compile (which refreshes the target context) imports numba's anyway.
+    """
+    from numba.core import environment
+
+    rebuild = environment._rebuild_env
+    if getattr(rebuild, "_mjplan", False):
+        return
+    if not callable(getattr(environment, "lookup_environment", None)):  # pragma: no cover
+        return  # another numba's environments: its own unpickler stays
+
+    def rebuild_env(modname: Any, consts: Any, env_name: Any) -> Any:
+        env = environment.lookup_environment(env_name)
+        if env is not None:
+            return env
+        if not isinstance(modname, str) or not modname.startswith("numba."):
+            return rebuild(modname, consts, env_name)
+        if modname in sys.modules:
+            return rebuild(modname, consts, env_name)
+        env = environment.Environment({"__name__": modname})
+        env.consts[:] = consts
+        env.env_name = env_name
+        environment.Environment._memo[env_name] = env
+        return env
+
+    rebuild_env._mjplan = True  # type: ignore[attr-defined]
+    # the pickles name the function by module and attribute, so the unpickler finds this one
+    environment._rebuild_env = rebuild_env

@@ -409,6 +409,55 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         lambda c: ["replay", str(c.run), "--config", c.config(planner__period=0.002)],
         "gives period T 0.002",
     ),
+    "plot with a config of another path": (
+        # mirrored about the x axis: the same robot, period and sample count
+        lambda c: [
+            "plot",
+            str(c.run),
+            "--config",
+            c.config(trajectory__via=[[1.0, 0.0, 0.0], [1.0, -1.5, 0.0], [0.1, -1.5, 0.0]]),
+        ],
+        ["gives another task trajectory", "off the run's task samples at t ="],
+    ),
+    "a run name that is a path": (
+        lambda c: [
+            "run",
+            c.config(_base_text().replace("name: rrrtt_constrained", "name: ../escape")),
+            "--out",
+            str(c.tmp / "out"),
+        ],
+        ["key 'name'", "'../escape' is not a plain folder name"],
+    ),
+    "a stage stroke past a kilometre": (
+        lambda c: [
+            "run",
+            c.config(
+                robot__mount={
+                    "stage": {
+                        "axes": ["x"],
+                        "lower": [-1.0e7],
+                        "upper": [1.0e7],
+                        "velocity": [0.5],
+                    }
+                }
+            ),
+            "--out",
+            str(c.tmp / "out"),
+        ],
+        ["robot.mount.stage.lower[0]", "-10000000.0 is out of range", "in [-1000, 1000]"],
+    ),
+    "an output folder name too long for its temporary folder": (
+        lambda c: ["run", str(c.base), "--out", str(c.tmp / ("b" * 230))],
+        ["is 230 bytes long", "a name of at most 215 bytes"],
+    ),
+    "a batch into a folder holding the user's batch.json": (
+        lambda c: (
+            (c.tmp / "mine").mkdir(),
+            (c.tmp / "mine" / "batch.json").write_text("my notes\n"),
+            ["batch", str(c.base), "--out", str(c.tmp / "mine"), "--scheduler", "none"],
+        )[2],
+        "holds files mjplan did not write ('batch.json')",
+    ),
     "plot a folder that is no run": (
         lambda c: ["plot", str(c.tmp)],
         "is not a complete mjplan run folder",

@@ -132,3 +132,54 @@ def test_configs_and_names(tmp_path):
     with pytest.raises(BatchError, match=r"run names \['job0'\] are used by more than one"):
         run_batch([a, b], tmp_path / "out")
     assert collect_configs([tmp_path]) == [b, a]
+
+
+def test_a_batch_writes_only_inside_its_folder_and_never_over_the_users_files(tmp_path):
+    from mjplan.io import OutputError
+
+    (cfg,) = _configs(tmp_path, 1)
+    escape = tmp_path / "bad.yaml"
+    escape.write_text(cfg.read_text().replace("name: job0", "name: ../escape"))
+    out = tmp_path / "runs" / "b"
+    old = os.umask(0o022)
+    try:
+        result = run_batch([cfg, escape], out, optimize=False)
+    finally:
+        os.umask(old)
+    assert [j.status for j in result.jobs] == ["planned", "failed"]
+    assert "is not a plain folder name" in (result.jobs[1].error or "")
+    assert not (tmp_path / "runs" / "escape").exists()
+    assert sorted(os.listdir(out)) == ["batch.json", "job0"]
+    assert (out / "batch.json").stat().st_mode & 0o777 == 0o644  # the umask, not 0600
+    # a folder holding the user's batch.json, or any file of theirs, is refused unchanged
+    for name, text in (("batch.json", "my notes\n"), ("notes.txt", "mine\n")):
+        user = tmp_path / f"user_{name}"
+        user.mkdir()
+        (user / name).write_text(text)
+        with pytest.raises(OutputError, match=f"holds files mjplan did not write .'{name}'"):
+            run_batch([cfg], user, optimize=False)
+        assert os.listdir(user) == [name] and (user / name).read_text() == text
+    cwd = os.getcwd()
+    os.chdir(out)
+    try:
+        with pytest.raises(OutputError, match="is the current folder"):
+            run_batch([cfg], ".", optimize=False)
+    finally:
+        os.chdir(cwd)
+
+
+def test_a_nominal_only_run_does_not_pass_for_an_optimized_one(tmp_path):
+    (cfg,) = _configs(tmp_path, 1)
+    out = tmp_path / "b"
+    (job,) = run_batch([cfg], out, optimize=False).jobs
+    report = json.loads((out / "job0" / "report.json").read_text())
+    assert job.status == "planned" and report["nominal_only"] is True
+    assert report["optimized"]["cost"] == report["nominal"]["cost"]
+    (job,) = run_batch([cfg], out, optimize=False).jobs
+    assert job.status == "up to date"
+    (job,) = run_batch([cfg], out).jobs  # asked optimized: planned again, not "up to date"
+    report = json.loads((out / "job0" / "report.json").read_text())
+    assert job.status == "planned" and report["nominal_only"] is False
+    assert report["windows"] and report["optimized"]["cost"] < report["nominal"]["cost"]
+    (job,) = run_batch([cfg], out).jobs
+    assert job.status == "up to date"

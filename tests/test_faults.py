@@ -432,6 +432,21 @@ def test_compensate_reuses_a_plan_only_for_the_same_config_and_urdf(
     assert json.loads((out / "report.json").read_text())["model_sha256"] != report["model_sha256"]
 
 
+def test_compensate_plans_again_over_a_nominal_only_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = _short(tmp_path, optimizer__threshold=1e15)
+    out = tmp_path / "run"
+    assert main(["run", str(cfg), "--out", str(out), "--nominal-only", "--quiet"]) == 0
+    assert json.loads((out / "report.json").read_text())["nominal_only"] is True
+    capsys.readouterr()
+    assert main(["compensate", str(cfg), "--out", str(out), "--runs", "1"]) == 0
+    captured = capsys.readouterr()
+    assert f"plan written to {out}" in captured.out
+    assert "made from the same config, but without the optimizer" in captured.err
+    assert json.loads((out / "report.json").read_text())["nominal_only"] is False
+
+
 def test_a_config_edited_since_the_run_is_a_warning(previous: tuple[Path, Path]) -> None:
     cfg, run = previous
     assert load_run(run).warnings == ()

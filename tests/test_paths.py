@@ -12,7 +12,7 @@ from conftest import ROOT
 
 from mjplan.cli import main
 from mjplan.config import ConfigError, load_config, read_path_file
-from mjplan.io import config_digest, file_digest, load_run
+from mjplan.io import RunMismatchError, config_digest, file_digest, load_run
 from mjplan.planner import build
 from mjplan.tasks import TaskSpace
 from mjplan.trajectory import TaskTrajectory, TrajectoryError
@@ -135,10 +135,12 @@ def test_an_edited_path_file_makes_the_run_stale(tmp_path):
     assert before != file_digest(cfg.path)  # the path file is covered, not only the YAML
     (tmp_path / "path.csv").write_text(rows.replace("1.4,0.3", "1.4,-0.3"))
     assert config_digest(cfg.path) != before
-    # a run of the old path is drawn with a warning (mirrored: the same sample count)
+    # a run of the old path is not drawn with the new one (mirrored: the same sample count,
+    # robot and period, so only the task samples tell them apart)
     out = tmp_path / "run"
     (tmp_path / "path.csv").write_text(rows)
     assert main(["run", str(cfg.path), "--out", str(out), "--nominal-only", "--quiet"]) == 0
+    assert load_run(out, config=cfg.path).warnings == ()
     (tmp_path / "path.csv").write_text(rows.replace("1.4,0.3", "1.4,-0.3"))
-    warnings = load_run(out, config=cfg.path).warnings
-    assert any("has changed since run" in w for w in warnings)
+    with pytest.raises(RunMismatchError, match=r"another task trajectory .* 0\.6 off the run"):
+        load_run(out, config=cfg.path)

@@ -28,7 +28,16 @@ from typing import Any
 
 from mjplan.config import load_config
 from mjplan.exceptions import MjplanError
-from mjplan.io import config_digest, model_digest, read_report, write_run
+from mjplan.io import (
+    OutputError,
+    _umask,
+    check_batch_target,
+    check_run_target,
+    config_digest,
+    model_digest,
+    read_report,
+    write_run,
+)
 from mjplan.planner import PlanResult, Problem, build, plan
 
 FORMAT_VERSION = 1
@@ -141,8 +150,12 @@ def plan_job(problem: Problem, optimize: bool = True) -> tuple[PlanResult, float
     return plan(problem, optimize=optimize), time.perf_counter() - start
 
 
-def _up_to_date(folder: Path, config: Path, problem: Problem) -> bool:
-    """Whether ``folder`` holds a complete run of this config and model."""
+def _up_to_date(folder: Path, config: Path, problem: Problem, optimize: bool) -> bool:
+    """Whether ``folder`` holds a complete run of this config and model, planned as asked.
+
+    A run made with ``optimize`` False (its plan the nominal) does not stand in for an
+    optimized one, nor the other way round.
+    """
     try:
         report = read_report(folder)
     except (MjplanError, OSError, ValueError):
@@ -150,6 +163,7 @@ def _up_to_date(folder: Path, config: Path, problem: Problem) -> bool:
     return bool(
         report.get("config_sha256") == config_digest(config)
         and report.get("model_sha256") == model_digest(problem.robot)
+        and report.get("nominal_only") is (not optimize)
     )
 
 
@@ -175,7 +189,8 @@ def run_batch(
         where: How ``batch.json`` names where the jobs ran.
         optimize: Run the segment optimizer (else the plans are the nominals).
         force: Replace runs of other configs in the jobs' folders.
-        resume: Skip jobs whose folder holds a complete run of the same config and model.
+        resume: Skip jobs whose folder holds a complete run of the same config and model,
+            made with the optimizer or without it as ``optimize`` asks.
         progress: Called as ``progress(done, total)`` after each job.
 
     Raises:
@@ -205,10 +220,21 @@ def run_batch(
             f"run names {twice} are used by more than one config; give each config its own "
             "`name` (the name is the run's folder)"
         )
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_batch_target(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot write batch folder {str(out)!r}: {e.strerror or e}") from e
+    for i in problems:
+        # refused now, not after its plan: a job folder the run could not replace
+        try:
+            check_run_target(out / jobs[i].name, jobs[i].config, force=force)
+        except OutputError as e:
+            jobs[i].error = _one_line(e)
+    problems = {i: p for i, p in problems.items() if jobs[i].error is None}
     todo: list[int] = []
     for i, problem in problems.items():
-        if resume and _up_to_date(out / jobs[i].name, jobs[i].config, problem):
+        if resume and _up_to_date(out / jobs[i].name, jobs[i].config, problem, optimize):
             jobs[i].status = "up to date"
         else:
             todo.append(i)
@@ -259,6 +285,7 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     """Write a JSON file whole or not at all (a temporary file moved into place)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # the user's umask, not mkstemp's 0600
         with os.fdopen(fd, "w") as f:
             f.write(json.dumps(data, indent=2) + "\n")
         os.replace(tmp, path)

@@ -97,6 +97,7 @@ class Valid:
 POSITIVE = Valid(0.0, lo_open=True)
 NON_NEGATIVE = Valid(0.0)
 UNIT_OPEN = Valid(0.0, 1.0, lo_open=True, hi_open=True)
+STROKE = Valid(-1000.0, 1000.0)  # [m], as far as a URDF's joint origins may lie
 
 
 def _doc(
@@ -158,8 +159,9 @@ class StageConfig(_Section):
     axes: tuple[Literal["x", "y", "z"], ...] = _doc(
         "prismatic axes along the world's x, y, z, in the order they are stacked"
     )
-    lower: tuple[float, ...] = _doc("lower end of each stroke [m]")
-    upper: tuple[float, ...] = _doc("upper end of each stroke [m]")
+    # beyond a kilometre the solver's tolerances (relative to the stroke) pass millimetres
+    lower: tuple[float, ...] = _doc("lower end of each stroke [m]", valid=STROKE)
+    upper: tuple[float, ...] = _doc("upper end of each stroke [m]", valid=STROKE)
     velocity: tuple[float, ...] = _doc("largest speed of each axis [m/s]", valid=POSITIVE)
 
 
@@ -471,10 +473,12 @@ class RunConfig(_Section):
     compensator: CompensatorConfig = _doc(
         "the real-time compensator and its disturbance study", default_factory=CompensatorConfig
     )
-    name: str | None = _doc("run name (default: the file name)", None)
+    name: str | None = _doc("run name, a plain folder name (default: the file name)", None)
     path: Path | None = field(default=None, metadata={"internal": True})
 
     def _check(self) -> None:
+        if self.name is not None:
+            _check_run_name(self.name)
         rc = self.robot
         if (rc.urdf is None) == (rc.example is None):
             raise _InvalidValue(
@@ -494,6 +498,23 @@ class RunConfig(_Section):
         if self.name:
             return self.name
         return self.path.stem if self.path is not None else "run"
+
+
+def _check_run_name(name: str) -> None:
+    """Refuse a run name that is not one plain folder name (a batch makes ``OUT/<name>/``)."""
+    plain = (
+        name not in ("", ".", "..")
+        and not name.startswith(".")
+        and not any(c in name for c in "/\\\0")
+        and len(name.encode("utf-8", "surrogateescape")) <= 200
+    )
+    if not plain or name == "batch.json":
+        raise _InvalidValue(
+            "name",
+            f"{short_repr(name)} is not a plain folder name; a batch writes each run to "
+            "OUT/<name>/, so give a name without '/', '\\' or a leading '.', of at most 200 "
+            "bytes, and not 'batch.json'",
+        )
 
 
 # ---------------------------------------------------------------------------- path files

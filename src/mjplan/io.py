@@ -202,6 +202,8 @@ def report_dict(
             "limit_fractions": usage_dict(result.usage_plan, p.robot.joint_names),
         },
         "objective": p.optimizer.objective,
+        # a run made without the segment optimizer: its plan is the nominal
+        "nominal_only": result.nominal_only,
         "windows": [_window_dict(result, i, timings) for i in range(len(result.windows))],
         "splice": _splice_summary(result),
         # a batch leaves the wall times out: its run files do not depend on the machine
@@ -445,6 +447,7 @@ def check_replaceable(
             write there (named).
     """
     out = _resolve(target)
+    _check_name_length(out)
     clean_stale(out)
     why = _protected(out, config_path)
     if why is not None:
@@ -460,6 +463,86 @@ def check_replaceable(
                 f"output folder {str(out)!r} holds files mjplan did not write ({shown}{more}); "
                 "mjplan replaces only its own folders: choose another folder or move them out"
             )
+    return out
+
+
+#: Longest file name most file systems take [bytes]; mjplan writes a folder beside its
+#: target under the target's name plus at most this many bytes (``.NAME.mjplan-tmp-PID-X``).
+_NAME_MAX, _TMP_EXTRA = 255, 40
+
+
+def _check_name_length(out: Path) -> None:
+    """Refuse, before any planning, a folder name too long for its temporary sibling."""
+    size = len(os.fsencode(out.name))
+    if size > _NAME_MAX - _TMP_EXTRA:
+        raise OutputError(
+            f"output folder name {short_repr(out.name, 60)} is {size} bytes long; mjplan "
+            f"writes it beside itself under a name up to {_TMP_EXTRA} bytes longer, so give a "
+            f"name of at most {_NAME_MAX - _TMP_EXTRA} bytes"
+        )
+
+
+def _is_batch_json(path: Path) -> bool:
+    """True for a ``batch.json`` that mjplan wrote (a readable batch summary)."""
+    if not path.is_file() or path.is_symlink():
+        return False
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return (
+        isinstance(data, dict)
+        and isinstance(data.get("format_version"), int)
+        and isinstance(data.get("jobs"), list)
+        and isinstance(data.get("summary"), dict)
+    )
+
+
+def check_batch_target(out_dir: str | Path) -> Path:
+    """Check, before planning, that a batch may write ``OUT/batch.json`` and its run folders.
+
+    A batch adds to its folder (a run folder per job and ``batch.json``) instead of
+    replacing it whole, so the folder may hold runs of other batches; anything else in it
+    is the user's, and the folder is refused.
+
+    Args:
+        out_dir: The batch's output folder.
+
+    Returns:
+        The folder, absolute.
+
+    Raises:
+        OutputError: The path is a file, the current folder or one of its parents, or a
+            folder holding anything mjplan did not write there (named): a file other than
+            mjplan's ``batch.json``, or a folder that is not a run.
+    """
+    out = _resolve(out_dir)
+    why = _protected(out, None)
+    if why is not None:
+        raise OutputError(f"batch folder {str(out)!r} {why}; give a folder of its own")
+    if os.path.lexists(out) and not out.is_dir():
+        raise OutputError(f"batch folder {str(out)!r} is a file; mjplan never replaces it")
+    if not out.is_dir():
+        return out
+    foreign: list[str] = []
+    for entry in sorted(os.listdir(out)):
+        path = out / entry
+        if entry == "batch.json":
+            ok = _is_batch_json(path)
+        elif entry.startswith(".batch.json.") or _TMP_ANY.fullmatch(entry):
+            ok = True  # what an interrupted batch or run left while writing
+        else:
+            ok = path.is_dir() and not path.is_symlink() and not _foreign_entries(path, "run")
+        if not ok:
+            foreign.append(entry)
+    if foreign:
+        shown = ", ".join(short_repr(e, 60) for e in foreign[:3])
+        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+        raise OutputError(
+            f"batch folder {str(out)!r} holds files mjplan did not write ({shown}{more}); a "
+            "batch writes batch.json and one run folder per config there: choose another "
+            "folder or move them out"
+        )
     return out
 
 
@@ -563,6 +646,9 @@ def write_run(
 # ---------------------------------------------------------------------------- atomic writes
 _TMP_TAG = "mjplan-tmp"  # a folder being written (or, after a swap, the replaced one)
 _OLD_TAG = "mjplan-old"  # holds the replaced folder as ``old`` between two renames
+
+
+_TMP_ANY = re.compile(r"\..+\.(mjplan-tmp|mjplan-old)-\d+-[A-Za-z0-9_]+")
 
 
 def _tmp_pattern(name: str) -> re.Pattern[str]:
@@ -1029,8 +1115,8 @@ def load_run(
     files = read_run(d)
     report = files["report"]
     if problem is not None:
-        warnings = _compare(report, problem, Path("<code>"), d)
         task, nom, pl = files["task"], files["nominal"], files["plan"]
+        warnings = _compare(report, problem, Path("<code>"), d, task)
         return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:], warnings)
     cfg_path = Path(config) if config is not None else None
     if cfg_path is None:
@@ -1045,13 +1131,24 @@ def load_run(
             "pass it with --config"
         )
     problem = build(load_config(cfg_path))
-    warnings = _compare(report, problem, cfg_path, d)
     task, nom, pl = files["task"], files["nominal"], files["plan"]
+    warnings = _compare(report, problem, cfg_path, d, task)
     return RunData(d, report, problem, nom[:, 0], task[:, 1:], nom[:, 1:], pl[:, 1:], warnings)
 
 
-def _compare(report: dict[str, Any], problem: Problem, cfg: Path, run: Path) -> tuple[str, ...]:
-    """Refuse a config that does not describe the run; return the lesser differences."""
+#: How far the config's task trajectory may lie from the run's ``task.csv`` [m or rad]:
+#: the file holds the samples' shortest round-trip digits, so the same trajectory is exact
+TASK_MATCH_TOL = 1e-9
+
+
+def _compare(
+    report: dict[str, Any], problem: Problem, cfg: Path, run: Path, task: NDArray[np.float64]
+) -> tuple[str, ...]:
+    """Refuse a config that does not describe the run; return the lesser differences.
+
+    The run's task samples (``task.csv``) must be the config's task trajectory: a figure or
+    replay draws the config's path and via points beside the run's motion.
+    """
     robot = problem.robot
     T = problem.settings.period
     samples = sample_count(problem.trajectory.duration, T)
@@ -1072,9 +1169,27 @@ def _compare(report: dict[str, Any], problem: Problem, cfg: Path, run: Path) -> 
                 f"was made with {short_repr(there)}: it is not this run's config; pass the "
                 "right one with --config, or plan it again"
             )
+    ref = problem.trajectory.sample(task[:, 0]).value
+    gap = np.abs(ref - task[:, 1:]).max(axis=1) if ref.shape == task[:, 1:].shape else None
+    if gap is None or gap.max() > TASK_MATCH_TOL:
+        where = (
+            f"{gap.max():.3g} off the run's task samples at t = {task[int(gap.argmax()), 0]:.4f} s"
+            if gap is not None
+            else f"task values of shape {ref.shape} against the run's {task[:, 1:].shape}"
+        )
+        raise RunMismatchError(
+            f"config {str(cfg)!r} gives another task trajectory (via points, speeds or blends: "
+            f"{where}) than run {str(run)!r} was made with: it is not this run's config; pass "
+            "the right one with --config, or plan it again"
+        )
     if report.get("config_sha256") not in (None, config_digest(cfg)):
+        made = report.get("config_resolved")
+        if made is not None and made != str(_resolve(cfg)):
+            what = f"is not the file run {str(run)!r} was made from ({short_repr(made)})"
+        else:
+            what = f"has changed since run {str(run)!r} was made"
         return (
-            f"config {str(cfg)!r} has changed since run {str(run)!r} was made (config_sha256 "
-            "differs); robot, period and samples match, so the run is drawn with it",
+            f"config {str(cfg)!r} {what} (config_sha256 differs); robot, period, samples and "
+            "the task trajectory match, so the run is drawn with it",
         )
     return ()

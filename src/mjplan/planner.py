@@ -239,6 +239,8 @@ class PlanResult:
         plan_tracking_error: Largest task error norm of the plan's samples [m or rad].
         junctions: Per window, the jerk step its splice makes at its start and its end
             (zero steps where the nominal is kept).
+        nominal_only: The segment optimizer was not run (``plan(optimize=False)``): the
+            plan is the nominal.
     """
 
     problem: Problem
@@ -256,6 +258,7 @@ class PlanResult:
     usage_plan: LimitUsage
     plan_tracking_error: float
     junctions: list[tuple[JunctionStep, JunctionStep]] = field(default_factory=list)
+    nominal_only: bool = False
 
 
 def _via_values(
@@ -641,6 +644,7 @@ def _plan_once(
         usage_plan=usage_plan,
         plan_tracking_error=float(track.max()),
         junctions=junctions,
+        nominal_only=not optimize,
     )
 
 

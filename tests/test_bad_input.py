@@ -366,6 +366,41 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         )[1],
         "samples = 'x'",
     ),
+    "report.json windows not a list": (
+        lambda c: (
+            c.damage(
+                "report.json",
+                json.dumps({**json.loads((c.run / "report.json").read_text()), "windows": "x"}),
+            ),
+            ["plot", str(c.run)],
+        )[1],
+        "has windows = 'x', which mjplan does not write",
+    ),
+    "report.json window without its times": (
+        lambda c: (
+            c.damage(
+                "report.json",
+                json.dumps(
+                    {
+                        **json.loads((c.run / "report.json").read_text()),
+                        "windows": [{"t0": "a", "tf": 1.0}],
+                    }
+                ),
+            ),
+            ["plot", str(c.run)],
+        )[1],
+        "has windows[0].t0 = 'a'",
+    ),
+    "weights planner.Q 1e12 apart": (
+        lambda c: [
+            "run",
+            c.config(planner__Q=[1.0e-12, 1.0, 1.0, 1.0, 1.0]),
+            "--out",
+            str(c.tmp / "out"),
+            "--nominal-only",
+        ],
+        ["planner.Q spans 1e+12x", "keep the weights within about 1e8 of each other"],
+    ),
     "CSV truncated": (
         lambda c: (
             c.damage("plan.csv", (c.run / "plan.csv").read_text()[:5000]),
@@ -457,6 +492,18 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
             ["batch", str(c.base), "--out", str(c.tmp / "mine"), "--scheduler", "none"],
         )[2],
         "holds files mjplan did not write ('batch.json')",
+    ),
+    "speed limits no path speed could keep": (
+        # the speed the hint would check makes the path longer than the sample cap: it
+        # says so instead of planning 10^13 samples
+        lambda c: [
+            "run",
+            c.config(limits__velocity={"joint3": 1.0e-9, "joint4": 1.0e-9, "joint5": 1.0e-9}),
+            "--out",
+            str(c.tmp / "out"),
+            "--nominal-only",
+        ],
+        ["limit 1e-09", "where the path takes more than 1,000,000 samples of planner.period"],
     ),
     "plot a folder that is no run": (
         lambda c: ["plot", str(c.tmp)],

@@ -133,3 +133,19 @@ def test_dense_to_csc_is_scipys_csc_and_its_upper_triangle():
     )
     assert x is not None
     np.testing.assert_allclose(x, [1.0, -0.5, -1.0], atol=1e-6)
+
+
+def test_a_start_at_a_singular_pose_is_found_without_a_linear_algebra_error(rrrrr):
+    """The preference SQP's closed-form step meets a singular J W J^T there.
+
+    The first via point of the stretched-out arm is reachable only at the singular pose
+    (every link along the line), where the weighted Gram matrix of the task Jacobian loses
+    rank: the step is then the least-squares one, and the pose is found on the task.
+    """
+    q0 = np.zeros(rrrrr.nq)
+    x = PLANAR.value(rrrrr.placement(q0))
+    lo, hi = rrrrr.lower, rrrrr.upper
+    centre = 0.5 * (lo + hi)
+    best = start_pose(rrrrr, PLANAR, x, lo, hi, centre, np.ones(rrrrr.nq), [q0])
+    assert best.reached
+    assert np.linalg.norm(PLANAR.error(PLANAR.value(rrrrr.placement(best.q)), x)) < 1e-9

@@ -752,6 +752,8 @@ def _convert(tp: Any, value: Any, key: str, where: str) -> Any:
         mantissa, _, exponent = value.strip().lower().partition("e")
         if "." not in mantissa:
             mantissa += ".0"
+        if exponent[:1] not in ("+", "-"):  # YAML 1.1 wants the exponent's sign too
+            exponent = "+" + exponent
         hint = f" (YAML reads {value.strip()} as text: write {mantissa}e{exponent})"
     bad = ConfigError(
         f"key {key!r} in {where}: expected {_type_name(tp)}, got {short_repr(value)}{hint}"

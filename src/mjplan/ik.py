@@ -260,7 +260,13 @@ def _prefer(
         hi = np.minimum(upper - q, radius)
         # closed form of min (q+d-qp)'W(q+d-qp)/2 s.t. J d = e; the QP when it leaves the box
         Wi = 1.0 / weights
-        y = np.linalg.solve((J * Wi) @ J.T, e + J @ (Wi * g))
+        M, rhs = (J * Wi) @ J.T, e + J @ (Wi * g)
+        try:
+            y = np.linalg.solve(M, rhs)
+        except np.linalg.LinAlgError:
+            # J loses rank at q (a singular pose): the least-squares step, which the
+            # projection after it brings back onto the task
+            y = np.linalg.lstsq(M, rhs, rcond=None)[0]
         d: FloatArray | None = Wi * (J.T @ y) - Wi * g
         if d is not None and (np.any(d < lo) or np.any(d > hi)):
             try:

@@ -24,7 +24,7 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -890,7 +890,69 @@ def _check_report(report: Any, path: Path) -> dict[str, Any]:
                 f"{where} has {key} = {short_repr(report.get(key))}, which mjplan does not "
                 "write; the run is damaged (make it again)"
             )
+    bad = _bad_windows(report.get("windows", []), report["joints"])
+    if bad is not None:
+        raise RunFolderError(
+            f"{where} has {bad}, which mjplan does not write; the run is damaged (make it again)"
+        )
     return report
+
+
+def _bad_windows(windows: Any, joints: list[str]) -> str | None:
+    """What in ``report.json``'s windows the figures could not read, or None.
+
+    The figures read each window's times, cost and z joints, and every mesh iteration's
+    element bounds and orders and its z samples.
+    """
+
+    def number(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+    def numbers(v: Any) -> TypeGuard[list[Any]]:
+        return isinstance(v, list) and all(number(x) for x in v)
+
+    def names(v: Any) -> bool:
+        return isinstance(v, list) and all(isinstance(x, str) and x in joints for x in v)
+
+    if not isinstance(windows, list):
+        return f"windows = {short_repr(windows)}"
+    for i, w in enumerate(windows):
+        key = f"windows[{i}]"
+        if not isinstance(w, dict):
+            return f"{key} = {short_repr(w)}"
+        for field_, ok in (("t0", number), ("tf", number), ("nominal_cost", number)):
+            if not ok(w.get(field_)):
+                return f"{key}.{field_} = {short_repr(w.get(field_))}"
+        if not w["t0"] <= w["tf"]:
+            return f"{key} from t0 = {w['t0']} to tf = {w['tf']}"
+        iterations = w.get("iterations") or []
+        # a window not optimized (--nominal-only) has no z joints, nor iterations
+        if not (names(w.get("z_joints")) or (w.get("z_joints") is None and not iterations)):
+            return f"{key}.z_joints = {short_repr(w.get('z_joints'))}"
+        if not isinstance(iterations, list):
+            return f"{key}.iterations = {short_repr(iterations)}"
+        for k, it in enumerate(iterations):
+            at = f"{key}.iterations[{k}]"
+            if not isinstance(it, dict):
+                return f"{at} = {short_repr(it)}"
+            bounds, orders = it.get("bounds"), it.get("orders")
+            if not (numbers(bounds) and len(bounds) >= 2):
+                return f"{at}.bounds = {short_repr(bounds)}"
+            if not (
+                isinstance(orders, list)
+                and len(orders) == len(bounds) - 1
+                and all(isinstance(n, int) and not isinstance(n, bool) for n in orders)
+            ):
+                return f"{at}.orders = {short_repr(orders)}"
+            z_names = it.get("z_joints") or w["z_joints"]
+            z, times = it.get("z"), it.get("z_times")
+            if it.get("z_joints") is not None and not names(it["z_joints"]):
+                return f"{at}.z_joints = {short_repr(it['z_joints'])}"
+            if not (isinstance(z, list) and numbers(times) and len(z) in (0, len(times))):
+                return f"{at}.z = {short_repr(z)}"
+            if z and not all(numbers(row) and len(row) == len(z_names) for row in z):
+                return f"{at}.z = {short_repr(z)}"
+    return None
 
 
 def read_report(run_dir: str | Path) -> dict[str, Any]:

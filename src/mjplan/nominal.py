@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan._jit import njit
+from mjplan.config import MAX_SAMPLES, ConfigError
 from mjplan.dense import chol, chol_apply, chol_solve, mul_bt, sym_bt
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
@@ -236,10 +237,41 @@ class TrackingError(MjplanError):
         self.sigma_min = sigma_min
 
 
+def sample_count(duration: float, period: float) -> int:
+    """Return the number of samples of a trajectory at period T, refusing too many.
+
+    Args:
+        duration: Trajectory duration [s].
+        period: T [s].
+
+    Raises:
+        ConfigError: Fewer than 5 samples (the five-point jerk needs them) or more than
+            :data:`~mjplan.config.MAX_SAMPLES`, naming ``planner.period``.
+    """
+    ratio = duration / period  # a float first: an absurd ratio must not overflow an int
+    if not (np.isfinite(ratio) and ratio + 1 <= MAX_SAMPLES):
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives "
+            f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed: raise planner.period "
+            "or shorten the trajectory (trajectory.speeds)"
+        )
+    n = int(np.floor(ratio + 1e-9)) + 1
+    if n < 5:
+        raise ConfigError(
+            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives {n} "
+            "samples; the jerk measure needs at least 5: lower planner.period or "
+            "trajectory.speeds"
+        )
+    return n
+
+
 def sample_times(duration: float, period: float) -> FloatArray:
-    """Return the sample times ``k T`` for ``k = 0..floor(duration / T)`` [s]."""
-    n = int(np.floor(duration / period + 1e-9)) + 1
-    return np.arange(n, dtype=float) * period
+    """Return the sample times ``k T`` for ``k = 0..floor(duration / T)`` [s].
+
+    Raises:
+        ConfigError: Too few or too many samples (:func:`sample_count`).
+    """
+    return np.arange(sample_count(duration, period), dtype=float) * period
 
 
 def preference(
@@ -440,6 +472,16 @@ def plan_nominal(
     # singularity check on every sample at once, after the (cheap) filter has run
     last = failed if status == 1 else N - 1
     bad = below_singular_value(Js[: last + 1], settings.sigma_min)
+    if status == 1 and not bad.size:
+        # J keeps its rank but J W J^T (W = Q^-1) does not: the weights, not the pose
+        k = failed
+        Qs = np.asarray(settings.Q, dtype=float)
+        raise ConfigError(
+            f"planner.Q spans {Qs.max() / Qs.min():.3g}x (from {Qs.min():.3g} to "
+            f"{Qs.max():.3g}): at t = {t[k]:.4f} s the weighted task Jacobian J Q^-1 J^T "
+            f"lost rank in floating point, though J's smallest singular value is "
+            f"{_sigma_min(Js[k]):.3e}; keep the weights within about 1e8 of each other"
+        )
     if bad.size or status == 1:
         k = int(bad[0]) if bad.size else failed
         sv = {k: _sigma_min(Js[k])}
@@ -681,6 +723,13 @@ def _checked_speed(
     fit: float | None = None
     while len(tried) < SPEED_CHECKS and speed > 0.0:
         slower = trajectory.held_to(segments, speed)
+        if not slower.duration / settings.period < MAX_SAMPLES:
+            hint = (
+                f"it could fit only below {speed:.3g} m/s (lower {which}), where the path "
+                f"takes more than {MAX_SAMPLES:,} samples of planner.period: raise the "
+                "joints' speed limits instead"
+            )
+            break
         tried.append(speed)
         fit_s, now_s = tell_apart(speed, now)
         said = f"{fit_s} m/s instead of {now_s} m/s (lower {which}; planned again at that speed"
@@ -702,7 +751,7 @@ def _checked_speed(
             hint = f"it fits at {said}: the nominal keeps the position and speed limits)"
         fit = speed
         break
-    if not tried:
+    if not tried and hint is None:
         return err
     if hint is None:
         at = ", ".join(f"{s:.3g}" for s in tried)

@@ -26,7 +26,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from mjplan._threads import one_blas_thread
-from mjplan.config import MAX_SAMPLES, ConfigError, RunConfig, read_path_file
+from mjplan.config import RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.ik import UnreachableError, reach
@@ -63,6 +63,7 @@ from mjplan.nominal import (
     find_start,
     plan_nominal,
     preference,
+    sample_count,
     tracking_errors,
     unreachable,
 )
@@ -464,33 +465,6 @@ def _compensation(cfg: RunConfig, robot: Robot, task: TaskSpace) -> Compensation
     # what depends on the period is checked where it is used (CompensationSettings.check),
     # so a run that never compensates does not fail on it
     return settings
-
-
-def sample_count(duration: float, period: float) -> int:
-    """Return the number of samples of a trajectory at period T, refusing too many.
-
-    Args:
-        duration: Trajectory duration [s].
-        period: T [s].
-
-    Raises:
-        ConfigError: Fewer than 5 samples (the five-point jerk needs them) or more than
-            :data:`~mjplan.config.MAX_SAMPLES`, naming ``planner.period``.
-    """
-    ratio = duration / period  # a float first: an absurd ratio must not overflow an int
-    if not (np.isfinite(ratio) and ratio + 1 <= MAX_SAMPLES):
-        raise ConfigError(
-            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives "
-            f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed: raise planner.period "
-            "or shorten the trajectory (trajectory.speeds)"
-        )
-    n = int(np.floor(ratio + 1e-9)) + 1
-    if n < 5:
-        raise ConfigError(
-            f"planner.period = {period:g} s over the {duration:.6g} s trajectory gives {n} "
-            "samples; the jerk measure needs at least 5: lower planner.period"
-        )
-    return n
 
 
 def check_reachable(problem: Problem) -> FloatArray:

@@ -104,8 +104,11 @@ class TaskSpace:
             )
         for key in ("tool_axis", "pole"):
             v = np.asarray(getattr(self, key), dtype=float)
-            if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-9:
-                raise TaskSpaceError(f"{key} {list(v)} must be three finite numbers, not all 0")
+            big = float(np.max(np.abs(v))) if v.shape == (3,) else 0.0
+            if v.shape != (3,) or not np.all(np.isfinite(v)) or big < 1e-9:
+                shown = [float(x) for x in v.ravel()]
+                raise TaskSpaceError(f"{key} {shown} must be three finite numbers, not all 0")
+            v = v / big  # first by its largest entry: the norm of [0, 0, 1e200] overflows
             object.__setattr__(self, key, tuple(float(x) for x in v / np.linalg.norm(v)))
 
     @property

@@ -475,15 +475,18 @@ def optimize_window(
     )
     ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
     ctx._target = target  # the nominal's samples, when given: target() samples no more
+    budget = "optimizer.time_budget"  # the key whose deadline binds, for the status
     if settings.window_time_budget is not None:
         own = time.time() + settings.window_time_budget
+        if deadline is None or own <= deadline:
+            budget = "optimizer.window_time_budget"
         deadline = own if deadline is None else min(deadline, own)
     ctx.deadline = deadline
     if ctx.out_of_time():
         result.finish(
             "time_budget",
-            "not optimized: the time budget (optimizer.time_budget) ran out before the window "
-            "started; the nominal is kept",
+            f"not optimized: the time budget ({budget}) ran out before the window started; "
+            "the nominal is kept",
         )
         result.solve_s = time.perf_counter() - start
         return result

@@ -349,7 +349,14 @@ def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> Unrea
         f"{robot.name!r} within its joint limits: the closest of {res.starts} starts leaves "
         f"a task error of {res.residual:.3e}"
         + (f" with {list(pinned)} at their limits" if pinned else "")
-        + "; move the via point, or widen the limits (limits.position)",
+        + "; move the via point"
+        + (
+            ", widen those joints' ranges (limits.position only narrows the URDF's; the "
+            "URDF's own limits bound it)"
+            if pinned
+            else ""
+        )
+        + ", or give planner.seed a pose that reaches it (a singular pose is hard to find)",
         index=index,
         residual=res.residual,
         pinned=pinned,

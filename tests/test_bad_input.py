@@ -493,6 +493,10 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         )[2],
         "holds files mjplan did not write ('batch.json')",
     ),
+    "a corner without a blend": (
+        lambda c: ["run", c.config(trajectory__blend_radius=0.0), *_out(c)],
+        ["blend radius 0 at via point 1", "the tool's velocity steps there"],
+    ),
     "speed limits no path speed could keep": (
         # the speed the hint would check makes the path longer than the sample cap: it
         # says so instead of planning 10^13 samples

@@ -136,3 +136,26 @@ def test_a_fresh_process_loads_the_kernels_without_numbas_whole_context() -> Non
     loaded, digest = json.loads(out.stdout)
     assert loaded == []
     assert digest == hashlib.sha1(q.tobytes()).hexdigest()
+
+
+def test_a_path_that_ends_at_rest_leaves_the_joints_at_rest_with_the_penalty_on(rrrtt):
+    """The null-space motion fades out before a stop, as the term fades in after the start.
+
+    Held in full to the last sample, the penalty keeps the micro joints moving in the null
+    space while the tool stops (0.8 mrad/s here), and the robot holding its last pose then
+    steps its jerk (417 rad/s^3 against 1.5 over the plan's last 0.2 s). With the fade-out
+    every joint stops with the tool, and holding the end adds no jerk the plan's last 0.2 s
+    did not have; the tool is on the path throughout.
+    """
+    task = TaskSpace("planar")
+    via = [(1, 0, 0), (1, 1.5, 0), (0.1, 1.5, 0)]
+    traj = TaskTrajectory.lspb(task, via, [1.0, 1.0], 0.075, start_at_rest=True, end_at_rest=True)
+    T = 0.001
+    pen = JointLimitPenalty((3, 4), (-0.1, -0.1), (0.1, 0.1))
+    nom = plan_nominal(rrrtt, task, traj, SEED, NominalSettings(T, Q, 0.25, pen))
+    n = nom.q.shape[0]
+    held = np.vstack([nom.q, np.repeat(nom.q[-1:], 3, axis=0)])  # the robot stays there
+    jerk = np.abs(jerk_samples(held, T)).max(axis=1)
+    assert np.abs(nom.q[-1] - nom.q[-2]).max() / T < 1e-5  # [rad/s or m/s]
+    assert jerk[n - 4 :].max() <= jerk[n - 204 : n - 4].max()
+    assert nom.tracking_error < 1e-9

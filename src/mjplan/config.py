@@ -281,7 +281,9 @@ class PlannerConfig(_Section):
         valid=POSITIVE,
     )
     ramp: float = _doc(
-        "time over which the null-space term fades in from zero [s]", 0.1, valid=NON_NEGATIVE
+        "time over which the null-space term fades in from zero, and out before an end at rest [s]",
+        0.1,
+        valid=NON_NEGATIVE,
     )
 
     def _check(self) -> None:

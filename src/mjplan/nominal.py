@@ -19,7 +19,13 @@ What mjplan adds, so that the nominal is a motion the robot can execute:
 * **The null-space term fades in** with a C2 smoothstep over ``ramp`` seconds. Applied in
   full from k = 0 (or from k = 1, as the printed algorithm does) a penalty that is active
   at the start makes the null-space velocity jump, an impulsive jerk in the first samples
-  that no window can remove.
+  that no window can remove. **It fades out before a stop at rest** over the last
+  ``ramp`` seconds, and there the joint velocities themselves are blended from the motion
+  with the term to the task's own motion (both inside the limits): a penalty still pulling
+  at the last sample leaves the joints moving under a tool at rest (0.8 mrad/s on RRRTT),
+  and the robot holding its last pose steps its jerk. Scaling the term instead is not
+  enough where it saturates the joints' speeds: the motion then stops within the last few
+  samples.
 * **Limits held at every sample.** A joint whose next step would leave its position range
   or pass its speed limit is held at that bound, and the task is solved again on the other
   joints: saturation in the null space (Flacco, De Luca and Khatib, 2012). The path and its
@@ -159,7 +165,8 @@ class NominalSettings:
         limits: Joint limits held at every sample (position and speed) and checked on
             the plan (acceleration and jerk); None: the robot's URDF limits.
         track_tol: Largest task error of a written sample [m or rad].
-        ramp: Time over which the null-space term fades in [s] (0: from the first sample).
+        ramp: Time over which the null-space term fades in, and out before a path's end at
+            rest [s] (0: in full from the first sample to the last).
     """
 
     period: float
@@ -378,7 +385,8 @@ def plan_nominal(
     Beyond the printed algorithm (see the module docstring):
 
     * the start is a pose on the first via point inside the limits (:func:`find_start`);
-    * the null-space term fades in over ``settings.ramp`` (no impulse at the start);
+    * the null-space term fades in over ``settings.ramp`` (no impulse at the start), and
+      out over the last ``settings.ramp`` of a path that ends at rest;
     * a joint whose next step would leave its position range or pass its speed limit is
       held at that bound and the task is shared among the other joints (saturation in the
       null space); when they cannot carry it, :class:`~mjplan.limits.LimitError`;
@@ -454,6 +462,7 @@ def plan_nominal(
         np.array([tm[2] for tm in terms], dtype=float),
         np.array([-K * tm[3] for tm in terms], dtype=float),
         settings.ramp / T,
+        bool(trajectory.end_at_rest),
         chart,
         tool_axis,
         kernel_constants(robot),
@@ -969,6 +978,7 @@ def _filter(
     pen_half: FloatArray,
     pen_gain: FloatArray,
     ramp_steps: float,
+    fade_out: bool,
     chart: FloatArray,
     tool_axis: FloatArray,
     chain: tuple[Any, ...],
@@ -999,6 +1009,8 @@ def _filter(
     v = np.zeros((m, 1))
     ub = np.zeros(n)
     lb = np.zeros(n)
+    qd_task = np.zeros(n)
+    corr_task = np.zeros(n)
     saturated = 0
     work = state_work(n)
     for k in range(N):
@@ -1026,6 +1038,15 @@ def _filter(
                 a1 += JW[r, j] * Y[r, 1]
             qd[j] = a0
             corr[j] = a1  # one Newton step from the state onto the task
+        # the fade-out before a stop at rest: the fraction of the null-space motion kept
+        keep = 1.0
+        if fade_out and ramp_steps > 0:
+            u_out = (N - 1 - k) / ramp_steps
+            if u_out < 1.0:
+                keep = u_out * u_out * u_out * (10.0 - 15.0 * u_out + 6.0 * u_out * u_out)
+                for j in range(n):  # the task's own motion, before the null-space term
+                    qd_task[j] = qd[j]
+                    corr_task[j] = corr[j]
         active = False
         if pen_idx.size:
             u = k / ramp_steps if ramp_steps > 0 else 1.0
@@ -1062,6 +1083,16 @@ def _filter(
             lb[j] = max(-vmax[j], (lo[j] - q[j]) * inv_T)
             if qd[j] > ub[j] or qd[j] < lb[j]:
                 inside = False
+        blend = active and keep < 1.0
+        if blend:
+            # the task's own motion, inside the bounds too: the blend of two motions that
+            # carry the task inside the (convex) bounds carries it inside them
+            inside_task = True
+            for j in range(n):
+                if qd_task[j] > ub[j] or qd_task[j] < lb[j]:
+                    inside_task = False
+            if not inside_task:  # where it cannot stay inside, the null-space term stays
+                blend = _saturate(J, w_inv, rhs, h, False, lb, ub, qd_task, corr_task)
         if not inside:
             saturated += 1
             # the null-space term is the secondary task: where the joints it pushes to
@@ -1072,6 +1103,12 @@ def _filter(
             ):
                 _put_row(qs, k, q)
                 return 2, k, saturated
+        if blend:
+            # a scaled penalty still drives saturated joints at their bounds, and the motion
+            # would stop in the last few samples: the velocities fade instead
+            for j in range(n):
+                qd[j] = qd_task[j] + keep * (qd[j] - qd_task[j])
+                corr[j] = corr_task[j] + keep * (corr[j] - corr_task[j])
         for j in range(n):
             qs[k, j] = q[j] + corr[j]
             qds[k, j] = qd[j]

@@ -232,7 +232,7 @@ class TaskTrajectory:
 
         Raises:
             TrajectoryError: Fewer than two via points, equal consecutive via points, a
-                speed <= 0, or a blend radius that is negative or larger than half of an
+                speed <= 0, or a blend radius that is not > 0 or larger than half of an
                 adjacent segment.
         """
         pts = np.asarray(via, dtype=float)
@@ -263,9 +263,14 @@ class TaskTrajectory:
             if not (np.isfinite(r) and r >= 0):
                 raise TrajectoryError(f"blend radius {r} at via point {i + 1} must be >= 0 [m]")
         blended = bool(radii.size and np.all(radii > 0))
-        if radii.size and not blended and np.any(radii > 0):
+        if radii.size and not blended:
+            # an unblended via point steps the tool's velocity there (its direction or its
+            # speed), a jump no joint can make: the trajectory is C2 only with every blend
+            i = int(np.flatnonzero(radii <= 0)[0])
             raise TrajectoryError(
-                "blend radii must be all > 0 (every corner blended) or all 0 (no blends)"
+                f"blend radius 0 at via point {i + 1}: without a blend the tool's velocity "
+                "steps there (the trajectory is C2 only where every interior via point is "
+                "blended); give a blend radius > 0 [m] (trajectory.blend_radius)"
             )
         # delta[i] is the blend radius at via point i (none at the two ends)
         delta_at = np.concatenate([[0.0], radii, [0.0]]) if len(pts) > 2 else np.zeros(2)

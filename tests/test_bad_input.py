@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -492,6 +493,40 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
             ["batch", str(c.base), "--out", str(c.tmp / "mine"), "--scheduler", "none"],
         )[2],
         "holds files mjplan did not write ('batch.json')",
+    ),
+    "an output that is a symlink to nothing": (
+        # followed, it would have made its target's folders wherever it points
+        lambda c: (
+            (c.tmp / "link").symlink_to(c.tmp / "nowhere" / "x"),
+            ["run", str(c.base), "--out", str(c.tmp / "link")],
+        )[1],
+        ["link' is a symlink to", "nowhere/x', which does not exist"],
+    ),
+    "a locked joint outside its range": (
+        lambda c: [
+            "run",
+            c.config(
+                robot__joints=["joint1", "joint2", "joint3", "joint4"],
+                robot__locked={"joint5": 50.0},
+                planner__Q=[100.0, 100.0, 1.0, 1.0],
+                planner__seed=[1.0, -2.0, 1.0, 0.0],
+                planner__penalty={},
+            ),
+            *_out(c),
+        ],
+        "locked joint 'joint5' = 50 is outside its URDF range [-3, 3]",
+    ),
+    "a path file that is a FIFO": (
+        # reading it would block until something writes to it: refused before it is opened
+        lambda c: (
+            os.mkfifo(c.tmp / "path.csv"),
+            [
+                "run",
+                c.config(trajectory={"file": "path.csv", "speeds": [1.0], "blend_radius": 0.05}),
+                *_out(c),
+            ],
+        )[1],
+        "path.csv' (trajectory.file) is not a regular file",
     ),
     "a corner without a blend": (
         lambda c: ["run", c.config(trajectory__blend_radius=0.0), *_out(c)],

@@ -318,3 +318,28 @@ def test_csv_numbers_are_python_reprs_and_read_back_exactly(tmp_path):
     path = tmp_path / "a.csv"
     path.write_bytes(b"a,b,c,d,e\n" + csv_rows(a[:-1]))  # loadtxt reads the finite ones back
     np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), a[:-1])
+
+
+def test_a_problem_made_in_code_refuses_what_a_config_would(rrrtt):
+    """Problem.create checks the settings a config's ranges check, naming each value."""
+    from mjplan.exceptions import ShapeError
+    from mjplan.planner import Problem
+    from mjplan.tasks import TaskSpace
+    from mjplan.trajectory import TaskTrajectory
+
+    planar = TaskSpace("planar")
+    traj = TaskTrajectory.lspb(planar, [(1, 0, 0), (1, 0.5, 0), (0.6, 0.5, 0)], [1, 1], 0.05)
+    Problem.create(rrrtt, planar, traj, lead=0.0, threshold=0.0, workers=1)  # the edges pass
+    for bad, match in (
+        ({"lead": -1.0}, "lead = -1.0 must be a finite number >= 0"),
+        ({"lead": float("nan")}, "lead = nan"),
+        ({"threshold": float("nan")}, "threshold = nan"),
+        ({"threshold": "a"}, "threshold = 'a' must be a number"),
+        ({"workers": 0}, "workers = 0 must be None"),
+        ({"workers": 2.5}, "workers = 2.5"),
+        ({"workers": True}, "workers = True"),
+    ):
+        with pytest.raises(ShapeError, match=match):
+            Problem.create(rrrtt, planar, traj, **bad)
+    with pytest.raises(ShapeError, match="built for the 'planar' task space, the problem's is"):
+        Problem.create(rrrtt, TaskSpace("position"), traj)

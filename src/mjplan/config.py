@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import reprlib
 import types
@@ -27,6 +28,7 @@ from mjplan.exceptions import MjplanError
 #: Largest number of samples a run may have (``duration / planner.period + 1``); checked
 #: before anything is allocated: a 1000 s trajectory at T = 1 ms.
 MAX_SAMPLES = 1_000_000
+MAX_PATH_FILE_BYTES = 200_000_000  # a path file's size [bytes]: 10^6 rows of 200 bytes
 
 
 class ConfigError(MjplanError):
@@ -558,8 +560,18 @@ def read_path_file(cfg: RunConfig) -> PathFile:
         raise ConfigError("trajectory.file is not set")
     path = cfg.base_dir / cfg.trajectory.file
     where = f"path file {str(path)!r}"
+    if not path.is_file():  # a folder, a FIFO or a device would block or never end
+        what = "does not exist" if not os.path.lexists(path) else "is not a regular file"
+        raise ConfigError(f"{where} (trajectory.file) {what}; give a CSV file of points")
+    size = path.stat().st_size
+    if size > MAX_PATH_FILE_BYTES:
+        raise ConfigError(
+            f"{where} is {size:,} bytes; at most {MAX_PATH_FILE_BYTES:,} are read (a path "
+            f"of {MAX_SAMPLES:,} samples needs far fewer rows)"
+        )
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        # utf-8-sig: a spreadsheet's byte-order mark is not part of the first column's name
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"cannot read {where}: {e}") from e
     rows = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]

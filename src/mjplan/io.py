@@ -380,6 +380,21 @@ def _resolve(path: str | Path) -> Path:
     return Path(os.path.abspath(Path(path).expanduser())).resolve()
 
 
+def _resolve_output(path: str | Path) -> Path:
+    """An output's absolute path, symlinks resolved; a symlink to nothing is refused.
+
+    Followed, a dangling link would have mjplan create its target (and the folders above
+    it) wherever it points.
+    """
+    given = Path(os.path.abspath(Path(path).expanduser()))
+    if given.is_symlink() and not given.exists():
+        raise OutputError(
+            f"output {str(given)!r} is a symlink to {os.readlink(given)!r}, which does not "
+            "exist; mjplan does not create a link's target: give a folder"
+        )
+    return given.resolve()
+
+
 def _foreign_entries(folder: Path, layout: Layout) -> list[str]:
     """Entries of ``folder`` that mjplan does not write there (relative paths)."""
     foreign: list[str] = []
@@ -446,7 +461,7 @@ def check_replaceable(
             config's folder or one above it, or a folder holding anything mjplan did not
             write there (named).
     """
-    out = _resolve(target)
+    out = _resolve_output(target)
     _check_name_length(out)
     clean_stale(out)
     why = _protected(out, config_path)
@@ -516,7 +531,7 @@ def check_batch_target(out_dir: str | Path) -> Path:
             folder holding anything mjplan did not write there (named): a file other than
             mjplan's ``batch.json``, or a folder that is not a run.
     """
-    out = _resolve(out_dir)
+    out = _resolve_output(out_dir)
     why = _protected(out, None)
     if why is not None:
         raise OutputError(f"batch folder {str(out)!r} {why}; give a folder of its own")
@@ -1089,7 +1104,7 @@ def write_compensation(
     Raises:
         OutputError: ``compensate/`` holds other files, or writing failed.
     """
-    out = _resolve(run_dir) / "compensate"
+    out = _resolve_output(run_dir) / "compensate"
     with atomic_folder(out, "compensate") as tmp:
         for r in study.runs:
             for name, sim in (("nominal", r.nominal), ("optimized", r.optimized)):

@@ -103,6 +103,23 @@ class Problem:
     workers: int | None = None
     compensation: CompensationSettings | None = None
 
+    def __post_init__(self) -> None:
+        # what a config's ranges refuse, refused for a problem made in code too
+        for name in ("threshold", "lead"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ShapeError(f"{name} = {value!r} must be a number >= 0")
+            if not (np.isfinite(value) and value >= 0):
+                raise ShapeError(f"{name} = {value!r} must be a finite number >= 0")
+        w = self.workers
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise ShapeError(f"workers = {w!r} must be None (one per core) or an integer >= 1")
+        if self.trajectory.task.name != self.task.name:
+            raise ShapeError(
+                f"the trajectory was built for the {self.trajectory.task.name!r} task space, "
+                f"the problem's is {self.task.name!r}: build it with the problem's task"
+            )
+
     @classmethod
     def create(
         cls,

@@ -697,6 +697,13 @@ def _locked_configuration(
         if not np.isfinite(a):
             raise ChainError(f"locked joint {j!r} = {value!r}; give it a finite value")
         if jm.nq == 1:
+            lo = float(full.lowerPositionLimit[jm.idx_q])
+            hi = float(full.upperPositionLimit[jm.idx_q])
+            if not lo <= a <= hi:  # a pose the robot cannot hold: every reach would fail
+                raise ChainError(
+                    f"locked joint {j!r} = {a:g} is outside its URDF range [{lo:g}, {hi:g}] "
+                    "[rad or m]; give a value inside it"
+                )
             q_ref[jm.idx_q] = a
         elif jm.nq == 2 and jm.nv == 1:  # continuous: (cos, sin) of the given angle
             q_ref[jm.idx_q : jm.idx_q + 2] = (np.cos(a), np.sin(a))

@@ -159,3 +159,56 @@ def test_a_path_that_ends_at_rest_leaves_the_joints_at_rest_with_the_penalty_on(
     assert np.abs(nom.q[-1] - nom.q[-2]).max() / T < 1e-5  # [rad/s or m/s]
     assert jerk[n - 4 :].max() <= jerk[n - 204 : n - 4].max()
     assert nom.tracking_error < 1e-9
+
+
+def test_a_kernel_compiled_with_an_edited_callee_is_compiled_again(tmp_path):
+    """A cached kernel holds the kernels it calls; editing one of them makes it stale.
+
+    numba keys each function's cache by its own file. ``state_error_jacobian`` (in
+    ``kinematics.py``) calls ``mul_bt`` (in ``dense.py``) for a pose error: a copy of the
+    package, its kernels cached, then ``mul_bt`` edited to return twice the product, must
+    give another error in a fresh process, and the restored file the first one again.
+    """
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "src" / "mjplan"
+    pkg = tmp_path / "mjplan"
+    shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("*.nbi", "*.nbc"))
+    urdf = Path(__file__).resolve().parents[1] / "urdf" / "planar6.urdf"
+    code = (
+        "import sys, numpy as np\n"
+        "from mjplan.robot import Robot\n"
+        "from mjplan.tasks import TaskSpace\n"
+        "from mjplan.kinematics import kernel_constants, task_kernel_args, state_work, "
+        "state_error_jacobian\n"
+        "robot = Robot.from_urdf(sys.argv[1], tool_frame='tool')\n"
+        "kind, chart, axis = task_kernel_args(TaskSpace('pose'))\n"
+        "q = np.linspace(0.1, 0.6, robot.nq)\n"
+        "e, J = np.zeros(6), np.zeros((6, robot.nq))\n"
+        "x = np.array([1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0])\n"
+        "state_error_jacobian(kind, q, x, chart, axis, kernel_constants(robot), "
+        "state_work(robot.nq), e, J)\n"
+        "print(repr(e[3:].tolist()))\n"
+    )
+
+    def error() -> str:
+        env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(urdf)],
+            capture_output=True, text=True, check=True, env=env, cwd=tmp_path,
+        )  # fmt: skip
+        return out.stdout.strip()
+
+    dense = pkg / "dense.py"
+    original = dense.read_text()
+    first = error()
+    assert error() == first  # from the cache
+    edited = original.replace("            C[i, j] = acc\n", "            C[i, j] = 2.0 * acc\n")
+    assert edited != original
+    dense.write_text(edited)
+    assert error() != first
+    dense.write_text(original)
+    assert error() == first

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import functools
 import gc
+import hashlib
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -54,15 +56,46 @@ class _Lazy:
 def _compile_marked() -> None:
     from numba import njit as numba_njit  # the expensive import, once
 
+    digest = _kernel_sources_digest()
     for lazy in _MARKED:
         if lazy.dispatcher is None:
             lazy.dispatcher = numba_njit(cache=True)(lazy.py_func)
+            _stamp_with_kernel_sources(lazy.dispatcher, digest)
             _load_without_refresh(lazy.dispatcher)
     for name, module in list(sys.modules.items()):
         if name == "mjplan" or name.startswith("mjplan."):
             for key, value in list(vars(module).items()):
                 if isinstance(value, _Lazy) and value.dispatcher is not None:
                     setattr(module, key, value.dispatcher)
+
+
+@functools.cache
+def _kernel_sources_digest() -> str:
+    """SHA-256 of every mjplan module that defines compiled kernels, read from disk once."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        data = path.read_bytes()
+        if b"@njit" in data:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + data)
+    return h.hexdigest()
+
+
+def _stamp_with_kernel_sources(dispatcher: Any, digest: str) -> None:
+    """Make ``dispatcher``'s cache entries stale when any kernel module changes.
+
+    numba keys a function's cache by its own file's modification time and size only, but
+    a kernel's machine code holds the kernels it calls, compiled in: after an edit of
+    ``dense.py`` (or a ``git pull`` that changes it and not ``nominal.py``), the nominal's
+    filter ran the old Cholesky factor from the cache (a factor scaled by 1.001 there left
+    every planned sample the same). The index's stamp here also holds the digest of every
+    kernel module, so a change to any of them compiles every kernel again.
+    """
+    cache_file: Any = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    stamp = getattr(cache_file, "_source_stamp", None)
+    if cache_file is None or stamp is None:  # pragma: no cover - another numba's cache
+        return
+    cache_file._source_stamp = (stamp, digest)
 
 
 def njit(func: F) -> F:

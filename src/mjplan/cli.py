@@ -312,12 +312,11 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
     if target.previous == "same" and target.report is not None:
         # reuse a plan only when it was made from these config bytes and this URDF
         recorded = target.report.get("model_sha256")
-        if target.report.get("nominal_only") is not False:
+        nominal_only = target.report.get("nominal_only")
+        if nominal_only is not False:
             # a --nominal-only run's plan is the nominal: the study compares two plans
-            notice = (
-                f"replaced the run in {str(out)!r} (made from the same config, but without "
-                "the optimizer)"
-            )
+            why = "without the optimizer" if nominal_only else "it records no nominal_only"
+            notice = f"replaced the run in {str(out)!r} (made from the same config, but {why})"
         elif recorded is not None and recorded == model_digest(problem.robot):
             try:
                 run = read_run(out)

@@ -415,6 +415,12 @@ def _foreign_entries(folder: Path, layout: Layout) -> list[str]:
     return foreign
 
 
+def _listed(entries: list[str]) -> str:
+    """The first three entries, quoted, and how many more."""
+    shown = ", ".join(short_repr(e, 60) for e in entries[:3])
+    return shown + (f" and {len(entries) - 3} more" if len(entries) > 3 else "")
+
+
 def is_replay_html(path: Path) -> bool:
     """True for an HTML replay mjplan wrote (its marker sits near the end)."""
     if path.suffix != ".html" or not path.is_file() or path.is_symlink():
@@ -472,11 +478,10 @@ def check_replaceable(
     if out.is_dir():
         foreign = _foreign_entries(out, layout)
         if foreign:
-            shown = ", ".join(short_repr(e, 60) for e in foreign[:3])
-            more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
             raise OutputError(
-                f"output folder {str(out)!r} holds files mjplan did not write ({shown}{more}); "
-                "mjplan replaces only its own folders: choose another folder or move them out"
+                f"output folder {str(out)!r} holds files mjplan did not write "
+                f"({_listed(foreign)}); mjplan replaces only its own folders: choose another "
+                "folder or move them out"
             )
     return out
 
@@ -551,11 +556,9 @@ def check_batch_target(out_dir: str | Path) -> Path:
         if not ok:
             foreign.append(entry)
     if foreign:
-        shown = ", ".join(short_repr(e, 60) for e in foreign[:3])
-        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
         raise OutputError(
-            f"batch folder {str(out)!r} holds files mjplan did not write ({shown}{more}); a "
-            "batch writes batch.json and one run folder per config there: choose another "
+            f"batch folder {str(out)!r} holds files mjplan did not write ({_listed(foreign)}); "
+            "a batch writes batch.json and one run folder per config there: choose another "
             "folder or move them out"
         )
     return out

@@ -938,8 +938,8 @@ def _bad_windows(windows: Any, joints: list[str]) -> str | None:
         key = f"windows[{i}]"
         if not isinstance(w, dict):
             return f"{key} = {short_repr(w)}"
-        for field_, ok in (("t0", number), ("tf", number), ("nominal_cost", number)):
-            if not ok(w.get(field_)):
+        for field_ in ("t0", "tf", "nominal_cost"):
+            if not number(w.get(field_)):
                 return f"{key}.{field_} = {short_repr(w.get(field_))}"
         if not w["t0"] <= w["tf"]:
             return f"{key} from t0 = {w['t0']} to tf = {w['tf']}"

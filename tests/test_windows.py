@@ -488,6 +488,41 @@ def test_statuses_say_in_words_what_stopped_the_window(c3_plans):
     assert "the budget is 4" in budget.status
 
 
+def test_a_status_says_each_step_once_and_counts_the_raised_margins():
+    from mjplan.optimize.window import WindowResult
+
+    def raised(m: float) -> str:
+        return (
+            f"solved again with the nodes kept {m:g} of the limit inside the upper position "
+            "limit of j1 (its samples passed it by 0.001 of it)"
+        )
+
+    guard = "solved again with every node kept 0.02 of each limit inside the limit of j2"
+    split = "split 1 element(s) where z left the chart between nodes (t = 0.100 .. 0.200 s)"
+    two = WindowResult(0.0, 1.0, 0, 10, ["j1"], "")
+    two.notes = [split, raised(0.01), raised(0.02)]
+    two.finish("converged", "converged after 2 mesh iterations")
+    assert two.status == "; ".join(["converged after 2 mesh iterations", *two.notes])
+    many = WindowResult(0.0, 1.0, 0, 10, ["j1"], "")
+    many.notes = [split, raised(0.01), guard, raised(0.02), raised(0.04)]
+    many.finish("converged", "converged after 3 mesh iterations")
+    assert many.status == (
+        "converged after 3 mesh iterations; " + split + "; solved again 3 times with the "
+        "nodes kept further inside a limit its samples passed (the last time the nodes kept "
+        "0.04 of the limit inside the upper position limit of j1 (its samples passed it by "
+        "0.001 of it)); " + guard
+    )
+    # a window the splice refuses keeps what it did once, after why (a pr2 window said
+    # its every note twice)
+    before = many.status
+    many.keep_nominal("kept nominal: the optimized window passes the position limit of j1")
+    assert many.stop == "kept_nominal"
+    assert (
+        many.status
+        == f"kept nominal: the optimized window passes the position limit of j1 ({before})"
+    )
+
+
 def test_the_report_carries_the_splice_and_the_window_outcomes(c3_plans):
     import json
 

@@ -1039,7 +1039,7 @@ def _splice(
         refusal = _splice_refusal(problem, nominal, trial, w, old, new, limits)
         old_excess, new_excess = old.excess(), new.excess()
         if refusal is not None:
-            res.finish("kept_nominal", f"{refusal} ({res.status})")
+            res.keep_nominal(refusal)
             res.samples = None
             costs.append((before, before))
         elif new_excess < old_excess or (new_excess == old_excess and obj_after < obj_before):
@@ -1049,10 +1049,9 @@ def _splice(
             q = trial
             costs.append((before, after))
         else:
-            res.finish(
-                "kept_nominal",
+            res.keep_nominal(
                 f"kept nominal because the optimized {problem.optimizer.objective} measure "
-                f"{obj_after:.4g} is not below the nominal's {obj_before:.4g} ({res.status})",
+                f"{obj_after:.4g} is not below the nominal's {obj_before:.4g}"
             )
             res.samples = None
             costs.append((before, before))

@@ -320,13 +320,40 @@ class WindowResult:
             raise ShapeError(f"stop {stop!r} is not one of {STOPS}")
         self.stop = stop
         kept = ""
-        if self.kept is not None and stop not in ("converged", "kept_nominal"):
+        if self.kept is not None and stop != "converged":
             kept = f"; kept mesh iteration {self.kept + 1} of {len(self.iterations)}"
         changes = "".join(
             f"; z re-chosen at mesh iteration {it + 1} ({', '.join(a)} -> {', '.join(b)}: {why})"
             for it, a, b, why in self.z_changes
         )
-        self.status = words + kept + changes + "".join(f"; {n}" for n in self.notes)
+        self.status = words + kept + changes + "".join(f"; {n}" for n in _told(self.notes))
+
+    def keep_nominal(self, why: str) -> None:
+        """Mark the window as not spliced, saying why before what the optimizer did."""
+        self.stop = "kept_nominal"
+        self.status = f"{why} ({self.status})"
+
+
+# a note of _tighten's that a window can make once per pass of every mesh
+_RAISED = "solved again with the nodes kept "
+
+
+def _told(notes: list[str]) -> list[str]:
+    """The notes as a status tells them: many raised margins counted, the last one said.
+
+    A window riding a limit raises its margins on every mesh iteration; its status listed
+    each time (a pr2 window said it 29 times, in 9,000 characters).
+    """
+    raised = [n for n in notes if n.startswith(_RAISED)]
+    if len(raised) <= 2:
+        return notes
+    first = notes.index(raised[0])
+    summary = (
+        f"solved again {len(raised)} times with the nodes kept further inside a limit its "
+        f"samples passed (the last time {raised[-1][len('solved again with ') :]})"
+    )
+    rest = [n for n in notes[first + 1 :] if not n.startswith(_RAISED)]
+    return [*notes[:first], summary, *rest]
 
 
 @dataclass

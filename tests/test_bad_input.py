@@ -101,6 +101,13 @@ def _base_text() -> str:
     return yaml.safe_dump(_base_data())
 
 
+def _without(section: str, key: str) -> str:
+    """The base config without one key (the base gives it)."""
+    data = _base_data()
+    del data[section][key]
+    return yaml.safe_dump(data)
+
+
 def _bomb() -> str:
     """A YAML alias bomb: nine anchors that expand to 9^9 strings if anything walks them.
 
@@ -211,6 +218,10 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
     "sigma_min negative": (
         lambda c: ["run", c.config(planner__sigma_min=-1.0), *_out(c)],
         ("'planner.sigma_min' in ", ": -1.0 is out of range", "> 0"),
+    ),
+    "a penalty without a gain": (
+        lambda c: ["run", c.config(_without("planner", "gain")), *_out(c)],
+        ("'planner.penalty' in ", "planner.gain is not given", "set planner.gain > 0"),
     ),
     "sigma_min nan": (
         lambda c: ["run", c.config(planner__sigma_min=float("nan")), *_out(c)],

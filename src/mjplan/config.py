@@ -151,6 +151,13 @@ class _Section:
     def _check(self) -> None:
         """Cross-field rules; raise :class:`_InvalidValue` naming the key."""
 
+    @classmethod
+    def _check_given(cls, given: dict[str, Any]) -> None:
+        """Rules on which keys the file gives; raise :class:`_InvalidValue` naming the key.
+
+        For a default that would leave a key the file gives without effect.
+        """
+
 
 @dataclass(frozen=True)
 class StageConfig(_Section):
@@ -287,6 +294,16 @@ class PlannerConfig(_Section):
         0.1,
         valid=NON_NEGATIVE,
     )
+
+    @classmethod
+    def _check_given(cls, given: dict[str, Any]) -> None:
+        if given.get("penalty") and "gain" not in given:
+            raise _InvalidValue(
+                "planner.penalty",
+                "the penalty acts through the null-space gain, and planner.gain is not "
+                "given (its default 0 turns the term off); set planner.gain > 0 (the "
+                "thesis's constrained runs use 1.0), or planner.gain: 0 to keep it off",
+            )
 
     def _check(self) -> None:
         for name, (lo, hi) in self.penalty.items():
@@ -725,6 +742,11 @@ def _build(cls: type, data: Any, prefix: str, where: str) -> Any:
             f"unknown key(s) [{', '.join(names)}]{more} in {where}; valid keys "
             f"{'under ' + prefix.rstrip('.') + ' ' if prefix else ''}are {sorted(fields)}"
         )
+    if issubclass(cls, _Section):
+        try:
+            cls._check_given(data)
+        except _InvalidValue as e:
+            raise ConfigError(f"key {e.key!r} in {where}: {e.detail}") from None
     kwargs = {}
     for name, f in fields.items():
         key = prefix + name

@@ -332,6 +332,19 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         "nope.yaml' does not exist",
     ),
     # ---------------------------------------------------------------- URDFs
+    "URDF links in a loop apart from the root": (
+        lambda c: [
+            "run",
+            c.config(
+                robot__urdf=c.urdf(
+                    '<parent link="link1"/>\n    <child link="link2"/>',
+                    '<parent link="link3"/>\n    <child link="link2"/>',
+                )
+            ),
+            *_out(c),
+        ],
+        "joints ['joint2', 'joint3'] form a closed loop link2 <- link3 <- link2",
+    ),
     "URDF origin nan": (
         lambda c: [
             "run",

@@ -194,6 +194,30 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
             f"{len(roots)} root links {roots} {where}; a URDF tree has exactly one root link "
             "(every other link is the child of one joint)"
         )
+    # one root and one parent each, yet links the root does not reach: they form a loop of
+    # their own (Pinocchio then builds the root's part alone and misses the tool frame)
+    parent_of = {j.child: (j.parent, j.name) for j in info.values()}
+    reached, todo = {roots[0]}, [roots[0]]
+    below: dict[str, list[str]] = {}
+    for j in info.values():
+        below.setdefault(j.parent, []).append(j.child)
+    while todo:
+        for child in below.get(todo.pop(), []):
+            if child not in reached:
+                reached.add(child)
+                todo.append(child)
+    if len(reached) < len(links):
+        link, loop = next(n for n in links if n not in reached), []
+        while link not in loop:
+            loop.append(link)
+            link = parent_of[link][0]
+        loop = loop[loop.index(link) :]
+        names = [parent_of[n][1] for n in loop]
+        raise UrdfStructureError(
+            f"joints {names} form a closed loop {' <- '.join([*loop, loop[0]])} {where}, "
+            f"apart from the root link {roots[0]!r}; a URDF describes a tree: every link "
+            "hangs from the root through its parents"
+        )
     return info
 
 

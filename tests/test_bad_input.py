@@ -251,6 +251,14 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         lambda c: ["compensate", c.config(compensator__sensor_delay=10**9), *_out(c)],
         ("'compensator.sensor_delay' in ", ": 1000000000 is out of range", "[0, 1000000]"),
     ),
+    "sensor_delay without the predictor, unstable": (
+        lambda c: [
+            "compensate",
+            c.config(compensator__sensor_delay=50, compensator__predict_delay=False),
+            *_out(c),
+        ],
+        ("compensator.sensor_delay = 50 periods without the predictor", "unstable: its largest"),
+    ),
     "sensor_delay longer than the plan": (
         lambda c: ["compensate", c.config(compensator__sensor_delay=100_000), *_out(c)],
         ("compensator.sensor_delay = 100000 periods", "not shorter than the plan"),

@@ -228,6 +228,42 @@ def test_delayed_sensor_is_stable_with_the_predictor_only(
     assert out[False].max_error > 1e-2  # dead-beat gains with a 3-period delay diverge
 
 
+def test_the_delayed_loop_radius_is_the_growth_of_the_loop_it_describes(
+    nominal_plan: tuple[Robot, np.ndarray],
+) -> None:
+    from mjplan.compensator import delayed_loop_radius, integrator_chain
+
+    gains = compensator_gains(0.001)
+    radius = {d: delayed_loop_radius(gains, d) for d in (0, 2, 3)}
+    assert radius[0] < 1e-4 and radius[2] < 1.0 < radius[3]
+    # independently: the chain stepped in time, fed back with the reading d periods late
+    A, B = integrator_chain(3, 0.001)
+    kxp, kxv, kxa = gains.task
+    for d in (2, 3):
+        state, past = np.array([1.0, 0.0, 0.0]), [1.0] * (d + 1)
+        norms = []
+        for _ in range(5000):
+            u = kxp * past[0] + kxv * state[1] + kxa * state[2]
+            state = A @ state + B * u
+            past = [*past[1:], state[0]]
+            norms.append(np.abs([*state, *past]).max())
+        # the envelope over 200 periods, 2000 apart: a complex pair's phase averages out
+        rate = (max(norms[-200:]) / max(norms[-2200:-2000])) ** (1 / 2000)
+        assert rate == pytest.approx(radius[d], rel=1e-4)
+    # and the robot's loop of the test above: stable at 2, diverging at 3
+    robot, q = nominal_plan
+    errors = sample_errors(
+        robot, TABLE_6_1_OFFSET_STD, TABLE_6_1_LENGTH_STD, np.random.default_rng([0, 1])
+    )
+    bad = disturbed_robot(robot, errors)
+    ref = plan_reference(robot, PLANAR, q[:1500], 0.001)
+    miss = {}
+    for d in (2, 3):
+        sensor = Sensor(bad, PLANAR, delay=d)
+        miss[d] = simulate(bad, PLANAR, ref, gains, Q5, sensor=sensor, predict=False).max_error
+    assert miss[2] < 1e-3 < 1e-2 < miss[3]
+
+
 def test_compensator_refuses_bad_state_and_runs_out_cleanly(
     nominal_plan: tuple[Robot, np.ndarray],
 ) -> None:

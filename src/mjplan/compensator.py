@@ -115,6 +115,33 @@ def place_poles(A: FloatArray, B: FloatArray, poles: Sequence[complex]) -> Float
     return -(last @ phi)
 
 
+def delayed_loop_radius(gains: CompensatorGains, delay: int) -> float:
+    """The largest closed-loop pole's modulus of the task loop with a delayed reading.
+
+    Along each task direction the correction's task value ``y`` is the integrator chain
+    the gains were placed on, fed back with the position error read ``delay`` periods
+    late (``e_p`` of period k - d) and its rates from the correction itself (of period
+    k), as :meth:`Compensator.update` does without the Smith predictor. The placed poles
+    hold at delay 0 only; a modulus of 1 or more is an unstable loop (dead-beat gains: 0.85
+    at a delay of 1, 0.99 at 2, 1.04 at 3).
+
+    Args:
+        gains: The gains placed.
+        delay: Sensor delay [periods], >= 0.
+    """
+    A, B = integrator_chain(3, gains.period)
+    kxp, kxv, kxa = gains.task
+    size = 3 + delay
+    M = np.zeros((size, size))  # state: y, y', y'' at k, then y at k-1 .. k-d
+    M[:3, :3] = A + np.outer(B, [0.0 if delay else kxp, kxv, kxa])
+    if delay:
+        M[:3, size - 1] += B * kxp
+        M[3, 0] = 1.0
+        for i in range(4, size):
+            M[i, i - 1] = 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
 def self_motion_poles(
     period: float, omega_n: float | None = None, zeta: float = 0.7
 ) -> tuple[complex, complex]:

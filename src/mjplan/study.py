@@ -21,7 +21,9 @@ from mjplan.compensator import (
     Compensator,
     CompensatorGains,
     PlanReference,
+    PoleError,
     compensator_gains,
+    delayed_loop_radius,
     plan_reference,
     self_motion_poles,
 )
@@ -83,11 +85,26 @@ class CompensationSettings:
             samples: Number of samples of the plan.
 
         Raises:
-            PoleError: A pole on or outside the unit circle at this period.
+            PoleError: A pole on or outside the unit circle at this period, or a sensor
+                delay without the predictor that makes the loop unstable.
             ShapeError: ``rate_time_constant`` shorter than one period, or a sensor delay
                 of the plan's length or more.
         """
-        self.gains(period)
+        gains = self.gains(period)
+        if self.delay and not self.predict:
+            radius = delayed_loop_radius(gains, self.delay)
+            if radius >= 1.0:
+                stable = next(
+                    (d for d in range(self.delay - 1, 0, -1) if delayed_loop_radius(gains, d) < 1),
+                    0,
+                )
+                raise PoleError(
+                    f"compensator.sensor_delay = {self.delay} periods without the predictor "
+                    f"(compensator.predict_delay: false) makes the loop unstable: its largest "
+                    f"pole has |z| = {radius:.4g} >= 1 (these task poles hold a delay of at "
+                    f"most {stable} periods without it); set compensator.predict_delay: true, "
+                    "or place slower task poles (compensator.task_poles nearer 1)"
+                )
         if self.rate_time_constant is not None and not self.rate_time_constant >= period:
             raise ShapeError(
                 f"compensator.rate_time_constant = {self.rate_time_constant} s must be at "

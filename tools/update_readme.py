@@ -22,6 +22,7 @@ import dataclasses  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from mjplan.compensator import delayed_loop_radius  # noqa: E402
 from mjplan.config import load_config, reference_table  # noqa: E402
 from mjplan.planner import PlanResult, build, plan  # noqa: E402
 from mjplan.study import CompensationSettings, StudyResult, compensation_study  # noqa: E402
@@ -238,7 +239,17 @@ def compensator_noise_table() -> str:
         "|---|---:|---:|---:|---:|---:|---|",
     ]
     for label, kw in cases:
-        r = _study(dataclasses.replace(base, **kw), 1).runs[0]
+        settings = dataclasses.replace(base, **kw)
+        if settings.delay and not settings.predict:
+            period = run("rrrrr_constrained").problem.settings.period
+            radius = delayed_loop_radius(settings.gains(period), settings.delay)
+            if radius >= 1.0:  # refused before it runs (CompensationSettings.check)
+                rows.append(
+                    f"| {label} | - | - | - | - | - | no: refused, the loop's largest pole "
+                    f"has \\|z\\| = {radius:.4g} |"
+                )
+                continue
+        r = _study(settings, 1).runs[0]
         err = max(r.nominal.max_error, r.optimized.max_error)
         rms = max(r.nominal.rms_error, r.optimized.rms_error)
         stable = "yes" if err < 1e-2 else "no: diverges"

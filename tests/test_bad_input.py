@@ -135,6 +135,14 @@ def _out(ctx: Ctx) -> list[str]:
 
 CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
     # ---------------------------------------------------------------- --out and arguments
+    "an argument the command does not take": (
+        lambda c: ["run", str(c.base), *_out(c), "--bogus"],
+        "run: unrecognized arguments: --bogus (see mjplan run --help)",
+    ),
+    "an abbreviated option": (
+        lambda c: ["run", str(c.base), "--ou", str(c.run)],
+        "run: the following arguments are required: --out",
+    ),
     "out is a file": (
         lambda c: ["run", str(c.base), "--out", str(c.run / "report.json")],
         "is a file",

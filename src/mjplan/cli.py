@@ -416,7 +416,30 @@ def _host(text: str) -> str:
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, like mjplan's others."""
+    """An argument parser whose errors are one line, like mjplan's others.
+
+    Options are spelled out: argparse's abbreviations took ``--ou`` for ``--out``, which
+    a later option of that prefix would change into an error or another option.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+        self._commands: dict[str, _Parser] = {}
+
+    def parse(self, args: Sequence[str] | None) -> argparse.Namespace:
+        """Parse, with what a command does not take named by that command's parser."""
+        parsed, extra = self.parse_known_args(args)
+        if extra:
+            command = self._commands.get(getattr(parsed, "command", None) or "", self)
+            command.error(f"unrecognized arguments: {' '.join(extra)}")
+        return parsed
+
+    def command(self, sub: Any, name: str, **kwargs: Any) -> _Parser:
+        """Add the subcommand ``name`` (``sub``: this parser's subparsers)."""
+        parser: _Parser = sub.add_parser(name, **kwargs)
+        self._commands[name] = parser
+        return parser
 
     def error(self, message: str) -> Any:  # argparse's signature returns NoReturn
         command = self.prog.removeprefix("mjplan").strip()
@@ -424,7 +447,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"mjplan: error: {where}{message} (see {self.prog} --help)\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser() -> _Parser:
     parser = _Parser(
         prog="mjplan",
         description="Minimum-jerk joint motion for redundant robots on a task trajectory.",
@@ -435,7 +458,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     force_help = "replace a run of another config (or a damaged run) in --out"
     out = _nonempty("--out")
-    run = sub.add_parser("run", help="plan a configured run and write its outputs")
+    run = parser.command(sub, "run", help="plan a configured run and write its outputs")
     run.add_argument("config", help="run configuration (YAML)")
     run.add_argument(
         "--out", required=True, type=out, help="output folder (replaced when complete)"
@@ -446,8 +469,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--plots", action="store_true", help="also draw the figures (DIR/figures; needs matplotlib)"
     )
-    comp = sub.add_parser(
-        "compensate", help="run the plans through the compensator on disturbed robots"
+    comp = parser.command(
+        sub, "compensate", help="run the plans through the compensator on disturbed robots"
     )
     comp.add_argument("config", help="run configuration (YAML)")
     comp.add_argument("--out", required=True, type=out, help="run folder (a plan there is reused)")
@@ -459,11 +482,11 @@ def _parser() -> argparse.ArgumentParser:
         "--seed", type=_whole(0), default=0, help="seed of the disturbances, >= 0 (default 0)"
     )
     comp.add_argument("--quiet", action="store_true", help="print nothing on success")
-    plot_p = sub.add_parser("plot", help="draw the figures of a run into DIR/figures")
+    plot_p = parser.command(sub, "plot", help="draw the figures of a run into DIR/figures")
     plot_p.add_argument("dir", help="a run folder written by `mjplan run`")
     plot_p.add_argument("--config", help="the run's config (default: the one it names)")
     plot_p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    rep = sub.add_parser("replay", help="replay a run in meshcat, or write it as HTML")
+    rep = parser.command(sub, "replay", help="replay a run in meshcat, or write it as HTML")
     rep.add_argument("dir", help="a run folder written by `mjplan run`")
     rep.add_argument(
         "--html", type=_nonempty("--html"), help="write a standalone HTML replay to this file"
@@ -483,7 +506,7 @@ def _parser() -> argparse.ArgumentParser:
         default="127.0.0.1",
         help="address the live viewer listens on (default 127.0.0.1; 0.0.0.0: every interface)",
     )
-    bat = sub.add_parser("batch", help="plan many configs, one job each, on Dask or here")
+    bat = parser.command(sub, "batch", help="plan many configs, one job each, on Dask or here")
     bat.add_argument("configs", nargs="+", help="config files, or folders of *.yaml")
     bat.add_argument("--out", required=True, type=out, help="folder of the runs and batch.json")
     bat.add_argument("--force", action="store_true", help=force_help)
@@ -501,8 +524,8 @@ def _parser() -> argparse.ArgumentParser:
             "default, or the cluster DASK_SCHEDULER_ADDRESS names), `none` (one after another "
             "in this process), or a scheduler's address tcp://HOST:PORT",
         )
-    sub.add_parser("keys", help="print the reference of every configuration key")
-    sub.add_parser("schema", help="print the JSON Schema of a config (for editors)")
+    parser.command(sub, "keys", help="print the reference of every configuration key")
+    parser.command(sub, "schema", help="print the JSON Schema of a config (for editors)")
     return parser
 
 
@@ -658,7 +681,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         SIGTERM.
     """
     try:
-        args = _parser().parse_args(argv)
+        args = _parser().parse(argv)
     except SystemExit as e:  # a bad argument (one line already printed), or --help
         return e.code if isinstance(e.code, int) else 2
     written: list[str] = []

@@ -305,6 +305,15 @@ def test_mjplan_compensate_writes_the_study_and_reuses_the_plan(
     assert data["gains"]["K_xp"] == pytest.approx(-1e9)
     report = json.loads((out / "report.json").read_text())
     assert data["undisturbed"]["nominal"]["cost"] == pytest.approx(report["nominal"]["cost"])
+    assert data["summary"]["outside_limits"] == []  # inside the URDF's ranges
+    for run in data["runs"]:
+        for plan_name in ("nominal", "optimized"):
+            assert set(run[plan_name]["limit_fractions"]) == {
+                "position",
+                "velocity",
+                "acceleration",
+                "jerk",
+            }
     for key in ("config_sha256", "model_file", "model_sha256"):  # the same config and URDF
         assert data[key] and data[key] == report[key], key
     header = (out / "compensate" / "run_02_optimized.csv").read_text().splitlines()[0]
@@ -319,6 +328,52 @@ def test_mjplan_compensate_writes_the_study_and_reuses_the_plan(
     assert "reused" in second
     again = json.loads((out / "compensate" / "compensate.json").read_text())
     assert again["runs"] == data["runs"]  # seeded: the same disturbed robots
+
+
+def test_a_compensated_command_outside_the_limits_is_told_and_listed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The correction is not held inside the limits: on limits that are the plan's own
+    range (it touches them), the disturbed runs' commands pass some of them, and
+    compensate says so and lists each (a kinova plan riding a joint's limit was commanded
+    0.035 rad past it without a word)."""
+    cfg = _short_config(tmp_path)
+    first = tmp_path / "first"
+    assert main(["run", str(cfg), "--out", str(first), "--quiet"]) == 0
+    plan = np.loadtxt(first / "plan.csv", delimiter=",", skiprows=1)[:, 1:]
+    data = yaml.safe_load(cfg.read_text())
+    lo, hi = plan.min(axis=0) - 1e-6, plan.max(axis=0) + 1e-6
+    # the micro joints (3 to 5): the macro ones at their extremes leave a via point unreached
+    data["limits"] = {
+        "position": {f"joint{j + 1}": [float(lo[j]), float(hi[j])] for j in (2, 3, 4)}
+    }
+    cfg.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    assert main(["compensate", str(cfg), "--out", str(out), "--runs", "2", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    study = json.loads((out / "compensate" / "compensate.json").read_text())
+    listed = study["summary"]["outside_limits"]
+    # what the command CSVs pass, found independently
+    found = set()
+    for r in (1, 2):
+        for name in ("nominal", "optimized"):
+            q = np.loadtxt(
+                out / "compensate" / f"run_{r:02d}_{name}.csv", delimiter=",", skiprows=1
+            )[:, 3:6]
+            span = hi[2:] - lo[2:]
+            if ((q < lo[2:] - 1e-9 * span) | (q > hi[2:] + 1e-9 * span)).any():
+                found.add((r, name))
+    assert found and {(v["run"], v["plan"]) for v in listed} == found
+    assert all(v["kind"] == "position" for v in listed)
+
+    def used(v: dict[str, object]) -> float:  # the fraction of the half-stroke from the middle
+        j = int(str(v["joint"]).removeprefix("joint")) - 1
+        return abs(float(v["value"]) - 0.5 * (lo[j] + hi[j])) / (0.5 * (hi[j] - lo[j]))
+
+    worst = max(listed, key=used)
+    assert err.count("warning: ") == 1
+    assert f"the commands of {len(found)} of 4 compensated runs pass a joint limit" in err
+    assert worst["joint"] in err
 
 
 def test_mjplan_compensate_bad_input_leaves_nothing(

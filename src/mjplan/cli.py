@@ -296,7 +296,7 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         write_run,
     )
     from mjplan.planner import build, plan, sample_count
-    from mjplan.study import compensation_study
+    from mjplan.study import command_violations, compensation_study
 
     problem = build(cfg)
     if problem.compensation is None:  # build always sets it; a Problem made in code may not
@@ -361,8 +361,21 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         problem.task.name,
         config_path=str(Path(args.config)),
         robot=problem.robot,
+        limits=(limits := problem.settings.limits_of(problem.robot)),
     )
     written.append(f"the study in {str(folder)!r}")
+    passed = command_violations(study, limits)
+    if passed:  # one line: a study of many runs said it for each
+        index, plan_name, v = max(passed, key=lambda p: p[2].ratio)
+        units = limits.units(v.kind, v.joint)
+        count = len({(i, name) for i, name, _ in passed})
+        _say(
+            f"warning: the commands of {count} of {2 * len(study.runs)} compensated runs pass "
+            f"a joint limit, the worst run {index}'s {plan_name}: {v.name}'s {v.kind} limit "
+            f"{abs(v.limit):.6g} {units} at t = {v.index * T:.4f} s, {v.value:.6g} {units} "
+            "(the compensator's correction is not held inside the limits; compensate.json "
+            "lists each under summary.outside_limits)"
+        )
     if had_study and reused:  # a replaced run took its old study with it
         _say(f"replaced the study in {str(folder)!r}")
     if not args.quiet:

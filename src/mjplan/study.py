@@ -30,6 +30,7 @@ from mjplan.compensator import (
 from mjplan.disturbance import KinematicErrors, Sensor, disturbed_robot, perturb, sample_errors
 from mjplan.exceptions import ShapeError
 from mjplan.kinematics import jacobian_jets
+from mjplan.limits import JointLimits, LimitViolation, limit_usage
 from mjplan.metrics import JerkCost, instantaneous_cost, jerk_cost
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
@@ -291,6 +292,27 @@ class StudyResult:
         """Cost removed by the optimized plan before any disturbance."""
         nom, opt = self.undisturbed
         return 1.0 - opt.cost / nom.cost
+
+
+def command_violations(
+    study: StudyResult, limits: JointLimits
+) -> list[tuple[int, str, LimitViolation]]:
+    """The joint limits the commanded joints ``q + q_c`` pass, run by run.
+
+    The compensator's correction is not held inside the limits (Algorithm 6.1 has none),
+    and its self-motion is damped in speed, not in position: on a plan that rides a limit
+    a correction of a few milliradians passes it.
+
+    Returns:
+        ``(run, plan, violation)`` for each run, plan (``nominal``, ``optimized``) and kind
+        of limit passed, the worst sample of that kind.
+    """
+    out = []
+    for r in study.runs:
+        for name, sim in (("nominal", r.nominal), ("optimized", r.optimized)):
+            usage = limit_usage(sim.q_command, study.gains.period, limits)
+            out += [(r.index, name, v) for v in usage.violations]
+    return out
 
 
 @one_blas_thread()

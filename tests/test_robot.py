@@ -56,6 +56,21 @@ def test_xarm7_and_ur5_load():
     assert Robot.from_example("ur5").nq == 6
 
 
+def test_an_example_robot_named_by_its_file_finds_its_meshes():
+    """package://example-robot-data/... resolves from the URDF's own folders: romeo's file,
+    given by its path (no package dirs), could not be replayed."""
+    from mjplan.robot import example_urdf
+
+    path, tool, share = example_urdf("ur5")
+    by_path = Robot.from_urdf(path, str(tool))
+    by_name = Robot.from_example("ur5")
+    assert by_path.package_dirs == ()
+    visual = by_path.geometry(pin.GeometryType.VISUAL)
+    meshes = [g.meshPath for g in visual.geometryObjects]
+    assert meshes == [g.meshPath for g in by_name.geometry(pin.GeometryType.VISUAL).geometryObjects]
+    assert len(meshes) > 3 and all(m.startswith(str(share)) for m in meshes)
+
+
 def test_sub_chain_locks_other_joints(panda):
     sub = Robot.from_example(
         "panda",

@@ -107,9 +107,14 @@ class ModelSource:
     geometry: Callable[[pin.Model, pin.GeometryType], pin.GeometryModel] | None = None
 
     def geometry_model(self, model: pin.Model, kind: pin.GeometryType) -> pin.GeometryModel:
-        """This part's geometry of ``kind`` (visual or collision) on ``model``."""
+        """This part's geometry of ``kind`` (visual or collision) on ``model``.
+
+        ``package://NAME/...`` resolves in the given package dirs first, then in the
+        URDF's own ancestor folders (ROS keeps a package's URDF below its folder NAME): an
+        example-robot-data URDF named by its path found no meshes.
+        """
         if self.path is not None:
-            dirs = [str(d) for d in self.package_dirs]
+            dirs = [str(d) for d in (*self.package_dirs, *self.path.resolve().parents)]
             return pin.buildGeomFromUrdf(model, str(self.path), kind, package_dirs=dirs)
         if self.geometry is not None:
             return self.geometry(model, kind)

@@ -250,7 +250,8 @@ def _parts(robot: Robot) -> tuple[pin.GeometryModel, list[_Part]]:
         reason = " ".join(str(e).split())[:200]
         raise ReplayError(
             f"cannot load the visual geometry of {str(robot.urdf_path)!r} (package dirs "
-            f"{[str(p) for p in robot.package_dirs]}): {type(e).__name__}: {reason}"
+            f"{[str(p) for p in robot.package_dirs]}, then the URDF's own folders): "
+            f"{type(e).__name__}: {reason}"
         ) from e
     return model, parts
 

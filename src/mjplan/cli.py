@@ -296,7 +296,7 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         write_run,
     )
     from mjplan.planner import build, plan, sample_count
-    from mjplan.study import command_violations, compensation_study
+    from mjplan.study import command_usage, compensation_study
 
     problem = build(cfg)
     if problem.compensation is None:  # build always sets it; a Problem made in code may not
@@ -353,6 +353,8 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
             progress=progress,
             executor=executor,
         )
+    limits = problem.settings.limits_of(problem.robot)
+    usage = command_usage(study, limits)
     folder = write_compensation(
         out,
         study,
@@ -361,10 +363,10 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         problem.task.name,
         config_path=str(Path(args.config)),
         robot=problem.robot,
-        limits=(limits := problem.settings.limits_of(problem.robot)),
+        usage=usage,
     )
     written.append(f"the study in {str(folder)!r}")
-    passed = command_violations(study, limits)
+    passed = [(i, name, v) for (i, name), used in usage.items() for v in used.violations]
     if passed:  # one line: a study of many runs said it for each
         index, plan_name, v = max(passed, key=lambda p: p[2].ratio)
         units = limits.units(v.kind, v.joint)

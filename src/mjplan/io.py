@@ -31,10 +31,10 @@ from numpy.typing import NDArray
 
 from mjplan.config import load_config, short_repr
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.limits import JointLimits, LimitUsage, limit_usage
+from mjplan.limits import JointLimits, LimitUsage
 from mjplan.planner import PlanResult, Problem, build, sample_count
 from mjplan.robot import Robot
-from mjplan.study import SimulationResult, StudyResult, command_violations
+from mjplan.study import SimulationResult, StudyResult
 from mjplan.tasks import TASK_SPACES, TaskSpace
 from mjplan.trajectory import PathFit
 
@@ -1009,9 +1009,7 @@ def error_names(task_m: int, task_name: str) -> list[str]:
     }[task_name][:task_m]
 
 
-def _sim_dict(
-    sim: SimulationResult, T: float, limits: JointLimits | None, joints: list[str]
-) -> dict[str, Any]:
+def _sim_dict(sim: SimulationResult, usage: LimitUsage | None, joints: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "cost": sim.cost.cost,
         "peak": sim.cost.peak,
@@ -1019,8 +1017,8 @@ def _sim_dict(
         "rms_error": sim.rms_error,
         "max_correction": sim.max_correction,
     }
-    if limits is not None:
-        out["limit_fractions"] = usage_dict(limit_usage(sim.q_command, T, limits), joints)
+    if usage is not None:
+        out["limit_fractions"] = usage_dict(usage, joints)
     return out
 
 
@@ -1033,15 +1031,20 @@ def compensation_dict(
     config_path: str | None,
     joints: list[str],
     robot: Robot | None = None,
-    limits: JointLimits | None = None,
+    usage: dict[tuple[int, str], LimitUsage] | None = None,
 ) -> dict[str, Any]:
     """Return ``compensate.json`` as plain data.
 
-    ``robot``: the model it simulated; ``limits``: the plan's joint limits, to measure the
-    commanded joints against (``limit_fractions``, ``outside_limits``).
+    ``robot``: the model it simulated; ``usage``: the commanded joints' use of the plan's
+    limits (:func:`~mjplan.study.command_usage`), for ``limit_fractions`` and
+    ``outside_limits``.
     """
     s, g = study.settings, study.gains
     nom, opt = study.undisturbed
+
+    def used(index: int, plan: str) -> LimitUsage | None:
+        return None if usage is None else usage[index, plan]
+
     runs = []
     for r in study.runs:
         runs.append(
@@ -1049,23 +1052,26 @@ def compensation_dict(
                 "run": r.index,
                 "offsets": dict(zip(joints, r.errors.offsets.tolist(), strict=True)),
                 "lengths": dict(zip(joints, r.errors.lengths.tolist(), strict=True)),
-                "nominal": _sim_dict(r.nominal, g.period, limits, joints),
-                "optimized": _sim_dict(r.optimized, g.period, limits, joints),
+                "nominal": _sim_dict(r.nominal, used(r.index, "nominal"), joints),
+                "optimized": _sim_dict(r.optimized, used(r.index, "optimized"), joints),
                 "improvement": r.improvement,
             }
         )
-    outside = [
-        {
-            "run": run,
-            "plan": plan,
-            "kind": v.kind,
-            "joint": v.name,
-            "t": v.index * g.period,
-            "value": v.value,
-            "limit": v.limit,
-        }
-        for run, plan, v in (command_violations(study, limits) if limits is not None else [])
-    ]
+    outside = None
+    if usage is not None:
+        outside = [
+            {
+                "run": run,
+                "plan": plan,
+                "kind": v.kind,
+                "joint": v.name,
+                "t": v.index * g.period,
+                "value": v.value,
+                "limit": v.limit,
+            }
+            for (run, plan), used in usage.items()
+            for v in used.violations
+        ]
     imps = [r.improvement for r in study.runs]
     errs = [max(r.nominal.max_error, r.optimized.max_error) for r in study.runs]
     return {
@@ -1106,7 +1112,7 @@ def compensation_dict(
             "improvement_min": min(imps) if imps else None,
             "improvement_max": max(imps) if imps else None,
             "improvement_mean": sum(imps) / len(imps) if imps else None,
-            "outside_limits": outside if limits is not None else None,
+            "outside_limits": outside,
         },
     }
 
@@ -1119,12 +1125,12 @@ def write_compensation(
     task_name: str,
     config_path: str | None = None,
     robot: Robot | None = None,
-    limits: JointLimits | None = None,
+    usage: dict[tuple[int, str], LimitUsage] | None = None,
 ) -> Path:
     """Write ``RUN_DIR/compensate/`` (``compensate.json`` and one CSV per run and plan).
 
     ``robot``, the model the study simulated, is recorded by its file and digest;
-    ``limits``, the plan's, are what the commanded joints are measured against.
+    ``usage``, the commanded joints' use of the plan's limits, with the runs.
 
     The folder is built beside its final place and moved in when complete; an existing
     ``compensate/`` is replaced only if it holds nothing but mjplan's files.
@@ -1142,7 +1148,7 @@ def write_compensation(
                 header = ["t", *joints, *error_names(sim.error.shape[1], task_name)]
                 cols = np.hstack([t[:, None], sim.q_command, sim.error])
                 _write_csv(tmp / f"run_{r.index:02d}_{name}.csv", header, cols)
-        data = compensation_dict(study, config_path, joints, robot, limits)
+        data = compensation_dict(study, config_path, joints, robot, usage)
         (tmp / "compensate.json").write_text(json.dumps(data, indent=2) + "\n")
     return out
 

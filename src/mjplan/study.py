@@ -30,7 +30,7 @@ from mjplan.compensator import (
 from mjplan.disturbance import KinematicErrors, Sensor, disturbed_robot, perturb, sample_errors
 from mjplan.exceptions import ShapeError
 from mjplan.kinematics import jacobian_jets
-from mjplan.limits import JointLimits, LimitViolation, limit_usage
+from mjplan.limits import JointLimits, LimitUsage, limit_usage
 from mjplan.metrics import JerkCost, instantaneous_cost, jerk_cost
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
@@ -294,25 +294,22 @@ class StudyResult:
         return 1.0 - opt.cost / nom.cost
 
 
-def command_violations(
-    study: StudyResult, limits: JointLimits
-) -> list[tuple[int, str, LimitViolation]]:
-    """The joint limits the commanded joints ``q + q_c`` pass, run by run.
+def command_usage(study: StudyResult, limits: JointLimits) -> dict[tuple[int, str], LimitUsage]:
+    """How much of each joint limit the commanded joints ``q + q_c`` use, run by run.
 
     The compensator's correction is not held inside the limits (Algorithm 6.1 has none),
     and its self-motion is damped in speed, not in position: on a plan that rides a limit
     a correction of a few milliradians passes it.
 
     Returns:
-        ``(run, plan, violation)`` for each run, plan (``nominal``, ``optimized``) and kind
-        of limit passed, the worst sample of that kind.
+        Per ``(run, plan)`` (plan ``nominal`` or ``optimized``), the usage; its
+        ``violations`` are the kinds of limit passed, each at its worst sample.
     """
-    out = []
-    for r in study.runs:
-        for name, sim in (("nominal", r.nominal), ("optimized", r.optimized)):
-            usage = limit_usage(sim.q_command, study.gains.period, limits)
-            out += [(r.index, name, v) for v in usage.violations]
-    return out
+    return {
+        (r.index, name): limit_usage(sim.q_command, study.gains.period, limits)
+        for r in study.runs
+        for name, sim in (("nominal", r.nominal), ("optimized", r.optimized))
+    }
 
 
 @one_blas_thread()

@@ -351,7 +351,7 @@ def _told(notes: list[str]) -> list[str]:
     first = notes.index(raised[0])
     summary = (
         f"solved again {len(raised)} times with the nodes kept further inside a limit its "
-        f"samples passed (the last time {raised[-1][len('solved again with ') :]})"
+        f"samples passed (the last time the nodes kept {raised[-1][len(_RAISED) :]})"
     )
     rest = [n for n in notes[first + 1 :] if not n.startswith(_RAISED)]
     return [*notes[:first], summary, *rest]
@@ -912,8 +912,7 @@ def _tighten(ctx: _Context, p: _Pass, tightened: int) -> str:
         raised = np.where(over > 0.0, current + np.maximum(2.0 * over, _MIN_RAISE), current)
         ctx.margins = np.maximum(raised, current if ctx.margins is None else ctx.margins)
         ctx.result.notes.append(
-            f"solved again with the nodes kept {ctx.margins[k, side, j]:.2g} of the limit "
-            f"inside {passed}"
+            f"{_RAISED}{ctx.margins[k, side, j]:.2g} of the limit inside {passed}"
         )
         return "raised"
     if ctx.guarded:

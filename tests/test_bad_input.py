@@ -139,6 +139,10 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         lambda c: ["run", str(c.base), *_out(c), "--bogus"],
         "run: unrecognized arguments: --bogus (see mjplan run --help)",
     ),
+    "an option before the command": (
+        lambda c: ["--bogus", "run", str(c.base), *_out(c)],
+        "mjplan: error: unrecognized arguments: --bogus (see mjplan --help)",
+    ),
     "an abbreviated option": (
         lambda c: ["run", str(c.base), "--ou", str(c.run)],
         "run: the following arguments are required: --out",
@@ -266,6 +270,16 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
             *_out(c),
         ],
         ("compensator.sensor_delay = 50 periods without the predictor", "unstable: its largest"),
+    ),
+    "sensor_delay without the predictor, longer than the plan": (
+        # judged by the plan's length first: the loop's check is an eigenvalue problem of
+        # the delay's size (it asked for 7 TiB)
+        lambda c: [
+            "compensate",
+            c.config(compensator__sensor_delay=1_000_000, compensator__predict_delay=False),
+            *_out(c),
+        ],
+        ("compensator.sensor_delay = 1000000 periods", "not shorter than the plan"),
     ),
     "sensor_delay longer than the plan": (
         lambda c: ["compensate", c.config(compensator__sensor_delay=100_000), *_out(c)],

@@ -372,7 +372,9 @@ def test_a_compensated_command_outside_the_limits_is_told_and_listed(
 
     worst = max(listed, key=used)
     assert err.count("warning: ") == 1
-    assert f"the commands of {len(found)} of 4 compensated runs pass a joint limit" in err
+    assert f"{len(found)} of the 4 commanded motions (2 runs, each plan) pass a joint limit" in err
+    # the bound passed, with its sign, and the value past it
+    assert f"limit {worst['limit']:.6g} rad" in err and f"{worst['value']:.6g} rad" in err
     assert worst["joint"] in err
 
 

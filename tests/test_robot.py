@@ -57,8 +57,9 @@ def test_xarm7_and_ur5_load():
 
 
 def test_an_example_robot_named_by_its_file_finds_its_meshes():
-    """package://example-robot-data/... resolves from the URDF's own folders: romeo's file,
-    given by its path (no package dirs), could not be replayed."""
+    """package://example-robot-data/... resolves from the URDF's own folders, here ur5's
+    file given by its path with no package dirs (romeo's, so given, could not be
+    replayed)."""
     from mjplan.robot import example_urdf
 
     path, tool, share = example_urdf("ur5")

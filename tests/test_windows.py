@@ -466,6 +466,7 @@ PREFIX = {
     "mesh_limit": "mesh limit reached: no element left to refine",
     "closure_failed": "closure failed on ",
     "kept_nominal": "kept nominal because ",
+    "diverged": "refinement diverged: ",
     "error": "stopped by an error: ",
 }
 
@@ -507,10 +508,10 @@ def test_a_status_says_each_step_once_and_counts_the_raised_margins():
     many.notes = [split, raised(0.01), guard, raised(0.02), raised(0.04)]
     many.finish("converged", "converged after 3 mesh iterations")
     assert many.status == (
-        "converged after 3 mesh iterations; " + split + "; solved again 3 times with the "
-        "nodes kept further inside a limit its samples passed (the last time the nodes kept "
-        "0.04 of the limit inside the upper position limit of j1 (its samples passed it by "
-        "0.001 of it)); " + guard
+        "converged after 3 mesh iterations; " + split + "; " + guard + "; solved again 3 "
+        "times with the nodes kept further inside a limit its samples passed (the last time "
+        "the nodes kept 0.04 of the limit inside the upper position limit of j1 (its samples "
+        "passed it by 0.001 of it))"
     )
     # a window the splice refuses keeps what it did once, after why (a pr2 window said
     # its every note twice)

@@ -22,7 +22,7 @@ import dataclasses  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mjplan.compensator import delayed_loop_radius  # noqa: E402
+from mjplan.compensator import PoleError, delayed_loop_radius  # noqa: E402
 from mjplan.config import load_config, reference_table  # noqa: E402
 from mjplan.planner import PlanResult, build, plan  # noqa: E402
 from mjplan.study import CompensationSettings, StudyResult, compensation_study  # noqa: E402
@@ -240,15 +240,17 @@ def compensator_noise_table() -> str:
     ]
     for label, kw in cases:
         settings = dataclasses.replace(base, **kw)
-        if settings.delay and not settings.predict:
-            period = run("rrrrr_constrained").problem.settings.period
+        res = run("rrrrr_constrained")
+        period = res.problem.settings.period
+        try:
+            settings.check(period, len(res.nominal.t))
+        except PoleError:  # refused before it runs: an unstable loop
             radius = delayed_loop_radius(settings.gains(period), settings.delay)
-            if radius >= 1.0:  # refused before it runs (CompensationSettings.check)
-                rows.append(
-                    f"| {label} | - | - | - | - | - | no: refused, the loop's largest pole "
-                    f"has \\|z\\| = {radius:.4g} |"
-                )
-                continue
+            rows.append(
+                f"| {label} | - | - | - | - | - | no: refused, the loop's largest pole "
+                f"has \\|z\\| = {radius:.4g} |"
+            )
+            continue
         r = _study(settings, 1).runs[0]
         err = max(r.nominal.max_error, r.optimized.max_error)
         rms = max(r.nominal.rms_error, r.optimized.rms_error)

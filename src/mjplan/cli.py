@@ -366,17 +366,19 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         usage=usage,
     )
     written.append(f"the study in {str(folder)!r}")
-    passed = [(i, name, v) for (i, name), used in usage.items() for v in used.violations]
+    passed = [(key, v) for key, used in usage.items() for v in used.violations]
     if passed:  # one line: a study of many runs said it for each
-        index, plan_name, v = max(passed, key=lambda p: p[2].ratio)
+        (index, plan_name), v = max(passed, key=lambda p: p[1].ratio)
         units = limits.units(v.kind, v.joint)
-        count = len({(i, name) for i, name, _ in passed})
+        # a position limit is the bound passed (signed); a rate limit, a magnitude
+        bound = v.limit if v.kind == "position" else abs(v.limit)
+        count = len({key for key, _ in passed})
         _say(
-            f"warning: the commands of {count} of {2 * len(study.runs)} compensated runs pass "
-            f"a joint limit, the worst run {index}'s {plan_name}: {v.name}'s {v.kind} limit "
-            f"{abs(v.limit):.6g} {units} at t = {v.index * T:.4f} s, {v.value:.6g} {units} "
-            "(the compensator's correction is not held inside the limits; compensate.json "
-            "lists each under summary.outside_limits)"
+            f"warning: {count} of the {len(usage)} commanded motions ({len(study.runs)} runs, "
+            f"each plan) pass a joint limit, the worst run {index}'s {plan_name}: {v.name}'s "
+            f"{v.kind} limit {bound:.6g} {units} at t = {v.index * T:.4f} s, {v.value:.6g} "
+            f"{units} (the compensator's correction is not held inside the limits; "
+            "compensate.json lists each under summary.outside_limits)"
         )
     if had_study and reused:  # a replaced run took its old study with it
         _say(f"replaced the study in {str(folder)!r}")
@@ -444,10 +446,15 @@ class _Parser(argparse.ArgumentParser):
 
     def parse(self, args: Sequence[str] | None) -> argparse.Namespace:
         """Parse, with what a command does not take named by that command's parser."""
-        parsed, extra = self.parse_known_args(args)
+        words = list(sys.argv[1:] if args is None else args)
+        parsed, extra = self.parse_known_args(words)
         if extra:
-            command = self._commands.get(getattr(parsed, "command", None) or "", self)
-            command.error(f"unrecognized arguments: {' '.join(extra)}")
+            # the command's, if they come after its name; mjplan's, if before (--x keys)
+            name = getattr(parsed, "command", None)
+            after = words[words.index(name) + 1 :] if name in words else []
+            command = self._commands.get(name or "", self)
+            owner = command if all(x in after for x in extra) else self
+            owner.error(f"unrecognized arguments: {' '.join(extra)}")
         return parsed
 
     def command(self, sub: Any, name: str, **kwargs: Any) -> _Parser:

@@ -274,7 +274,9 @@ class PlannerConfig(_Section):
     )
     gain: float = _doc("null-space gain K (0: unconstrained)", 0.0, valid=NON_NEGATIVE)
     penalty: dict[str, tuple[float, float]] = _doc(
-        "joint-limit penalty H: joint name -> stroke [lower, upper]", default_factory=dict
+        "joint-limit penalty H: joint name -> stroke [lower, upper]; acts through `gain`, "
+        "which a file giving a penalty must give too",
+        default_factory=dict,
     )
     seed: tuple[float, ...] | None = _doc(
         "preferred start pose: the start is the pose on the first via point nearest to it "
@@ -302,7 +304,8 @@ class PlannerConfig(_Section):
                 "planner.penalty",
                 "the penalty acts through the null-space gain, and planner.gain is not "
                 "given (its default 0 turns the term off); set planner.gain > 0 (the "
-                "thesis's constrained runs use 1.0), or planner.gain: 0 to keep it off",
+                "shipped constrained configs use 0.25 on RRRTT and 1.0 on RRRRR), or "
+                "planner.gain: 0 to keep it off",
             )
 
     def _check(self) -> None:

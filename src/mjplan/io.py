@@ -1066,7 +1066,7 @@ def compensation_dict(
                 "kind": v.kind,
                 "joint": v.name,
                 "t": v.index * g.period,
-                "value": v.value,
+                "value": _finite(v.value),
                 "limit": v.limit,
             }
             for (run, plan), used in usage.items()

@@ -92,30 +92,59 @@ class CompensationSettings:
                 of the plan's length or more.
         """
         gains = self.gains(period)
-        if self.delay and not self.predict:
-            radius = delayed_loop_radius(gains, self.delay)
-            if radius >= 1.0:
-                stable = next(
-                    (d for d in range(self.delay - 1, 0, -1) if delayed_loop_radius(gains, d) < 1),
-                    0,
-                )
-                raise PoleError(
-                    f"compensator.sensor_delay = {self.delay} periods without the predictor "
-                    f"(compensator.predict_delay: false) makes the loop unstable: its largest "
-                    f"pole has |z| = {radius:.4g} >= 1 (these task poles hold a delay of at "
-                    f"most {stable} periods without it); set compensator.predict_delay: true, "
-                    "or place slower task poles (compensator.task_poles nearer 1)"
-                )
-        if self.rate_time_constant is not None and not self.rate_time_constant >= period:
-            raise ShapeError(
-                f"compensator.rate_time_constant = {self.rate_time_constant} s must be at "
-                f"least one period ({period} s), or null for the thesis's algorithm"
-            )
         if self.delay >= samples:
             raise ShapeError(
                 f"compensator.sensor_delay = {self.delay} periods is not shorter than the "
                 f"plan ({samples} samples); no reading would arrive in time"
             )
+        if self.delay and not self.predict:
+            _check_delay_without_predictor(gains, self.delay)
+        if self.rate_time_constant is not None and not self.rate_time_constant >= period:
+            raise ShapeError(
+                f"compensator.rate_time_constant = {self.rate_time_constant} s must be at "
+                f"least one period ({period} s), or null for the thesis's algorithm"
+            )
+
+
+# the largest delay checked exactly: the check is an eigenvalue problem of the delay's size
+# (0.15 s at 500 periods, 1.2 s at 1000); a longer one is judged here
+_DELAY_CHECKED = 500
+
+
+def _check_delay_without_predictor(gains: CompensatorGains, delay: int) -> None:
+    """Refuse a sensor delay that makes the loop without the Smith predictor unstable.
+
+    A loop unstable at some delay is unstable at every longer one (checked for delays up
+    to 1000 periods with triple task poles at 0, 0.5, 0.8, 0.9, 0.95, 0.99, 0.995 and
+    0.999), so a delay past :data:`_DELAY_CHECKED` that is unstable there is refused (one
+    stable there is let through unchecked), and the longest stable delay is found by
+    doubling, then bisection.
+
+    Raises:
+        PoleError: The loop is unstable at ``delay`` (or at :data:`_DELAY_CHECKED`).
+    """
+    probe = min(delay, _DELAY_CHECKED)
+    radius = delayed_loop_radius(gains, probe)
+    if radius < 1.0:
+        return
+    stable, step = 0, 1  # stable at 0 (the placed poles); find the first unstable delay
+    while step < probe and delayed_loop_radius(gains, step) < 1.0:
+        stable, step = step, 2 * step
+    unstable = min(step, probe)
+    while unstable - stable > 1:
+        mid = (stable + unstable) // 2
+        if delayed_loop_radius(gains, mid) < 1.0:
+            stable = mid
+        else:
+            unstable = mid
+    at = "" if probe == delay else f" (already at {probe} periods)"
+    raise PoleError(
+        f"compensator.sensor_delay = {delay} periods without the predictor "
+        f"(compensator.predict_delay: false) makes the loop unstable: its largest pole has "
+        f"|z| = {radius:.4g} >= 1{at}, and these task poles hold a delay of at most {stable} "
+        "periods without it; set compensator.predict_delay: true, or place slower task "
+        "poles (compensator.task_poles nearer 1)"
+    )
 
 
 @dataclass(frozen=True)

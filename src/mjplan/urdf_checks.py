@@ -104,10 +104,11 @@ def check_urdf(path: Path) -> dict[str, UrdfJointInfo]:
     Raises:
         UrdfNotFoundError: The file does not exist.
         UrdfParseError: The file is not well-formed XML, or its root is not ``<robot>``.
-        UrdfStructureError: A link or joint is named twice, the tree has no single root, a
-            joint names a missing link or has an unknown type, a revolute or prismatic
-            joint has no ``<limit>``, a ``<limit>`` lacks its effort or velocity or holds a
-            value that is not a finite number (or a negative effort or velocity), an axis
+        UrdfStructureError: A link or joint is named twice, the tree has no single root or
+            links in a closed loop apart from it, a joint names a missing link or has an
+            unknown type, a revolute or prismatic joint has no ``<limit>``, a ``<limit>``
+            lacks its effort or velocity or holds a value that is not a finite number (or
+            a negative effort or velocity), an axis
             is not three finite numbers, or an origin (of a joint, or of a link's
             inertial, visual or collision element) is not three finite numbers within
             :data:`MAX_ORIGIN`.

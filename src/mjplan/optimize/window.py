@@ -348,13 +348,13 @@ def _told(notes: list[str]) -> list[str]:
     raised = [n for n in notes if n.startswith(_RAISED)]
     if len(raised) <= 2:
         return notes
-    first = notes.index(raised[0])
+    last = len(notes) - 1 - notes[::-1].index(raised[-1])  # where the last one was said
     summary = (
         f"solved again {len(raised)} times with the nodes kept further inside a limit its "
         f"samples passed (the last time the nodes kept {raised[-1][len(_RAISED) :]})"
     )
-    rest = [n for n in notes[first + 1 :] if not n.startswith(_RAISED)]
-    return [*notes[:first], summary, *rest]
+    before = [n for n in notes[:last] if not n.startswith(_RAISED)]
+    return [*before, summary, *notes[last + 1 :]]
 
 
 @dataclass

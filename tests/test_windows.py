@@ -466,7 +466,6 @@ PREFIX = {
     "mesh_limit": "mesh limit reached: no element left to refine",
     "closure_failed": "closure failed on ",
     "kept_nominal": "kept nominal because ",
-    "diverged": "refinement diverged: ",
     "error": "stopped by an error: ",
 }
 
@@ -522,46 +521,6 @@ def test_a_status_says_each_step_once_and_counts_the_raised_margins():
         many.status
         == f"kept nominal: the optimized window passes the position limit of j1 ({before})"
     )
-
-
-PR2_RIDING_LIMITS = """
-name: pr2_riding_limits
-robot: {example: pr2, tool_frame: r_gripper_tool_frame}
-task_space: position
-trajectory:
-  via:
-  - [0.106064, -0.315044, 0.443416]
-  - [0.109332, -0.341531, 0.525663]
-  - [0.018658, -0.004436, 0.643333]
-  - [0.068832, 0.077655, 0.785136]
-  - [-0.098693, -0.086606, 0.984353]
-  speeds: [0.2498, 0.2198, 0.1372, 0.19]
-  blend_radius: 0.0388
-  start_at_rest: false
-  end_at_rest: true
-"""
-
-
-def test_a_refinement_that_diverges_stops_and_keeps_its_best_iteration(tmp_path):
-    """A random pr2 path whose nominal holds r_shoulder_lift and r_elbow_flex at their
-    position limits and the torso at its speed limit (from a sweep on robots nobody here
-    designed). Its window at 5.58 s ends on those limits: the margins the nodes keep inside
-    them cannot be met near the ends, and every finer mesh measured 4e5 to 3e10 against
-    the first mesh's 47; the window refined through 14 mesh iterations (56 s) to the
-    element budget, and kept the nominal."""
-    cfg = tmp_path / "pr2.yaml"
-    cfg.write_text(PR2_RIDING_LIMITS)
-    problem = build(load_config(cfg))
-    base = plan(problem, optimize=False)
-    assert base.nominal.saturated > 1000  # it rides the limits
-    w = next(w for w in base.windows if abs(w.t0 - 5.576) < 5e-3)
-    r = _optimize(problem, base, w, max_elements=20)  # it diverges at 10 and 18
-    assert r.stop == "diverged", r.status
-    assert r.status.startswith("refinement diverged: mesh iterations ")
-    objectives = [it.measured_objective for it in r.iterations]
-    assert r.kept is not None and len(objectives) < 14
-    # it stops on the second pass in a row over 100 times the best
-    assert min(objectives[-2:]) > 100.0 * objectives[r.kept]
 
 
 def test_the_report_carries_the_splice_and_the_window_outcomes(c3_plans):

@@ -72,7 +72,6 @@ STOPS = (
     "closure_failed",
     "kept_nominal",
     "time_budget",
-    "diverged",
     "error",
 )
 
@@ -675,37 +674,16 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
 
 
 def _refine_until_done(ctx: _Context, current: _Pass) -> None:
-    """Test, re-mesh and solve again until converged, capped, over budget, stuck or diverging."""
+    """Test, re-mesh and solve again until converged, capped, over budget or stuck."""
     s = ctx.settings
     cap = s.max_mesh_iterations or 1000
     previous: float | None = None
-    far: list[int] = []  # the last passes in a row far above the best one
     while True:
         done = len(ctx.result.iterations)
         total = float(sum(current.checked))
         settled = previous is not None and abs(previous - total) <= s.eps * abs(total)
         if all(current.ok) and (not s.confirm or settled):
             ctx.result.finish("converged", f"converged after {done} mesh iterations")
-            return
-        best = ctx.best
-        if (
-            best is not None
-            and current is not best
-            and current.objective > _DIVERGED * best.objective
-        ):
-            far.append(done)
-        else:
-            far = []
-        if len(far) >= _DIVERGED_PASSES and best is not None:
-            costs = " and ".join(
-                f"{ctx.result.iterations[i - 1].measured_objective:.3g}" for i in far
-            )
-            ctx.result.finish(
-                "diverged",
-                f"refinement diverged: mesh iterations {' and '.join(map(str, far))} measure "
-                f"{costs}, over {_DIVERGED:g} times the best ({best.objective:.3g}); a finer "
-                "mesh did not come back",
-            )
             return
         if done >= cap:
             ctx.result.finish(
@@ -835,11 +813,6 @@ class _GapError(ClosureError):
 
 
 _GAP_SPLITS = 3
-# passes this many times the best one's objective, this many in a row, end the refinement:
-# a window whose ends sit on a limit its margins cannot follow measured 4e5 to 3e10 against
-# 47 on every finer mesh (a pr2 window's 14 mesh iterations took 56 s, the nominal kept)
-_DIVERGED = 100.0
-_DIVERGED_PASSES = 2
 # first meshes refined everywhere once more, when no start closed on the first
 _FINER_FIRST_MESHES = 2
 # the settings a window's status names when a time budget stops it

@@ -162,6 +162,40 @@ def test_a_path_too_fast_for_the_limits_says_what_speed_fits(tmp_path):
     _inside(result.problem.robot, result.q, 0.001, lim)
 
 
+def test_a_speed_error_names_a_need_only_where_it_passes_the_speed_limit():
+    # a random path on so100's arm (example-robot-data, position task; from a sweep on
+    # robots nobody here designed), slowed to 0.005 m/s: shoulder_pan is held at its
+    # position limit, and no joint's need passes its speed limit. The error said
+    # "shoulder_lift would need 0.01051 rad/s (limit 1)"
+    data = {
+        "robot": {"example": "so100"},
+        "task_space": "position",
+        "trajectory": {
+            "via": [
+                [0.0506049, -0.0597851, 0.3329164],
+                [-0.0207739, -0.0322647, 0.3378139],
+                [0.0454155, -0.0701671, 0.3370324],
+                [-0.0101968, -0.0358791, 0.352682],
+            ],
+            "speeds": [0.005, 0.1, 0.1],
+            "blend_radius": 0.02,
+            "start_at_rest": True,
+            "end_at_rest": True,
+        },
+        "planner": {"period": 0.001},
+    }
+    with pytest.raises(LimitError, match="too fast for the joint speed limits") as e:
+        plan(build_config(data, ROOT / "configs" / "cfg.yaml"), optimize=False)
+    assert e.value.violation.ratio <= 1.0 and e.value.held == ("shoulder_pan",)
+    head = str(e.value).split("; ")[0]
+    assert "would need" not in head
+    assert head.endswith(
+        "with ['shoulder_pan'] held at their position limits, the joints cannot carry the "
+        "path within their speed limits and the position limits they would reach within one "
+        "period"
+    )
+
+
 def test_the_speed_a_speed_limit_error_names_is_checked_where_its_estimate_is_local():
     # a random path on tiago's arm and torso (example-robot-data, pose task, 8 joints): the
     # torso (0.07 m/s) falls behind in the blend at via point 1. The run without speed

@@ -692,10 +692,21 @@ def _speed_error(
         assert fit is not None
         fit_s, now_s = tell_apart(fit, now)
         hint = f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which})"
+    if v.ratio > 1.0:
+        what = (
+            f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
+            f"{v.limit:.4g}){also} and the other joints cannot take it over"
+        )
+    else:  # no joint's need passes its speed limit: the stroke ends within a period bind
+        # (a so100 path said shoulder_lift "would need 0.01051 rad/s (limit 1)")
+        what = (
+            f"{'with ' + str(list(held)) + ' held at their position limits, ' if held else ''}"
+            "the joints cannot carry the path within their speed limits and the position "
+            "limits they would reach within one period"
+        )
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "
-        f"{v.name} would need {abs(v.value):.4g} {limits.units('velocity', j)} (limit "
-        f"{v.limit:.4g}){also} and the other joints cannot take it over; {hint}",
+        f"{what}; {hint}",
         v,
         time,
         fit,

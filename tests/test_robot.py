@@ -72,6 +72,34 @@ def test_an_example_robot_named_by_its_file_finds_its_meshes():
     assert len(meshes) > 3 and all(m.startswith(str(share)) for m in meshes)
 
 
+def test_a_mesh_given_relative_to_the_urdf_is_found_from_another_folder(tmp_path, monkeypatch):
+    """A mesh filename relative to the URDF resolves in the URDF's folder, whatever the
+    current folder (it could not be replayed: "Mesh meshes/base.dae could not be found")."""
+    import shutil
+
+    from mjplan.robot import example_urdf
+
+    _, _, share = example_urdf("ur5")
+    mesh = share / "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+    (tmp_path / "robot" / "meshes").mkdir(parents=True)
+    shutil.copy(mesh, tmp_path / "robot" / "meshes" / "base.dae")
+    text = (URDF / "rrrtt.urdf").read_text()
+    at = text.index(">", text.index('<link name="link1"')) + 1
+    text = (
+        text[:at]
+        + '<visual><geometry><mesh filename="meshes/base.dae"/></geometry></visual>'
+        + text[at:]
+    )
+    path = tmp_path / "robot" / "r.urdf"
+    path.write_text(text)
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    visual = Robot.from_urdf(path, "tool").geometry(pin.GeometryType.VISUAL)
+    assert str(tmp_path / "robot" / "meshes" / "base.dae") in [
+        g.meshPath for g in visual.geometryObjects
+    ]
+
+
 def test_sub_chain_locks_other_joints(panda):
     sub = Robot.from_example(
         "panda",

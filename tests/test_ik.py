@@ -149,3 +149,18 @@ def test_a_start_at_a_singular_pose_is_found_without_a_linear_algebra_error(rrrr
     best = start_pose(rrrrr, PLANAR, x, lo, hi, centre, np.ones(rrrrr.nq), [q0])
     assert best.reached
     assert np.linalg.norm(PLANAR.error(PLANAR.value(rrrrr.placement(best.q)), x)) < 1e-9
+
+
+def test_a_singular_via_point_is_reached_from_the_middle_of_the_strokes():
+    """talos's left arm, axis task, the via point with the elbow at full stretch (the task
+    Jacobian's smallest singular value there is 1e-4; from a sweep on robots nobody here
+    designed). Every start ran out of iterations on the slow, damped approach; the best
+    stopped at 6.5e-7 and the path was refused unless planner.seed was given."""
+    robot = Robot.from_example("talos_left_arm", "wrist_left_ft_tool_link")
+    task = TaskSpace("axis", tool_axis=(1.0, 0.0, 0.0))
+    x = np.array([0.323415, 0.333306, -0.31352, 0.362358, -0.446843, 0.817941])
+    res = reach(robot, task, x, robot.lower, robot.upper, [(robot.lower + robot.upper) / 2])
+    assert res.reached and res.residual <= 1e-10
+    # the config's axis is given to 6 digits: the task takes it as a unit vector
+    assert _fk_error(robot, task, res.q, task.check_value(x, "x")) < 1e-9
+    assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)

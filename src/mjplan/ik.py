@@ -37,6 +37,8 @@ FloatArray = NDArray[np.float64]
 
 #: Task error norm below which a value counts as reached [m or rad].
 REACH_TOL = 1e-10
+# restarts of the best start where no start reached the task (see reach)
+_RESTARTS = 3
 
 
 class UnreachableError(MjplanError):
@@ -228,6 +230,17 @@ def reach(
     if best is None:  # pragma: no cover - random_starts >= 1 or guesses given
         raise ValueError("reach needs at least one start")
     q, res = best
+    # near a singular solution the error falls slowly and the damping builds up: the best
+    # start ran out of iterations at 6.5e-7 on a talos via point, and restarted from there
+    # (the damping reset) it reaches 3.6e-11 in 43 iterations
+    for _ in range(_RESTARTS):
+        if res <= tol:
+            break
+        q_more, res_more, it = _reach_from(robot, task, xt, lo, hi, q, tol, max_iter)
+        total += it
+        if not res_more < 0.5 * res:  # no progress: a minimum of the error, not a slow one
+            break
+        q, res = q_more, res_more
     return IkResult(q, res, res <= tol, total, count, _pinned(q, lo, hi))
 
 

@@ -296,7 +296,7 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         write_run,
     )
     from mjplan.planner import build, plan, sample_count
-    from mjplan.study import command_usage, compensation_study
+    from mjplan.study import command_usage, command_violations, compensation_study
 
     problem = build(cfg)
     if problem.compensation is None:  # build always sets it; a Problem made in code may not
@@ -366,7 +366,7 @@ def _compensate(args: argparse.Namespace, written: list[str]) -> int:
         usage=usage,
     )
     written.append(f"the study in {str(folder)!r}")
-    passed = [(key, v) for key, used in usage.items() for v in used.violations]
+    passed = command_violations(usage)
     if passed:  # one line: a study of many runs said it for each
         (index, plan_name), v = max(passed, key=lambda p: p[1].ratio)
         units = limits.units(v.kind, v.joint)

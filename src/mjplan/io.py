@@ -34,7 +34,7 @@ from mjplan.exceptions import MjplanError, ShapeError
 from mjplan.limits import JointLimits, LimitUsage
 from mjplan.planner import PlanResult, Problem, build, sample_count
 from mjplan.robot import Robot
-from mjplan.study import SimulationResult, StudyResult
+from mjplan.study import SimulationResult, StudyResult, command_violations
 from mjplan.tasks import TASK_SPACES, TaskSpace
 from mjplan.trajectory import PathFit
 
@@ -1069,8 +1069,7 @@ def compensation_dict(
                 "value": _finite(v.value),
                 "limit": v.limit,
             }
-            for (run, plan), used in usage.items()
-            for v in used.violations
+            for (run, plan), v in command_violations(usage)
         ]
     imps = [r.improvement for r in study.runs]
     errs = [max(r.nominal.max_error, r.optimized.max_error) for r in study.runs]

@@ -700,9 +700,8 @@ def _speed_error(
     else:  # no joint's need passes its speed limit: the stroke ends within a period bind
         # (a so100 path said shoulder_lift "would need 0.01051 rad/s (limit 1)")
         what = (
-            f"{'with ' + str(list(held)) + ' held at their position limits, ' if held else ''}"
-            "the joints cannot carry the path within their speed limits and the position "
-            "limits they would reach within one period"
+            f"{also.strip() + ', ' if held else ''}the joints cannot carry the path within their "
+            "speed limits and the position limits they would reach within one period"
         )
     return LimitError(
         f"the path is too fast for the joint speed limits at t = {time:.4f} s ({place}): "

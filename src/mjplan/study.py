@@ -30,7 +30,7 @@ from mjplan.compensator import (
 from mjplan.disturbance import KinematicErrors, Sensor, disturbed_robot, perturb, sample_errors
 from mjplan.exceptions import ShapeError
 from mjplan.kinematics import jacobian_jets
-from mjplan.limits import JointLimits, LimitUsage, limit_usage
+from mjplan.limits import JointLimits, LimitUsage, LimitViolation, limit_usage
 from mjplan.metrics import JerkCost, instantaneous_cost, jerk_cost
 from mjplan.projection import project_to_task
 from mjplan.robot import Robot
@@ -339,6 +339,17 @@ def command_usage(study: StudyResult, limits: JointLimits) -> dict[tuple[int, st
         for r in study.runs
         for name, sim in (("nominal", r.nominal), ("optimized", r.optimized))
     }
+
+
+def command_violations(
+    usage: dict[tuple[int, str], LimitUsage],
+) -> list[tuple[tuple[int, str], LimitViolation]]:
+    """The limits the commanded joints pass, from :func:`command_usage`.
+
+    Returns:
+        ``((run, plan), violation)`` for each kind of limit passed, at its worst sample.
+    """
+    return [(key, v) for key, used in usage.items() for v in used.violations]
 
 
 @one_blas_thread()

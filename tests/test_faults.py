@@ -196,6 +196,75 @@ def test_a_signal_whose_exception_is_lost_still_ends_the_command(reap: Any) -> N
     assert err == "mjplan: error: interrupted; nothing was written (terminated)\n"
 
 
+_INTERRUPTED_IMPORT = """
+import sys
+
+class Interrupt:  # Ctrl-C as the command's modules load: mid-way through its imports
+    def find_spec(self, name, path=None, target=None):
+        if name == "mjplan.config":
+            raise KeyboardInterrupt
+        return None
+
+sys.meta_path.insert(0, Interrupt())
+sys.argv = ["mjplan", "keys"]
+from mjplan.__main__ import console
+console()
+"""
+
+
+def test_a_ctrl_c_while_the_command_loads_is_one_line(reap: Any) -> None:
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _INTERRUPTED_IMPORT],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    reap(proc.pid)
+    out, err = proc.communicate(timeout=30)
+    assert (proc.returncode, out, err) == (
+        130,
+        "",
+        "mjplan: error: interrupted; nothing was written\n",
+    )
+
+
+def test_a_ctrl_c_while_the_arguments_are_parsed_is_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mjplan import cli
+
+    def interrupted() -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_parser", interrupted)
+    assert main(["keys"]) == 130
+    assert capsys.readouterr().err == "mjplan: error: interrupted; nothing was written\n"
+
+
+def test_a_signal_the_caller_ignores_stays_ignored(tmp_path: Path, reap: Any) -> None:
+    # nohup, or a shell's background job: SIGINT ignored from the start stays ignored
+    out = tmp_path / "out"
+    proc = _mjplan(
+        "run",
+        str(_short(tmp_path)),
+        "--out",
+        str(out),
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    reap(proc.pid)
+    sent = 0
+    while proc.poll() is None:  # all through the run, from the imports to the last write
+        proc.send_signal(signal.SIGINT)
+        sent += 1
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=60)
+    assert sent >= 5  # the run lasted, and was signalled
+    assert proc.returncode == 0, err
+    assert (out / "report.json").is_file()
+
+
 # ---------------------------------------------------------------------------- writes
 @pytest.fixture
 def previous(tmp_path: Path) -> tuple[Path, Path]:

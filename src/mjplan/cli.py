@@ -651,7 +651,9 @@ class _Interrupts:
     def __enter__(self) -> _Interrupts:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._handle)
+                # a signal the caller ignores (nohup, a shell's background job) stays so
+                if signal.getsignal(sig) is not signal.SIG_IGN:
+                    self._previous[sig] = signal.signal(sig, self._handle)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -659,6 +661,18 @@ class _Interrupts:
             signal.signal(sig, handler)
         if self._timer is not None and self.expected:
             self._timer.cancel()
+
+    def report(self, e: BaseException | None) -> int:
+        """Print the line for the signal that raised ``e`` (None: the one received).
+
+        Returns:
+            The exit status, 128 + the signal.
+        """
+        if self.signum is None:  # raised by Python's own handler, not this one's
+            self.signum = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+        _say(self.message())
+        self.reported = True
+        return 128 + self.signum
 
     def message(self) -> str:
         """The line for the signal received."""
@@ -702,10 +716,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 on success, 2 on an error (one line on stderr), 130 after Ctrl-C, 143 after
         SIGTERM.
     """
-    try:
-        args = _parser().parse(argv)
-    except SystemExit as e:  # a bad argument (one line already printed), or --help
-        return e.code if isinstance(e.code, int) else 2
     written: list[str] = []
     commands: dict[str, Callable[[argparse.Namespace, list[str]], int]] = {
         "run": _run,
@@ -714,8 +724,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "replay": _replay,
         "batch": _batch,
     }
+    args: argparse.Namespace | None = None
     with _Interrupts(written) as interrupts:
         try:
+            args = _parser().parse(argv)
             if args.command == "keys":
                 print(reference_table())
                 return 0
@@ -723,6 +735,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(json.dumps(json_schema(), indent=2))
                 return 0
             code = commands[args.command](args, written)
+        except SystemExit as e:  # a bad argument (one line already printed), or --help
+            return e.code if isinstance(e.code, int) else 2
         except MjplanError as e:
             _say(f"error: {_one_line(str(e))}")
             return 2
@@ -731,19 +745,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             _say(f"error: {_one_line(reason + (f' ({e.filename})' if e.filename else ''))}")
             return 2
         except (KeyboardInterrupt, Terminated) as e:
-            if args.command == "replay" and not args.html:
+            if args is not None and args.command == "replay" and not args.html:
                 interrupts.expected = True
                 return 0  # the way to stop a live replay: not an error
-            interrupts.signum = interrupts.signum or (
-                signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
-            )
+            return interrupts.report(e)
         if interrupts.signum is None:
             return code
-        # interrupted: the exception came through, or Python dropped it and the command
-        # finished; either way say so, and what was written
-        _say(interrupts.message())
-        interrupts.reported = True
-        return 128 + interrupts.signum
+        # Python dropped the exception (raised in a callback C code called) and the
+        # command finished: say so all the same, and what was written
+        return interrupts.report(None)
 
 
 def console() -> None:

@@ -100,6 +100,40 @@ def test_a_mesh_given_relative_to_the_urdf_is_found_from_another_folder(tmp_path
     ]
 
 
+def test_ros_package_path_comes_before_the_urdfs_own_folders(tmp_path, monkeypatch):
+    """package://NAME resolves in ROS_PACKAGE_PATH before the URDF's ancestor folders,
+    which are only a guess (Pinocchio searches every given folder before its
+    ROS_PACKAGE_PATH: the copy beside the URDF won)."""
+    import shutil
+
+    from mjplan.robot import example_urdf
+
+    _, _, share = example_urdf("ur5")
+    mesh = share / "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+    for root in ("beside", "ros"):
+        (tmp_path / root / "pk" / "meshes").mkdir(parents=True)
+        shutil.copy(mesh, tmp_path / root / "pk" / "meshes" / "base.dae")
+    text = (URDF / "rrrtt.urdf").read_text()
+    at = text.index(">", text.index('<link name="link1"')) + 1
+    text = (
+        text[:at]
+        + '<visual><geometry><mesh filename="package://pk/meshes/base.dae"/></geometry></visual>'
+        + text[at:]
+    )
+    (tmp_path / "beside" / "pk" / "urdf").mkdir()
+    path = tmp_path / "beside" / "pk" / "urdf" / "r.urdf"
+    path.write_text(text)
+
+    def meshes() -> list[str]:
+        visual = Robot.from_urdf(path, "tool").geometry(pin.GeometryType.VISUAL)
+        return [g.meshPath for g in visual.geometryObjects if g.meshPath.endswith(".dae")]
+
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    assert meshes() == [str(tmp_path / "beside" / "pk" / "meshes" / "base.dae")]
+    monkeypatch.setenv("ROS_PACKAGE_PATH", f"{tmp_path / 'nowhere'}:{tmp_path / 'ros'}")
+    assert meshes() == [str(tmp_path / "ros" / "pk" / "meshes" / "base.dae")]
+
+
 def test_sub_chain_locks_other_joints(panda):
     sub = Robot.from_example(
         "panda",

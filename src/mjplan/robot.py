@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -110,11 +111,14 @@ class ModelSource:
         """This part's geometry of ``kind`` (visual or collision) on ``model``.
 
         ``package://NAME/...`` resolves in the given package dirs first, then in the
-        URDF's own ancestor folders (ROS keeps a package's URDF below its folder NAME): an
-        example-robot-data URDF named by its path found no meshes.
+        folders of ``ROS_PACKAGE_PATH``, then in the URDF's own ancestor folders (ROS keeps
+        a package's URDF below its folder NAME: an example-robot-data URDF named by its
+        path found no meshes). The ancestors are a guess and come last: Pinocchio would
+        otherwise search them before ``ROS_PACKAGE_PATH``, which a user sets on purpose.
         """
         if self.path is not None:
-            dirs = [str(d) for d in (*self.package_dirs, *self.path.resolve().parents)]
+            ros = [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+            dirs = [str(d) for d in (*self.package_dirs, *ros, *self.path.resolve().parents)]
             return pin.buildGeomFromUrdf(model, str(self.path), kind, package_dirs=dirs)
         if self.geometry is not None:
             return self.geometry(model, kind)

@@ -191,6 +191,10 @@ CASES: dict[str, tuple[Case, str | tuple[str, ...]]] = {
         lambda c: ["run", c.config(trajectory__blend_radius=0.05), *_out(c)],
         "another config",
     ),
+    "a planar robot given the position task": (
+        lambda c: ["run", c.config(task_space="position"), *_out(c)],
+        "cannot move its tool frame 'tool' along z of the position task space in any pose",
+    ),
     "compensate --seed -1": (
         lambda c: ["compensate", str(c.base), *_out(c), "--seed", "-1"],
         "'-1' is not a whole number >= 0",

@@ -164,3 +164,46 @@ def test_a_singular_via_point_is_reached_from_the_middle_of_the_strokes():
     # the config's axis is given to 6 digits: the task takes it as a unit vector
     assert _fk_error(robot, task, res.q, task.check_value(x, "x")) < 1e-9
     assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
+
+
+def _tilted_rrrtt(tmp_path, roll: float):
+    """RRRTT (a robot in its x-y plane) mounted rolled by ``roll`` about the world x axis."""
+    text = (URDF / "rrrtt.urdf").read_text()
+    head = '<robot name="rrrtt">'
+    mount = (
+        '<link name="world"/><joint name="mount" type="fixed"><parent link="world"/>'
+        f'<child link="base_link"/><origin rpy="{roll!r} 0 0"/></joint>'
+    )
+    path = tmp_path / "tilted.urdf"
+    path.write_text(text.replace(head, head + mount, 1))
+    return Robot.from_urdf(path, "tool")
+
+
+def test_a_task_direction_no_pose_moves_along_is_refused_and_named(tmp_path):
+    from mjplan.exceptions import TaskSpaceError
+    from mjplan.ik import require_task_rank
+    from mjplan.limits import JointLimits
+
+    flat = Robot.from_urdf(URDF / "rrrtt.urdf", "tool")
+    lim = JointLimits.of_robot(flat)
+    require_task_rank(flat, TaskSpace("planar"), lim.lower, lim.upper)  # its own task: passes
+    with pytest.raises(TaskSpaceError, match=r"along z of the position task space .* rank 2 of 3"):
+        require_task_rank(flat, TaskSpace("position"), lim.lower, lim.upper)
+    # rolled about x, the plane's normal is (0, -sin, cos): no single row is zero
+    roll = 0.5
+    tilted = _tilted_rrrtt(tmp_path, roll)
+    with pytest.raises(TaskSpaceError) as info:
+        require_task_rank(tilted, TaskSpace("position"), lim.lower, lim.upper)
+    assert f"along {-np.tan(roll):.3g} y + z of the position" in str(info.value)
+
+
+def test_a_robot_singular_only_somewhere_keeps_its_task_spaces(panda, rrrrr):
+    from mjplan.ik import require_task_rank
+    from mjplan.limits import JointLimits
+
+    # panda is singular on a set of measure zero (wrist aligned, arm stretched), RRRRR at
+    # its stretched elbow: random poses find the full rank
+    for robot, tasks in ((panda, ("position", "pose", "axis")), (rrrrr, ("planar",))):
+        lim = JointLimits.of_robot(robot)
+        for name in tasks:
+            require_task_rank(robot, TaskSpace(name), lim.lower, lim.upper)

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from mjplan.exceptions import MjplanError
+from mjplan.exceptions import MjplanError, TaskSpaceError
 from mjplan.limits import stroke
 from mjplan.qp import QpError, solve_qp
 from mjplan.robot import Robot
@@ -172,6 +172,75 @@ def random_configurations(
     """Uniform configurations in the central 80 % of each stroke (+-pi where unbounded)."""
     centre, half = stroke(lower, upper, unbounded=np.pi / 0.8)
     return np.asarray(centre + rng.uniform(-0.8, 0.8, (count, centre.size)) * half, dtype=float)
+
+
+#: Random poses inside the limits on which :func:`require_task_rank` looks for a task
+#: direction the tool cannot move along.
+RANK_POSES = 32
+
+#: A task Jacobian whose smallest singular value is below this fraction of its largest
+#: has lost a rank (round-off leaves about 1e-16 of a structural zero).
+_RANK_RTOL = 1e-9
+
+_ROW_NAMES = {
+    "planar": ("x", "y", "theta"),
+    "position": ("x", "y", "z"),
+    "pose": ("x", "y", "z", "rx", "ry", "rz"),
+    "axis": ("x", "y", "z", "the axis u", "the axis v"),
+}
+
+
+def require_task_rank(robot: Robot, task: TaskSpace, lower: FloatArray, upper: FloatArray) -> None:
+    """Refuse a task space with a direction the tool cannot move along in any pose.
+
+    A planar robot given the ``position`` task, say, has a zero z row in its task Jacobian
+    at every pose: every path is then a singularity, and the nominal would advise moving it
+    away from the workspace boundary. Checked on :data:`RANK_POSES` random poses inside the
+    limits (seeded: the same answer each run); a robot that keeps the task's full rank at
+    any one of them passes.
+
+    Raises:
+        TaskSpaceError: The Jacobian lost a rank at every pose tried; the message names the
+            direction (in the task's velocity rows) and the rank.
+    """
+    rng = np.random.default_rng(0)
+    Js = []
+    for q in random_configurations(lower, upper, RANK_POSES, rng):
+        J6 = pin.computeFrameJacobian(
+            robot.model, robot.data, q, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        J = task.jacobian(np.asarray(J6), robot.data.oMf[robot.tool_frame_id].rotation)
+        s = np.linalg.svd(J, compute_uv=False)
+        if s[-1] > _RANK_RTOL * max(float(s[0]), 1e-300):
+            return
+        Js.append(J)
+    names = _ROW_NAMES[task.name]
+    scale = max(float(np.abs(J).max()) for J in Js)
+    # rows zero at every pose name the lost directions; else the common null direction
+    zero = [i for i in range(task.m) if all(np.abs(J[i]).max() <= _RANK_RTOL * scale for J in Js)]
+    if zero:
+        labels = [names[i] for i in zero]
+        along = ", ".join(labels[:-1]) + " and " + labels[-1] if len(labels) > 1 else labels[0]
+    else:
+        V = np.linalg.eigh(sum(J @ J.T for J in Js))[1]
+        u = V[:, 0] / V[np.argmax(np.abs(V[:, 0])), 0]
+        terms = [(c, names[i]) for i, c in enumerate(u) if abs(c) > 1e-6]
+        along = "".join(
+            ("-" if c < 0 else "+" if k else "")
+            + (" " if k else "")
+            + (f"{abs(c):.3g} " if abs(abs(c) - 1.0) > 1e-6 else "")
+            + name
+            + " "
+            for k, (c, name) in enumerate(terms)
+        ).strip()
+    rank = max(int(np.linalg.matrix_rank(J, tol=_RANK_RTOL * scale)) for J in Js)
+    raise TaskSpaceError(
+        f"robot {robot.name!r} cannot move its tool frame {robot.tool_frame!r} along "
+        f"{along} of the {task.name} task space in any pose: its task Jacobian has rank "
+        f"{rank} of {task.m} at each of {RANK_POSES} poses tried inside the limits; choose "
+        "a task space whose every direction the robot moves in (a robot in the x-y plane: "
+        "planar) or a tool frame that moves along it"
+    )
 
 
 def reach(

@@ -29,7 +29,7 @@ from mjplan._threads import one_blas_thread
 from mjplan.config import RunConfig, read_path_file
 from mjplan.disturbance import link_lengths
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.ik import UnreachableError, reach
+from mjplan.ik import UnreachableError, reach, require_task_rank
 from mjplan.limits import (
     CHECK_SLACK,
     KINDS,
@@ -416,6 +416,7 @@ def build(cfg: RunConfig) -> Problem:
     limits = JointLimits.of_robot(robot).tightened(
         dict(lc.position), dict(lc.velocity), dict(lc.acceleration), dict(lc.jerk)
     )
+    require_task_rank(robot, task, limits.lower, limits.upper)
     settings = NominalSettings(
         period=pc.period,
         Q=tuple(Q),

@@ -210,10 +210,14 @@ def require_task_rank(robot: Robot, task: TaskSpace, lower: FloatArray, upper: F
             robot.model, robot.data, q, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
         )
         J = task.jacobian(np.asarray(J6), robot.data.oMf[robot.tool_frame_id].rotation)
+        if not np.isfinite(J).all():  # the planar angle of a vertical tool x axis
+            continue
         s = np.linalg.svd(J, compute_uv=False)
         if s[-1] > _RANK_RTOL * max(float(s[0]), 1e-300):
             return
         Js.append(J)
+    if not Js:
+        return
     names = _ROW_NAMES[task.name]
     scale = max(float(np.abs(J).max()) for J in Js)
     # rows zero at every pose name the lost directions; else the common null direction

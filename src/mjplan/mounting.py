@@ -11,13 +11,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, overload
 
 import numpy as np
 import pinocchio as pin
 
 from mjplan.exceptions import ChainError, ShapeError
-from mjplan.robot import ModelSource, Robot, frame_index, load_urdf
+from mjplan.robot import (
+    ModelSource,
+    Robot,
+    frame_index,
+    load_urdf,
+    restore_frame_names,
+    unique_frame_names,
+)
 
 Axis = Literal["x", "y", "z"]
 _JOINT_MODELS = {"x": pin.JointModelPX, "y": pin.JointModelPY, "z": pin.JointModelPZ}
@@ -175,7 +182,7 @@ def mounted(
     _rename_shared_frames(arm_model, {f.name for f in base.frames}, prefix=f"{arm_model.name}/")
     mount_id = frame_index(base, frame, owner=f"carrier {base.name!r}", what="mount frame")
     aMb = _placement(xyz, rpy)
-    full = pin.appendModel(base, arm_model, mount_id, aMb)
+    full = _append(base, arm_model, mount_id, aMb)
     full.name = name or f"{arm_model.name} on {base.name}"
 
     geometry = _MountedGeometry(base, base_src, arm_model, arm_src, mount_id, aMb)
@@ -208,7 +215,48 @@ class _MountedGeometry:
     def __call__(self, kind: pin.GeometryType) -> pin.GeometryModel:
         g_base = self.base_src.geometry_model(self.base, kind)
         g_arm = self.arm_src.geometry_model(self.arm, kind)
-        return pin.appendModel(self.base, self.arm, g_base, g_arm, self.mount_id, self.aMb)[1]
+        return _append(self.base, self.arm, self.mount_id, self.aMb, (g_base, g_arm))[1]
+
+
+@overload
+def _append(base: pin.Model, arm: pin.Model, mount_id: int, aMb: pin.SE3) -> pin.Model: ...
+
+
+@overload
+def _append(
+    base: pin.Model,
+    arm: pin.Model,
+    mount_id: int,
+    aMb: pin.SE3,
+    geometry: tuple[pin.GeometryModel, pin.GeometryModel],
+) -> tuple[pin.Model, pin.GeometryModel]: ...
+
+
+def _append(
+    base: pin.Model,
+    arm: pin.Model,
+    mount_id: int,
+    aMb: pin.SE3,
+    geometry: tuple[pin.GeometryModel, pin.GeometryModel] | None = None,
+) -> Any:
+    """``pin.appendModel`` (and the parts' geometry, if given) on uniquely named copies.
+
+    The copies' frame names are unique (:func:`unique_frame_names`); the composed model
+    gets the names back.
+
+    appendModel finds frames by name alone: an arm with a link and a joint of one name
+    (anymal's ``LF_HAA``) made it raise "Several frames match the filter". The geometry's
+    objects hold their frames by index, which the renaming keeps.
+    """
+    base_u, arm_u = base.copy(), arm.copy()
+    renamed = {**unique_frame_names(base_u), **unique_frame_names(arm_u)}
+    if geometry is None:
+        full = pin.appendModel(base_u, arm_u, mount_id, aMb)
+        restore_frame_names(full, renamed)
+        return full
+    full, geom = pin.appendModel(base_u, arm_u, *geometry, mount_id, aMb)
+    restore_frame_names(full, renamed)
+    return full, geom
 
 
 def _rename_shared_frames(model: pin.Model, taken: set[str], prefix: str) -> None:

@@ -629,6 +629,30 @@ def _make_names_unique(model: pin.Model, first: Callable[[int], tuple[int, ...]]
     return renamed
 
 
+def unique_frame_names(model: pin.Model) -> dict[str, str]:
+    """Give every frame of ``model`` a distinct name, in place, a joint's frame keeping it.
+
+    Pinocchio's model operations (``buildReducedModel``, ``appendModel``) find frames by
+    name alone, and raise where a link and a joint share one (anymal's ``LF_HAA``); they
+    run on a copy so renamed, and :func:`restore_frame_names` gives the result the names
+    back.
+
+    Returns:
+        New name -> old name, for each frame renamed (``name[kind]``).
+    """
+    return _make_names_unique(
+        model, lambda i: (model.frames[i].type != pin.FrameType.JOINT, _rank(model.frames[i].type))
+    )
+
+
+def restore_frame_names(model: pin.Model, renamed: dict[str, str]) -> None:
+    """Undo :func:`unique_frame_names` on a model built from the renamed one, in place."""
+    for i, frame in enumerate(model.frames):
+        if frame.name in renamed:
+            frame.name = renamed[frame.name]
+            model.frames[i] = frame
+
+
 # ---------------------------------------------------------------------- the chain
 def _chain_joints(
     full: pin.Model, tool_id: int, joints: list[str] | None
@@ -737,9 +761,7 @@ def _reduce(
     ``name[kind]``.
     """
     work = full.copy()
-    joint_first = _make_names_unique(
-        work, lambda i: (work.frames[i].type != pin.FrameType.JOINT, _rank(work.frames[i].type))
-    )
+    joint_first = unique_frame_names(work)
     tool_name = work.frames[tool_id].name
     lock_ids = [i for i in range(1, full.njoints) if full.names[i] not in chain]
     try:
@@ -751,10 +773,7 @@ def _reduce(
         ) from e
     model = _revolute_for_continuous(model)
     tid = next(i for i, f in enumerate(model.frames) if f.name == tool_name)
-    for i, frame in enumerate(model.frames):
-        if frame.name in joint_first:
-            frame.name = joint_first[frame.name]
-            model.frames[i] = frame
+    restore_frame_names(model, joint_first)
     _make_names_unique(model, lambda i: (i != tid, _rank(model.frames[i].type)))
     return model, tid
 

@@ -46,6 +46,18 @@ def _inside(robot: Robot, q: np.ndarray, T: float, limits: JointLimits) -> None:
     assert np.all(np.abs(vel) <= limits.velocity * (1 + 1e-9))
 
 
+def _preferred_start_pinned(problem):
+    """``problem`` with its preferred start as ``planner.seed``: the nominal is planned
+    from that start alone (without a seed, other starts are tried where it fails)."""
+    import dataclasses
+
+    from mjplan.nominal import find_start
+
+    robot, traj = problem.robot, problem.trajectory
+    start = find_start(robot, problem.task, traj.via[0], problem.settings, None)
+    return dataclasses.replace(problem, seed=start)
+
+
 def _two_joints() -> JointLimits:
     """Joint a: position, speed limits; joint b (prismatic): speed and acceleration only."""
     return JointLimits(
@@ -220,19 +232,20 @@ def test_the_speed_a_speed_limit_error_names_is_checked_where_its_estimate_is_lo
         },
         "planner": {"period": 0.001},
     }
+    cfg = ROOT / "configs" / "cfg.yaml"
+    # speeds[1] (0.0696 m/s) is below the speed named already: only speeds[0] is to lower
     with pytest.raises(
         LimitError,
         match=r"too fast .* \(the blend at via point 1\): torso_lift_joint would need .* it fits "
-        r"at (0\.\d+) m/s instead of 0\.177 m/s \(lower trajectory\.speeds\[0\] and "
-        r"trajectory\.speeds\[1\]; planned again at that speed: the nominal keeps the position "
-        r"and speed limits\)",
-    ) as e:
-        plan(build_config(data, ROOT / "configs" / "cfg.yaml"), optimize=False)
+        r"at (0\.\d+) m/s instead of 0\.177 m/s \(lower trajectory\.speeds\[0\]; planned "
+        r"again at that speed: the nominal keeps the position and speed limits\)",
+    ) as e:  # from the middle of the strokes (other starts, tried without a seed, plan it)
+        plan(_preferred_start_pinned(build_config(data, cfg)), optimize=False)
     fit = e.value.fit_speed
     assert fit is not None and fit < 0.95 * 0.1767
     # what it says holds: with segment 0 at that speed every sample keeps the speed limits
     data["trajectory"]["speeds"][0] = fit
-    result = plan(build_config(data, ROOT / "configs" / "cfg.yaml"), optimize=False)
+    result = plan(_preferred_start_pinned(build_config(data, cfg)), optimize=False)
     lim = result.problem.settings.limits_of(result.problem.robot)
     _inside(result.problem.robot, result.q, 0.001, lim)
     assert (
@@ -475,6 +488,21 @@ def test_a_continuous_joint_turns_past_a_full_circle():
     assert np.all(nom.q[:, bounded] <= lim.upper[bounded])
 
 
+@pytest.mark.parametrize("seed, index", [(1, 24), (0, 10), (2, 71)])
+def test_a_path_too_fast_from_the_preferred_start_plans_from_another(seed, index):
+    """Three of the gantry paths below, refused from the middle of the strokes (a stage
+    held at its stroke end), plan from another start pose on their first via point: on
+    the path at every sample and inside the limits."""
+    from conftest import bench_random_problem
+
+    result = plan(bench_random_problem("gantry_arm", seed, index), optimize=False)
+    assert result.nominal.starts_tried > 1
+    p = result.problem
+    lim = p.settings.limits_of(p.robot)
+    _inside(p.robot, result.q, p.settings.period, lim)
+    assert _fk_errors(p.robot, p.task, result.q, result.nominal.x).max() <= 1e-8
+
+
 @pytest.mark.parametrize("seed, index", [(1, 14), (1, 24), (0, 10), (2, 71)])
 def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index):
     """bench_random's gantry paths that are too fast where a stage is held at its stroke
@@ -486,7 +514,7 @@ def test_a_speed_error_names_a_joint_that_needs_more_than_its_limit(seed, index)
 
     from conftest import bench_random_problem
 
-    problem = bench_random_problem("gantry_arm", seed, index)
+    problem = _preferred_start_pinned(bench_random_problem("gantry_arm", seed, index))
     with pytest.raises(LimitError, match="too fast for the joint speed limits") as e:
         plan(problem, optimize=False)
     v = e.value.violation

@@ -212,3 +212,78 @@ def test_a_kernel_compiled_with_an_edited_callee_is_compiled_again(tmp_path):
     assert error() != first
     dense.write_text(original)
     assert error() == first
+
+
+_KINOVA_AXIS = {  # a sweep's path: from the middle of the strokes joint 4 rides its limit
+    "robot": {"example": "kinova"},
+    "task_space": "axis",
+    "tool_axis": [0.0, 0.0, 1.0],
+    "trajectory": {
+        "via": [
+            [-0.0766541, 0.2284762, 0.6315448, 0.1185495, 0.5703201, 0.8128229],
+            [0.0921564, 0.2702014, 0.6816102, -0.3782052, 0.5482105, 0.7459397],
+            [0.185483, 0.151158, 0.8078263, -0.6091864, 0.7511563, 0.2542757],
+        ],
+        "speeds": [0.1, 0.1],
+        "blend_radius": 0.02,
+        "start_at_rest": True,
+        "end_at_rest": True,
+    },
+    "planner": {"period": 0.001},
+    "limits": {"position": {"j2s6s200_joint_1": [2.8, 3.8], "j2s6s200_joint_4": [2.5, 4.0]}},
+}
+
+
+def _built(data: dict):
+    from mjplan.config import from_dict
+    from mjplan.planner import build, check_reachable
+
+    problem = build(from_dict(data, "test.yaml"))
+    return problem, check_reachable(problem)[0]
+
+
+def test_a_path_the_preferred_start_cannot_follow_plans_from_another():
+    from mjplan.limits import LimitError
+    from mjplan.nominal import other_starts, plan_nominal_from_a_start, tracking_errors
+
+    problem, start = _built(_KINOVA_AXIS)
+    robot, task, traj, settings = problem.robot, problem.task, problem.trajectory, problem.settings
+    with pytest.raises(LimitError):
+        plan_nominal(robot, task, traj, None, settings, q_start=start, check_hint=False)
+    nom = plan_nominal_from_a_start(robot, task, traj, settings, start)
+    assert nom.starts_tried >= 2
+    others = other_starts(robot, task, traj.via[0], settings, start)
+    np.testing.assert_array_equal(nom.q_start, others[nom.starts_tried - 2])
+    lim = settings.limits_of(robot)
+    assert np.all(nom.q >= lim.lower) and np.all(nom.q <= lim.upper)
+    # every sample on the path, by Pinocchio's forward kinematics, the first included
+    x = traj.sample(nom.t).value
+    assert tracking_errors(robot, task, nom.q, x).max() < 1e-9
+    assert np.linalg.norm(task.error(task.value(robot.placement(nom.q[0])), x[0])) < 1e-9
+    # the other starts are distinct poses on the first via point, inside the limits
+    for q in others:
+        assert np.linalg.norm(task.error(task.value(robot.placement(q)), traj.via[0])) < 1e-9
+        assert np.all(q >= lim.lower) and np.all(q <= lim.upper)
+        assert np.abs(q - start).max() > 1e-3
+
+
+def test_a_path_no_start_can_follow_says_how_many_were_tried():
+    from mjplan.limits import LimitError
+    from mjplan.nominal import other_starts, plan_nominal_from_a_start
+
+    data = {
+        **_KINOVA_AXIS,
+        "limits": {"velocity": {f"j2s6s200_joint_{i}": 0.05 for i in (1, 2, 3)}},
+    }
+    problem, start = _built(data)
+    robot, task, traj, settings = problem.robot, problem.task, problem.trajectory, problem.settings
+    count = len(other_starts(robot, task, traj.via[0], settings, start))
+    assert count >= 2
+    with pytest.raises(LimitError) as alone:
+        plan_nominal(robot, task, traj, None, settings, q_start=start, check_hint=False)
+    with pytest.raises(LimitError) as info:
+        plan_nominal_from_a_start(robot, task, traj, settings, start, check_hint=False)
+    assert str(info.value) == (
+        f"{alone.value}; planned from {count} other start poses on via point 0 too, it fails "
+        "from each"
+    )

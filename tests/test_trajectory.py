@@ -293,3 +293,22 @@ def test_held_to_caps_only_the_segments_named():
     assert np.array_equal(held.speeds, expected)
     # a cap above a segment's speed leaves it as it is
     assert np.array_equal(traj.held_to([0, 1], 10 * max(traj.speeds)).speeds, traj.speeds)
+
+
+def test_a_speed_hint_names_only_the_speeds_above_it():
+    # mobile base + UR5 (a sweep): "lower trajectory.speeds[1] and trajectory.speeds[2]"
+    # to 0.204 m/s, with speeds[1] at 0.165 already
+    traj = TaskTrajectory.lspb(
+        TaskSpace("position"),
+        [[0, 0, 0], [0.3, 0, 0], [0.3, 0.3, 0], [0.6, 0.3, 0]],
+        [0.165, 0.165, 0.4],
+        0.05,
+    )
+    assert traj.speed_keys((1, 2), 0.204) == "trajectory.speeds[2]"
+    assert traj.speed_keys((1, 2), 0.1) == "trajectory.speeds[1] and trajectory.speeds[2]"
+    assert traj.speed_keys((1, 2)) == "trajectory.speeds[1] and trajectory.speeds[2]"
+    assert traj.speed_keys((0, 1), 0.3) == "trajectory.speeds[0] and trajectory.speeds[1]"
+    # and what held_to does at that speed is what the hint says to do
+    held = traj.held_to((1, 2), 0.204)
+    changed = [i for i, (a, b) in enumerate(zip(traj.speeds, held.speeds, strict=True)) if a != b]
+    assert [f"trajectory.speeds[{i}]" for i in changed] == ["trajectory.speeds[2]"]

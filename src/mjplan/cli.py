@@ -64,7 +64,13 @@ def summary(result: PlanResult) -> str:
         f"tracking error {nom.tracking_error:.2e} (nominal), "
         f"{result.plan_tracking_error:.2e} (plan) [m or rad]",
         *_path_line(p),
-        f"start      {_vector(nom.q_start)} [rad or m]",
+        f"start      {_vector(nom.q_start)} [rad or m]"
+        + (
+            f"; from the preferred pose the nominal could not follow the path: start "
+            f"{nom.starts_tried} tried (planner.seed chooses one)"
+            if nom.starts_tried > 1
+            else ""
+        ),
         f"limits     plan uses {_usage(result)}"
         + (f"; nominal held at a limit on {nom.saturated} samples" if nom.saturated else ""),
         "",

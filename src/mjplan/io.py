@@ -192,6 +192,7 @@ def report_dict(
             "tracking_error": result.nominal.tracking_error,
             "filter_error": result.nominal.filter_error,
             "saturated_samples": result.nominal.saturated,
+            "starts_tried": result.nominal.starts_tried,
             "limit_fractions": usage_dict(result.usage_nominal, p.robot.joint_names),
         },
         "optimized": {

@@ -50,7 +50,14 @@ from mjplan._jit import njit
 from mjplan.config import MAX_SAMPLES, ConfigError
 from mjplan.dense import chol, chol_apply, chol_solve, mul_bt, sym_bt
 from mjplan.exceptions import MjplanError, ShapeError
-from mjplan.ik import REACH_TOL, IkResult, UnreachableError, start_pose
+from mjplan.ik import (
+    REACH_TOL,
+    IkResult,
+    UnreachableError,
+    random_configurations,
+    reach,
+    start_pose,
+)
 from mjplan.kinematics import (
     kernel_constants,
     state_error_jacobian,
@@ -215,6 +222,8 @@ class NominalTrajectory:
             :meth:`TaskTrajectory.sample` gives them, or None: the windows take theirs
             from here instead of sampling the trajectory again (a pose trajectory's
             samples cost a pose window about a tenth of its time).
+        starts_tried: The start poses the nominal was planned from, this one last: 1 for
+            the preferred start (:func:`plan_nominal_from_a_start`).
     """
 
     t: FloatArray
@@ -227,6 +236,7 @@ class NominalTrajectory:
     saturated: int = 0
     errors: FloatArray | None = None
     xd: FloatArray | None = None
+    starts_tried: int = 1
 
 
 class TrackingError(MjplanError):
@@ -368,6 +378,94 @@ def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> Unrea
         residual=res.residual,
         pinned=pinned,
     )
+
+
+#: Other start poses on the first via point the nominal is planned from when it cannot
+#: follow the path from the preferred one (and no ``planner.seed`` names that).
+OTHER_STARTS = 6
+
+#: Two starts closer than this (the preference's distance: in half-strokes) are one.
+_SAME_START = 0.1
+
+
+def other_starts(
+    robot: Robot,
+    task: TaskSpace,
+    x0: ArrayLike,
+    settings: NominalSettings,
+    first: FloatArray,
+    count: int = OTHER_STARTS,
+) -> list[FloatArray]:
+    """Up to ``count`` more poses on the first via point inside the limits, unlike ``first``.
+
+    Each is reached by the bounded solver from a seeded random pose (the same ones each
+    run), not drawn toward the preferred pose (which would bring most back to ``first``);
+    they come nearest the preferred pose first, and poses within :data:`_SAME_START` of
+    ``first`` or of one another count once.
+    """
+    lim = settings.limits_of(robot)
+    x = task.check_value(x0, "first via point")
+    q_pref, weights = preference(robot, settings, None)
+    rng = np.random.default_rng(0)
+    found: list[FloatArray] = []
+    for q0 in random_configurations(lim.lower, lim.upper, 4 * count, rng):
+        res = reach(robot, task, x, lim.lower, lim.upper, [q0], random_starts=0)
+        if not res.reached:
+            continue
+        if all(np.sqrt(weights @ (res.q - f) ** 2) >= _SAME_START for f in [first, *found]):
+            found.append(res.q)
+    found.sort(key=lambda q: float(weights @ (q - q_pref) ** 2))
+    return found[:count]
+
+
+def plan_nominal_from_a_start(
+    robot: Robot,
+    task: TaskSpace,
+    trajectory: TaskTrajectory,
+    settings: NominalSettings,
+    start: FloatArray,
+    *,
+    check_hint: bool = True,
+) -> NominalTrajectory:
+    """:func:`plan_nominal` from ``start``, else from :func:`other_starts`, the first that plans.
+
+    The preferred start is a guess (the middle of the strokes): from it a joint can drift
+    to a limit the path then needs it past, where another pose on the same via point
+    plans (a sweep's gantry and kinova paths, refused until ``planner.seed`` named one).
+    Only when none plans is the preferred start's error raised, its hint checked; it says
+    how many other starts were tried.
+
+    Raises:
+        LimitError, SingularityError, TrackingError: As :func:`plan_nominal`, from
+            ``start``, when no other start plans either.
+    """
+    retry = (LimitError, SingularityError, TrackingError)
+    try:
+        return plan_nominal(
+            robot, task, trajectory, None, settings, q_start=start, check_hint=False
+        )
+    except retry as e:
+        first = e
+    others = other_starts(robot, task, trajectory.via[0], settings, start)
+    for k, q0 in enumerate(others):
+        try:
+            nominal = plan_nominal(
+                robot, task, trajectory, None, settings, q_start=q0, check_hint=False
+            )
+        except retry:
+            continue
+        return replace(nominal, starts_tried=k + 2)
+    if check_hint:
+        try:
+            plan_nominal(robot, task, trajectory, None, settings, q_start=start)
+        except retry as e:
+            first = e
+    if others:
+        first.args = (
+            f"{first.args[0]}; planned from {len(others)} other start poses on via point 0 "
+            "too, it fails from each",
+        )
+    raise first
 
 
 def plan_nominal(
@@ -685,12 +783,12 @@ def _speed_error(
 ) -> LimitError:
     """The error for a path too fast at ``time``: with ``hint``, or the estimate ``fit``."""
     place, segments = trajectory.where(time)
-    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     j = v.joint
     also = f" with {list(held)} held at their position limits" if held else ""
     if hint is None:
         assert fit is not None
         fit_s, now_s = tell_apart(fit, now)
+        which = trajectory.speed_keys(segments, fit)
         hint = f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which})"
     if v.ratio > 1.0:
         what = (
@@ -742,13 +840,13 @@ def _checked_speed(
     segments = trajectory.where(err.time)[1]
     place = trajectory.primitive_index(err.time)
     now = max(float(speeds[s]) for s in segments)
-    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     speed = err.fit_speed
     tried: list[float] = []
     hint: str | None = None
     fit: float | None = None
     while len(tried) < SPEED_CHECKS and speed > 0.0:
         slower = trajectory.held_to(segments, speed)
+        which = trajectory.speed_keys(segments, speed)
         if not slower.duration / settings.period < MAX_SAMPLES:
             hint = (
                 f"it could fit only below {speed:.3g} m/s (lower {which}), where the path "
@@ -781,6 +879,7 @@ def _checked_speed(
         return err
     if hint is None:
         at = ", ".join(f"{s:.3g}" for s in tried)
+        which = trajectory.speed_keys(segments, tried[-1])
         hint = (
             f"it fits only below {tried[-1]:.3g} m/s (lower {which}; planned again at {at} "
             "m/s: too fast there each time)"

@@ -62,6 +62,7 @@ from mjplan.nominal import (
     NominalTrajectory,
     find_start,
     plan_nominal,
+    plan_nominal_from_a_start,
     preference,
     sample_count,
     tracking_errors,
@@ -581,15 +582,25 @@ def _plan_once(
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start
     t0 = time.perf_counter()
-    nominal = plan_nominal(
-        problem.robot,
-        problem.task,
-        problem.trajectory,
-        problem.seed,
-        problem.settings,
-        q_start=poses[0],
-        check_hint=check_hint,
-    )
+    if problem.seed is None:  # the preferred start is a guess: others are tried too
+        nominal = plan_nominal_from_a_start(
+            problem.robot,
+            problem.task,
+            problem.trajectory,
+            problem.settings,
+            poses[0],
+            check_hint=check_hint,
+        )
+    else:
+        nominal = plan_nominal(
+            problem.robot,
+            problem.task,
+            problem.trajectory,
+            problem.seed,
+            problem.settings,
+            q_start=poses[0],
+            check_hint=check_hint,
+        )
     nominal_s = time.perf_counter() - t0
     T = problem.settings.period
     Q = np.array(problem.settings.Q)
@@ -763,7 +774,6 @@ def _limit_error(
     )
     now = max(float(traj.speeds[s]) for s in segments) if traj.speeds is not None else None
     fit = fit_speed(v.kind, now, v.ratio) if now is not None else None
-    which = " and ".join(f"trajectory.speeds[{s}]" for s in segments)
     if fit is None or now is None:
         hint = (
             "no speed helps: move the path, choose another start (planner.seed), or keep "
@@ -772,13 +782,14 @@ def _limit_error(
     elif traj.blend_radii is None or _budgeted(problem):
         fit_s, now_s = tell_apart(fit, now)
         why = "a run with a time budget" if _budgeted(problem) else "a path without LSPB speeds"
+        which = traj.speed_keys(segments, fit)
         hint = (
             f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which}; an "
             f"estimate: {why} is not planned again to check it)"
         )
     else:
         until = time.perf_counter() + max(_HINT_MIN_S, HINT_TIMES * result.timings["total_s"])
-        hint, fit = _checked_hint(result, v, time_s, segments, now, which, replan, until)
+        hint, fit = _checked_hint(result, v, time_s, segments, now, replan, until)
     return LimitError(f"{head}; {hint}", v, time_s, fit)
 
 
@@ -793,7 +804,6 @@ def _checked_hint(
     time_s: float,
     segments: tuple[int, ...],
     now: float,
-    which: str,
     replan: Callable[[Problem, str], PlanResult],
     until: float,
 ) -> tuple[str, float | None]:
@@ -843,7 +853,7 @@ def _checked_hint(
     if best is not None:
         assert best.speed is not None
         fit_s, now_s = tell_apart(best.speed, now)
-        planned = f"lower {which}; planned again at that speed"
+        planned = f"lower {traj.speed_keys(segments, best.speed)}; planned again at that speed"
         if best.passes is None:
             return (
                 f"it fits at {fit_s} m/s instead of {now_s} m/s ({planned}: inside every limit)",
@@ -858,7 +868,9 @@ def _checked_hint(
     measured = f" (planned again at {tried} of the limit)" if trials else ""
     if not trials:  # planning again failed (another error): the estimate, unchecked
         speed = _next_speed(points, power)
-        fit_s, now_s = tell_apart(max(speed or 0.0, 0.5 * now), now)
+        about = max(speed or 0.0, 0.5 * now)
+        fit_s, now_s = tell_apart(about, now)
+        which = traj.speed_keys(segments, about)
         return (
             f"it would fit at about {fit_s} m/s instead of {now_s} m/s (lower {which}; an "
             "estimate: planning again at that speed failed)",
@@ -868,7 +880,7 @@ def _checked_hint(
     if nxt is not None and nxt >= 0.2 * now:
         return (
             f"it fits only below {trials[-1].speed:.3g} m/s, about {nxt:.3g} m/s by the rates "
-            f"measured{measured} (lower {which})",
+            f"measured{measured} (lower {traj.speed_keys(segments, nxt)})",
             None,
         )
     floor = min(t.here for t in trials)

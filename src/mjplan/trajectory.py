@@ -384,6 +384,19 @@ class TaskTrajectory:
         traj.fit = self.fit
         return traj
 
+    def speed_keys(self, segments: Iterable[int], speed: float | None = None) -> str:
+        """The config keys of the speeds of ``segments`` a hint says to lower to ``speed``.
+
+        Only those above ``speed`` (m/s; all when None, or when none is above it): a hint
+        said "lower trajectory.speeds[1] and trajectory.speeds[2]" to 0.204 m/s with
+        speeds[1] at 0.165 already.
+        """
+        segs = list(segments)
+        if speed is not None and self.speeds is not None:
+            above = [s for s in segs if float(self.speeds[s]) > speed]
+            segs = above or segs
+        return " and ".join(f"trajectory.speeds[{s}]" for s in segs)
+
     def held_to(self, segments: Iterable[int], speed: float) -> TaskTrajectory:
         """The same path with the speeds of ``segments`` at most ``speed`` [m/s].
 

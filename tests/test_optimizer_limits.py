@@ -275,12 +275,25 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     the window kept its nominal, at five times the plan's cost; started from the positions
     interpolated there, every window is spliced, inside the limits and on the path. The
     window at the fold ends on the mesh limit (its elements at the fold are at the largest
-    order and shortest length), at a sixth of the nominal's measure; the others converge."""
+    order and shortest length), at a sixth of the nominal's measure; the others converge.
+
+    On the time law it was found on: its flying end 0.35 of a period past a sample, not
+    stretched onto the next (TaskTrajectory.lspb's period). Stretched, its speeds 5.6e-5 lower,
+    the window at the fold keeps its nominal: the fold is that near."""
+    import dataclasses
+
     from conftest import bench_random_problem
 
     from mjplan.planner import plan
+    from mjplan.trajectory import TaskTrajectory
 
-    result = plan(bench_random_problem("rrrrr", 1, 29))
+    problem = bench_random_problem("rrrrr", 1, 29)
+    traj = problem.trajectory
+    assert traj.speeds is not None and traj.speed_factor < 1.0
+    as_found = TaskTrajectory.lspb(
+        problem.task, traj.via, traj.speeds, traj.blend_radii, start_at_rest=traj.start_at_rest
+    )
+    result = plan(dataclasses.replace(problem, trajectory=as_found))
     fold = next(r for r in result.window_results if abs(r.t0 - 0.97) < 5e-3)
     assert fold.stop in ("converged", "mesh_limit") and fold.samples is not None
     spliced = slice(fold.i0, fold.i_f + 1)  # the plan's own samples there, both measured

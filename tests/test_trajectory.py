@@ -312,3 +312,38 @@ def test_a_speed_hint_names_only_the_speeds_above_it():
     held = traj.held_to((1, 2), 0.204)
     changed = [i for i, (a, b) in enumerate(zip(traj.speeds, held.speeds, strict=True)) if a != b]
     assert [f"trajectory.speeds[{i}]" for i in changed] == ["trajectory.speeds[2]"]
+
+
+def test_a_path_that_does_not_end_at_rest_ends_on_a_sample_at_its_last_via_point():
+    # sampled at k T, a flying end stopped up to a period short of its last via point
+    # (0.2 mm on a sweep's fingertip path); now its speeds are lowered by a factor within
+    # T / duration of 1, so that it lasts a whole number of periods
+    task = TaskSpace("position")
+    via = [[0, 0, 0], [0.3, 0.1, 0], [0.35, 0.4, 0.1]]
+    T = 0.001
+    plain = TaskTrajectory.lspb(task, via, [0.36, 0.29], 0.05)
+    k = plain.duration / T
+    assert 0.2 < k - np.floor(k) < 0.8  # the plain one ends between two samples
+    traj = TaskTrajectory.lspb(task, via, [0.36, 0.29], 0.05, period=T)
+    n = round(traj.duration / T)
+    assert abs(traj.duration - n * T) < 1e-12 and n == np.ceil(k)
+    np.testing.assert_allclose(traj.speeds, [0.36, 0.29])  # as asked for
+    assert 1.0 - T / plain.duration < traj.speed_factor < 1.0
+    np.testing.assert_allclose(traj.duration, plain.duration / traj.speed_factor, rtol=1e-12)
+    last = traj.sample(np.array([n * T])).value[0]
+    np.testing.assert_allclose(last, via[-1], atol=1e-12)
+    short = plain.sample(np.array([np.floor(k) * T])).value[0]
+    assert np.linalg.norm(short - np.array(via[-1])) > 1e-5  # what it was
+    # the tool's speed on the straight part is the asked-for speed times the factor
+    t_mid = 0.25 * traj.duration
+    _, xd, _, _ = traj.at(t_mid)
+    np.testing.assert_allclose(np.linalg.norm(xd), 0.36 * traj.speed_factor, rtol=1e-9)
+    # it is kept through a change of speeds, and a path that ends at rest is as it was
+    slower = traj.with_speeds([0.2, 0.29])
+    assert abs(slower.duration / T - round(slower.duration / T)) < 1e-9
+    rest = TaskTrajectory.lspb(task, via, [0.36, 0.29], 0.05, end_at_rest=True, period=T)
+    assert rest.speed_factor == 1.0
+    assert (
+        rest.duration
+        == TaskTrajectory.lspb(task, via, [0.36, 0.29], 0.05, end_at_rest=True).duration
+    )

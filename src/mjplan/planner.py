@@ -326,6 +326,7 @@ def _trajectory(cfg: RunConfig) -> tuple[TaskTrajectory, TaskSpace]:
             tc.blend_radius,
             start_at_rest=tc.start_at_rest,
             end_at_rest=tc.end_at_rest,
+            period=cfg.planner.period,
         )
         return traj, task
     path = read_path_file(cfg)
@@ -344,6 +345,7 @@ def _trajectory(cfg: RunConfig) -> tuple[TaskTrajectory, TaskSpace]:
         tc.blend_radius,
         start_at_rest=tc.start_at_rest,
         end_at_rest=tc.end_at_rest,
+        period=cfg.planner.period,
     )
     return traj, task
 

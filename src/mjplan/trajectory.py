@@ -161,11 +161,12 @@ class TaskTrajectory:
         task: The task space.
         primitives: The pieces, in time order.
         via: The via points (task values) it was built from.
-        speeds: The tool speed of each segment [m/s] (None when built from primitives
-            without them).
+        speeds: The tool speed of each segment [m/s] as asked for (None when built from
+            primitives without them); the tool moves at ``speed_factor`` times it (below
+            1 only to end a path that does not end at rest on a sample: see ``period``).
         blend_radii: The blend radius at each interior via point [m] (None when built
-            from primitives), and ``start_at_rest``, ``end_at_rest``: how :meth:`lspb`
-            built it, so that :meth:`with_speeds` can build it again.
+            from primitives), and ``start_at_rest``, ``end_at_rest``, ``period``: how
+            :meth:`lspb` built it, so that :meth:`with_speeds` can build it again.
     """
 
     def __init__(
@@ -183,6 +184,8 @@ class TaskTrajectory:
         self.blend_radii: FloatArray | None = None  # set by lspb, as the two below
         self.start_at_rest = False
         self.end_at_rest = False
+        self.period: float | None = None  # set by lspb: a flying end lands on a sample
+        self.speed_factor = 1.0  # set by lspb: what the speeds are lowered by for that
         self._t0 = np.array([p.t0 for p in primitives])
         self._bases = np.array(
             [np.eye(3) if p.base is None else np.asarray(p.base, dtype=float) for p in primitives]
@@ -217,6 +220,7 @@ class TaskTrajectory:
         *,
         start_at_rest: bool = False,
         end_at_rest: bool = False,
+        period: float | None = None,
     ) -> TaskTrajectory:
         """Build the LSPB trajectory through via points.
 
@@ -229,6 +233,13 @@ class TaskTrajectory:
                 one per interior via point.
             start_at_rest: Ramp the speed up from 0 on the first segment.
             end_at_rest: Ramp the speed down to 0 on the last segment.
+            period: The plan's sample period T [s], or None. A path that does not end at
+                rest then has every speed lowered by the same factor (``speed_factor``),
+                less than ``T / duration`` away from 1, so that it lasts a whole number of
+                periods and its last sample is its last via point (sampled at ``k T``, it
+                stopped up to one period short: 0.2 mm on a sweep's fingertip path). A path
+                that ends at rest is sampled as it is: its last fraction of a period moves
+                the tool by about ``jerk T^3``.
 
         Raises:
             TrajectoryError: Fewer than two via points, equal consecutive via points, a
@@ -357,9 +368,20 @@ class TaskTrajectory:
                 t += dur
             if blended and seg < n_seg - 1:
                 t = _blend(prims, t, seg, delta_at[seg + 1], lengths, v, chart, rot_steps, rots)
+        if period is not None and not end_at_rest:
+            # every primitive lasts (a length) / (a speed): the factor c is exact
+            k = max(np.ceil(t / period - 1e-9), 1.0)
+            c = t / (k * period)
+            if c < 1.0 - 1e-12:
+                traj = cls.lspb(
+                    task, pts, v * c, radii, start_at_rest=start_at_rest, end_at_rest=False
+                )
+                traj.speeds, traj.speed_factor, traj.period = v.copy(), float(c), period
+                return traj
         traj = cls(task, prims, pts, v.copy())
         traj.blend_radii = radii.copy()
         traj.start_at_rest, traj.end_at_rest = start_at_rest, end_at_rest
+        traj.period = period
         return traj
 
     def with_speeds(self, speeds: ArrayLike) -> TaskTrajectory:
@@ -380,6 +402,7 @@ class TaskTrajectory:
             self.blend_radii,
             start_at_rest=self.start_at_rest,
             end_at_rest=self.end_at_rest,
+            period=self.period,
         )
         traj.fit = self.fit
         return traj
@@ -421,6 +444,7 @@ class TaskTrajectory:
         start_at_rest: bool = False,
         end_at_rest: bool = False,
         angle_tol: float = 1e-6,
+        period: float | None = None,
     ) -> TaskTrajectory:
         """Build the trajectory of a dense path (a CAM tool's output): lines, merged, blended.
 
@@ -439,6 +463,7 @@ class TaskTrajectory:
             start_at_rest: See :meth:`lspb`.
             end_at_rest: See :meth:`lspb`.
             angle_tol: Directions within this angle [rad] count as the same.
+            period: See :meth:`lspb`.
 
         Raises:
             TrajectoryError: As :meth:`lspb`, naming the point's row.
@@ -491,6 +516,7 @@ class TaskTrajectory:
             radii if radii.size else float(blend_radius),
             start_at_rest=start_at_rest,
             end_at_rest=end_at_rest,
+            period=period,
         )
         traj.fit = PathFit(
             points=len(pts),

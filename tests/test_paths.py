@@ -93,6 +93,12 @@ def test_a_path_file_plans_like_its_via_points(tmp_path):
     cfg = _config_with_file(tmp_path, "x,y,theta,speed\n" + rows + "\n")
     traj = build(cfg).trajectory
     np.testing.assert_allclose(traj.speeds, [0.5, 0.6, 0.7, 0.8])
+    # the last row starts no segment: its speed may be left empty (a sweep's CAM file)
+    blank = rows.rsplit(",", 1)[0] + ","
+    cfg = _config_with_file(tmp_path, "x,y,theta,speed\n" + blank + "\n")
+    again = build(cfg).trajectory
+    np.testing.assert_allclose(again.speeds, traj.speeds)
+    assert again.duration == traj.duration
 
 
 @pytest.mark.parametrize(
@@ -104,6 +110,7 @@ def test_a_path_file_plans_like_its_via_points(tmp_path):
         ("x,z\n1,0\n1.2,0\n", r"needs the columns \['x', 'y', 'theta'\] or \['x', 'y'\]"),
         ("x,y\n1,0\n1.2\n", r"line 3: 1 values for 2 columns"),
         ("x,y\n1,0\n1.2,abc\n", r"line 3: not a number"),
+        ("x,y,speed\n1,0,\n1.2,0,0.5\n1.3,0.1,\n", r"line 2: not a number"),
     ],
 )
 def test_bad_rows_are_named(tmp_path, csv, match):

@@ -617,14 +617,19 @@ def read_path_file(cfg: RunConfig) -> PathFile:
     col = {h: header.index(h) for h in header}
     points: list[tuple[float, ...]] = []
     speeds: list[float] = []
+    last_line = rows[-1][0]
     for line_no, text in rows[1:]:
         cells = [c.strip() for c in text.split(",")]
         if len(cells) != len(header):
             raise ConfigError(
                 f"{where}, line {line_no}: {len(cells)} values for {len(header)} columns"
             )
+        # the last row starts no segment: its speed may be left empty
+        given = [
+            h for h in header if not (h == "speed" and line_no == last_line and not cells[col[h]])
+        ]
         try:
-            values = {h: float(cells[col[h]]) for h in header}
+            values = {h: float(cells[col[h]]) for h in given}
         except ValueError as e:
             raise ConfigError(f"{where}, line {line_no}: not a number ({e})") from e
         bad = [h for h, v in values.items() if not math.isfinite(v)]

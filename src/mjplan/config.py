@@ -268,7 +268,9 @@ class PlannerConfig(_Section):
     period: float = _doc("interpolation period T [s]", 0.001, valid=Valid(0.0, 1.0, lo_open=True))
     Q: tuple[float, ...] | dict[str, float] | None = _doc(
         "joint weight diagonal: a list in joint order, or a mapping of joint names or "
-        "patterns (`stage_*`, `*`; the last match wins) to weights, the rest 1 (default: ones)",
+        "patterns (`stage_*`, `*`; the last match wins) to weights, the rest 1 (default: ones); "
+        "it weighs each joint's jerk in its own units (rad, m), so a URDF in millimetres "
+        "makes a prismatic joint's jerk 1e6 times heavier: give URDFs in metres",
         None,
         valid=POSITIVE,
     )
@@ -280,7 +282,8 @@ class PlannerConfig(_Section):
     )
     seed: tuple[float, ...] | None = _doc(
         "preferred start pose: the start is the pose on the first via point nearest to it "
-        "inside the limits (default: the middle of each stroke, or the penalty's dead zone)",
+        "inside the limits (default: the middle of each stroke, or the penalty's dead zone, "
+        "and up to 6 other poses where the nominal cannot follow the path from there)",
         None,
     )
     sigma_min: float = _doc(

@@ -151,3 +151,32 @@ def test_an_edited_path_file_makes_the_run_stale(tmp_path):
     (tmp_path / "path.csv").write_text(rows.replace("1.4,0.3", "1.4,-0.3"))
     with pytest.raises(RunMismatchError, match=r"another task trajectory .* 0\.6 off the run"):
         load_run(out, config=cfg.path)
+
+
+def test_a_run_an_older_mjplan_made_of_this_config_is_told_apart(tmp_path):
+    """An older mjplan stopped a path without an end at rest up to a period short of its last
+    via point, a sample fewer than this one gives: its run folders are not drawn with the
+    config (nor kept by a batch's resume), and the message says to plan them again rather
+    than to pass another config."""
+    from mjplan.batch import run_batch
+
+    rows = "x,y\n1.0,0.0\n1.4,0.0\n1.4,0.3\n"
+    cfg = _config_with_file(tmp_path, rows, speeds=[0.5])
+    out = tmp_path / "b"
+    (job,) = run_batch([cfg.path], out, optimize=False).jobs
+    run = out / job.name
+    assert job.status == "planned" and load_run(run, config=cfg.path).warnings == ()
+    # as the older mjplan wrote it: the last sample dropped
+    report = json.loads((run / "report.json").read_text())
+    assert report["samples"] > 5
+    for name in ("task.csv", "nominal.csv", "plan.csv"):
+        lines = (run / name).read_text().splitlines(keepends=True)
+        (run / name).write_text("".join(lines[:-1]))
+    report["samples"] -= 1
+    report["duration"] = round(report["duration"] - report["T"], 12)
+    (run / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    with pytest.raises(RunMismatchError, match=r"an older mjplan made it .*: plan it again"):
+        load_run(run, config=cfg.path)
+    (job,) = run_batch([cfg.path], out, optimize=False).jobs
+    assert job.status == "planned"  # not "up to date"
+    assert load_run(run, config=cfg.path).warnings == ()

@@ -322,7 +322,7 @@ def test_csv_numbers_are_python_reprs_and_read_back_exactly(tmp_path):
 
 def test_a_problem_made_in_code_refuses_what_a_config_would(rrrtt):
     """Problem.create checks the settings a config's ranges check, naming each value."""
-    from mjplan.exceptions import ShapeError
+    from mjplan.exceptions import ShapeError, TaskSpaceError
     from mjplan.planner import Problem
     from mjplan.tasks import TaskSpace
     from mjplan.trajectory import TaskTrajectory
@@ -343,3 +343,15 @@ def test_a_problem_made_in_code_refuses_what_a_config_would(rrrtt):
             Problem.create(rrrtt, planar, traj, **bad)
     with pytest.raises(ShapeError, match="built for the 'planar' task space, the problem's is"):
         Problem.create(rrrtt, TaskSpace("position"), traj)
+    # what build() refuses or makes of a config: a task direction RRRTT cannot move along,
+    # and a path without an end at rest lasting whole periods
+    position = TaskSpace("position")
+    line = TaskTrajectory.lspb(position, [(1, 0, 0), (1, 0.5, 0)], [1.0], 0.05)
+    with pytest.raises(TaskSpaceError, match="along z of the position task space"):
+        Problem.create(rrrtt, position, line)
+    flying = TaskTrajectory.lspb(planar, [(1, 0, 0), (1, 0.5, 0), (0.6, 0.5, 0)], [0.7, 1], 0.05)
+    assert abs(flying.duration / 0.001 - round(flying.duration / 0.001)) > 0.1
+    made = Problem.create(rrrtt, planar, flying, period=0.001).trajectory
+    assert made.period == 0.001 and made.speed_factor < 1.0
+    assert abs(made.duration / 0.001 - round(made.duration / 0.001)) < 1e-9
+    np.testing.assert_array_equal(made.speeds, flying.speeds)

@@ -38,7 +38,7 @@ from mjplan.io import (
     read_report,
     write_run,
 )
-from mjplan.planner import PlanResult, Problem, build, plan
+from mjplan.planner import PlanResult, Problem, build, plan, sample_count
 
 FORMAT_VERSION = 1
 
@@ -154,16 +154,21 @@ def _up_to_date(folder: Path, config: Path, problem: Problem, optimize: bool) ->
     """Whether ``folder`` holds a complete run of this config and model, planned as asked.
 
     A run made with ``optimize`` False (its plan the nominal) does not stand in for an
-    optimized one, nor the other way round.
+    optimized one, nor the other way round; nor does a run whose samples this config no
+    longer gives (an older mjplan stopped a path without an end at rest up to a period
+    short of its last via point, a sample fewer).
     """
     try:
         report = read_report(folder)
     except (MjplanError, OSError, ValueError):
         return False
+    T = problem.settings.period
     return bool(
         report.get("config_sha256") == config_digest(config)
         and report.get("model_sha256") == model_digest(problem.robot)
         and report.get("nominal_only") is (not optimize)
+        and report.get("T") == T
+        and report.get("samples") == sample_count(problem.trajectory.duration, T)
     )
 
 

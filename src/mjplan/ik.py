@@ -197,7 +197,8 @@ def require_task_rank(robot: Robot, task: TaskSpace, lower: FloatArray, upper: F
     at every pose: every path is then a singularity, and the nominal would advise moving it
     away from the workspace boundary. Checked on :data:`RANK_POSES` random poses inside the
     limits (seeded: the same answer each run); a robot that keeps the task's full rank at
-    any one of them passes.
+    any one of them passes. A pose where the Jacobian is not finite (the planar task's
+    angle, with the tool's x axis vertical) is not judged; with none judged it passes.
 
     Raises:
         TaskSpaceError: The Jacobian lost a rank at every pose tried; the message names the
@@ -209,8 +210,9 @@ def require_task_rank(robot: Robot, task: TaskSpace, lower: FloatArray, upper: F
         J6 = pin.computeFrameJacobian(
             robot.model, robot.data, q, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
         )
-        J = task.jacobian(np.asarray(J6), robot.data.oMf[robot.tool_frame_id].rotation)
-        if not np.isfinite(J).all():  # the planar angle of a vertical tool x axis
+        with np.errstate(all="ignore"):  # a warning on stderr would break the one line
+            J = task.jacobian(np.asarray(J6), robot.data.oMf[robot.tool_frame_id].rotation)
+        if not np.isfinite(J).all():  # the planar angle of a vertical tool x axis: no answer
             continue
         s = np.linalg.svd(J, compute_uv=False)
         if s[-1] > _RANK_RTOL * max(float(s[0]), 1e-300):
@@ -241,7 +243,7 @@ def require_task_rank(robot: Robot, task: TaskSpace, lower: FloatArray, upper: F
     raise TaskSpaceError(
         f"robot {robot.name!r} cannot move its tool frame {robot.tool_frame!r} along "
         f"{along} of the {task.name} task space in any pose: its task Jacobian has rank "
-        f"{rank} of {task.m} at each of {RANK_POSES} poses tried inside the limits; choose "
+        f"{rank} of {task.m} at each of {len(Js)} poses tried inside the limits; choose "
         "a task space whose every direction the robot moves in (a robot in the x-y plane: "
         "planar) or a tool frame that moves along it"
     )

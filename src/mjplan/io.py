@@ -183,6 +183,7 @@ def report_dict(
         "Q": list(p.settings.Q),
         "samples": int(result.nominal.t.size),
         "duration": float(result.nominal.t[-1]),
+        "speed_factor": p.trajectory.speed_factor,
         "limits": limits_dict(p.settings.limits_of(p.robot)),
         "q_start": result.nominal.q_start.tolist(),
         "nominal": {
@@ -1255,6 +1256,13 @@ def load_run(
 TASK_MATCH_TOL = 1e-9
 
 
+_OLDER = (
+    "the config file is the one it was made from (config_sha256 matches), so an older "
+    "mjplan made it (one that stopped a path without an end at rest up to a period short of "
+    "its last via point, a sample fewer): plan it again"
+)
+
+
 def _compare(
     report: dict[str, Any], problem: Problem, cfg: Path, run: Path, task: NDArray[np.float64]
 ) -> tuple[str, ...]:
@@ -1276,12 +1284,19 @@ def _compare(
     recorded = report.get("model_sha256")
     if recorded is not None:
         rows.append(("URDF (model_sha256)", model_digest(robot), recorded))
+    # the same file planned differently now: an older mjplan made the run
+    older = report.get("config_sha256") == config_digest(cfg)
     for what, here, there in rows:
         if here != there:
             raise RunMismatchError(
                 f"config {str(cfg)!r} gives {what} {short_repr(here)}, but run {str(run)!r} "
-                f"was made with {short_repr(there)}: it is not this run's config; pass the "
-                "right one with --config, or plan it again"
+                f"was made with {short_repr(there)}: "
+                + (
+                    _OLDER
+                    if older
+                    else "it is not this run's config; pass the right one "
+                    "with --config, or plan it again"
+                )
             )
     ref = problem.trajectory.sample(task[:, 0]).value
     gap = np.abs(ref - task[:, 1:]).max(axis=1) if ref.shape == task[:, 1:].shape else None
@@ -1293,8 +1308,13 @@ def _compare(
         )
         raise RunMismatchError(
             f"config {str(cfg)!r} gives another task trajectory (via points, speeds or blends: "
-            f"{where}) than run {str(run)!r} was made with: it is not this run's config; pass "
-            "the right one with --config, or plan it again"
+            f"{where}) than run {str(run)!r} was made with: "
+            + (
+                _OLDER
+                if older
+                else "it is not this run's config; pass the right one with "
+                "--config, or plan it again"
+            )
         )
     if report.get("config_sha256") not in (None, config_digest(cfg)):
         made = report.get("config_resolved")

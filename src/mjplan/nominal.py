@@ -384,8 +384,9 @@ def unreachable(robot: Robot, index: int, x: FloatArray, res: IkResult) -> Unrea
 #: follow the path from the preferred one (and no ``planner.seed`` names that).
 OTHER_STARTS = 6
 
-#: Two starts closer than this (the preference's distance: in half-strokes) are one.
-_SAME_START = 0.1
+#: Two starts closer than this (the preference's distance: in half-strokes, a whole turn
+#: of a continuous joint none) are one: poses of one branch a few tenths of a radian apart.
+_SAME_START = 0.25
 
 
 def other_starts(
@@ -401,20 +402,29 @@ def other_starts(
     Each is reached by the bounded solver from a seeded random pose (the same ones each
     run), not drawn toward the preferred pose (which would bring most back to ``first``);
     they come nearest the preferred pose first, and poses within :data:`_SAME_START` of
-    ``first`` or of one another count once.
+    ``first`` or of one another count once (the nearest of them stands for them).
     """
     lim = settings.limits_of(robot)
     x = task.check_value(x0, "first via point")
     q_pref, weights = preference(robot, settings, None)
+    turn = np.array(robot.continuous) & ~np.isfinite(lim.lower) & ~np.isfinite(lim.upper)
+
+    def apart(a: FloatArray, b: FloatArray) -> float:
+        d = a - b
+        d[turn] = (d[turn] + np.pi) % (2.0 * np.pi) - np.pi  # a whole turn is the same pose
+        return float(np.sqrt(weights @ d**2))
+
     rng = np.random.default_rng(0)
+    reached = [
+        res.q
+        for q0 in random_configurations(lim.lower, lim.upper, 4 * count, rng)
+        if (res := reach(robot, task, x, lim.lower, lim.upper, [q0], random_starts=0)).reached
+    ]
+    reached.sort(key=lambda q: apart(q, q_pref))  # nearest first, so it stands for its kind
     found: list[FloatArray] = []
-    for q0 in random_configurations(lim.lower, lim.upper, 4 * count, rng):
-        res = reach(robot, task, x, lim.lower, lim.upper, [q0], random_starts=0)
-        if not res.reached:
-            continue
-        if all(np.sqrt(weights @ (res.q - f) ** 2) >= _SAME_START for f in [first, *found]):
-            found.append(res.q)
-    found.sort(key=lambda q: float(weights @ (q - q_pref) ** 2))
+    for q in reached:
+        if all(apart(q, f) >= _SAME_START for f in [first, *found]):
+            found.append(q)
     return found[:count]
 
 
@@ -439,27 +449,25 @@ def plan_nominal_from_a_start(
         LimitError, SingularityError, TrackingError: As :func:`plan_nominal`, from
             ``start``, when no other start plans either.
     """
-    retry = (LimitError, SingularityError, TrackingError)
     try:
         return plan_nominal(
             robot, task, trajectory, None, settings, q_start=start, check_hint=False
         )
-    except retry as e:
-        first = e
+    except (LimitError, SingularityError, TrackingError) as e:
+        first: MjplanError = e
     others = other_starts(robot, task, trajectory.via[0], settings, start)
     for k, q0 in enumerate(others):
-        try:
+        try:  # only whether it plans: no hint is worked out for an error thrown away
             nominal = plan_nominal(
-                robot, task, trajectory, None, settings, q_start=q0, check_hint=False
-            )
-        except retry:
+                robot, task, trajectory, None, settings, q_start=q0, check_hint=False,
+                explain=False,
+            )  # fmt: skip
+        except MjplanError:
             continue
         return replace(nominal, starts_tried=k + 2)
-    if check_hint:
-        try:
-            plan_nominal(robot, task, trajectory, None, settings, q_start=start)
-        except retry as e:
-            first = e
+    speed_limited = np.isfinite(settings.limits_of(robot).velocity).any()
+    if check_hint and isinstance(first, LimitError) and speed_limited:  # as plan_nominal would
+        first = _checked_speed(robot, task, trajectory, settings, start, first)
     if others:
         first.args = (
             f"{first.args[0]}; planned from {len(others)} other start poses on via point 0 "
@@ -477,6 +485,7 @@ def plan_nominal(
     *,
     q_start: ArrayLike | None = None,
     check_hint: bool = True,
+    explain: bool = True,
 ) -> NominalTrajectory:
     """Run Algorithm 4.1 along a task trajectory, inside the joint limits.
 
@@ -502,6 +511,9 @@ def plan_nominal(
         check_hint: Check the speed a speed-limit error names by planning again at it
             (:func:`_checked_speed`, at most :data:`SPEED_CHECKS` times); False: the
             estimate alone.
+        explain: Sharpen a speed-limit error's estimate with a run without speed limits
+            (:func:`_segment_speed`); False: the failing sample's estimate, for an error
+            that is only asked whether it happens.
 
     Returns:
         The nominal trajectory.
@@ -576,7 +588,7 @@ def plan_nominal(
         ub = np.minimum(vmax, (hi - q) / T)
         lb = np.maximum(-vmax, (lo - q) / T)
         err = _limit_error(trajectory, limits, t[k], q, Js[k], w_inv, rhs, xd_ref[k], lb, ub, vmax)
-        if err.fit_speed is None or not np.isfinite(limits.velocity).any():
+        if err.fit_speed is None or not np.isfinite(limits.velocity).any() or not explain:
             # (the run without speed limits that sharpens the estimate has none)
             raise err
         sharp = _segment_speed(robot, task, trajectory, settings, start, err)

@@ -144,7 +144,8 @@ class Problem:
         Args:
             robot: The robot.
             task: The task space.
-            trajectory: The task trajectory (see :meth:`TaskTrajectory.lspb`).
+            trajectory: The task trajectory (see :meth:`TaskTrajectory.lspb`); an LSPB one
+                is rebuilt for ``period`` (:meth:`TaskTrajectory.at_period`).
             period: Interpolation period T [s].
             Q: Joint weight diagonal, in joint order or by joint name or pattern (see
                 :func:`joint_weights`; default: ones).
@@ -158,7 +159,8 @@ class Problem:
             workers: Processes for independent windows (default: one per core).
 
         Raises:
-            MjplanError: A bad setting, named.
+            MjplanError: A bad setting, named; a task space with a direction the tool
+                cannot move along (:func:`~mjplan.ik.require_task_rank`).
         """
         weights = joint_weights(robot, Q, "Q")
         pen = None
@@ -168,10 +170,10 @@ class Problem:
             pen = JointLimitPenalty(tuple(idx), tuple(lo), tuple(hi))
         joint_limits = limits or JointLimits.of_robot(robot)
         settings = NominalSettings(period, weights, gain=gain, penalty=pen, limits=joint_limits)
-        return cls(
+        problem = cls(
             robot,
             task,
-            trajectory,
+            trajectory.at_period(period),  # as build() makes it: a flying end on a sample
             settings,
             robot.check_q(seed, "seed") if seed is not None else None,
             threshold,
@@ -179,6 +181,8 @@ class Problem:
             replace(optimizer or OptimizerSettings(), limits=joint_limits),
             workers,
         )
+        require_task_rank(robot, task, joint_limits.lower, joint_limits.upper)
+        return problem
 
 
 def joint_weights(

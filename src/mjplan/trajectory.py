@@ -407,6 +407,26 @@ class TaskTrajectory:
         traj.fit = self.fit
         return traj
 
+    def at_period(self, period: float) -> TaskTrajectory:
+        """This path as :meth:`lspb` builds it for a plan sampled at ``period`` [s].
+
+        Itself when it was built so, or is not an LSPB trajectory; see ``period`` in
+        :meth:`lspb` (a path without an end at rest is made to last whole periods).
+        """
+        if self.blend_radii is None or self.speeds is None or self.period == period:
+            return self
+        traj = TaskTrajectory.lspb(
+            self.task,
+            self.via,
+            self.speeds,
+            self.blend_radii,
+            start_at_rest=self.start_at_rest,
+            end_at_rest=self.end_at_rest,
+            period=period,
+        )
+        traj.fit = self.fit
+        return traj
+
     def speed_keys(self, segments: Iterable[int], speed: float | None = None) -> str:
         """The config keys of the speeds of ``segments`` a hint says to lower to ``speed``.
 

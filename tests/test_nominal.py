@@ -287,3 +287,27 @@ def test_a_path_no_start_can_follow_says_how_many_were_tried():
         f"{alone.value}; planned from {count} other start poses on via point 0 too, it fails "
         "from each"
     )
+
+
+def test_the_run_says_from_which_start_it_planned(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from mjplan.cli import main
+
+    cfg = tmp_path / "kinova.yaml"
+    cfg.write_text(yaml.safe_dump(_KINOVA_AXIS))
+    out = tmp_path / "run"
+    assert main(["run", str(cfg), "--out", str(out), "--nominal-only"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("start"))
+    report = json.loads((out / "report.json").read_text())
+    k = report["nominal"]["starts_tried"]
+    assert k >= 2 and f"this is start {k} of those tried (planner.seed picks one)" in line
+    problem, start = _built(_KINOVA_AXIS)
+    from mjplan.nominal import other_starts
+
+    others = other_starts(
+        problem.robot, problem.task, problem.trajectory.via[0], problem.settings, start
+    )
+    np.testing.assert_allclose(report["q_start"], others[k - 2], rtol=0, atol=0)

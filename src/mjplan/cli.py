@@ -66,8 +66,8 @@ def summary(result: PlanResult) -> str:
         *_path_line(p),
         f"start      {_vector(nom.q_start)} [rad or m]"
         + (
-            f"; from the preferred pose the nominal could not follow the path: start "
-            f"{nom.starts_tried} tried (planner.seed chooses one)"
+            f"; the nominal could not follow the path from the preferred pose: this is "
+            f"start {nom.starts_tried} of those tried (planner.seed picks one)"
             if nom.starts_tried > 1
             else ""
         ),

@@ -183,3 +183,47 @@ def test_a_nominal_only_run_does_not_pass_for_an_optimized_one(tmp_path):
     assert report["windows"] and report["optimized"]["cost"] < report["nominal"]["cost"]
     (job,) = run_batch([cfg], out).jobs
     assert job.status == "up to date"
+
+
+def test_an_error_with_attributes_pickles_as_itself():
+    """A plan refused on a worker comes back pickled: pickle's default called the class
+    with ``args`` alone, and a LimitError or SingularityError did not unpickle at all
+    (``TypeError: missing ... required positional arguments``)."""
+    import pickle
+
+    from mjplan.exceptions import ConvergenceError
+    from mjplan.ik import UnreachableError
+    from mjplan.limits import LimitError, LimitViolation
+    from mjplan.nominal import SingularityError, TrackingError
+    from mjplan.optimize.manifold import ClosureError
+    from mjplan.qp import QpError
+
+    v = LimitViolation("velocity", 1, "joint2", 7, 3.0, 2.0, 1.5)
+    for e in (
+        LimitError("too fast", v, 0.5, 0.3, ("joint1",)),
+        UnreachableError("out of reach", 2, 0.1, ("joint3",)),
+        SingularityError("singular", 1.0, 2e-5),
+        TrackingError("off the path", 1.0, 1e-4, 2e-5),
+        ConvergenceError("no convergence", 1e-3),
+        QpError("infeasible", "PrimalInfeasible"),
+        ClosureError("closure", np.array([3, 4])),
+    ):
+        back = pickle.loads(pickle.dumps(e))
+        assert type(back) is type(e) and str(back) == str(e) and back.args == e.args
+        assert back.__dict__.keys() == e.__dict__.keys()
+        for key, value in e.__dict__.items():
+            assert np.array_equal(back.__dict__[key], value) or back.__dict__[key] == value
+
+
+def test_a_plan_refused_in_a_worker_process_is_reported_as_in_this_one(tmp_path):
+    from concurrent.futures import ProcessPoolExecutor
+
+    (cfg,) = _configs(tmp_path, 1)
+    data = yaml.safe_load(cfg.read_text())
+    data["limits"] = {"velocity": {f"joint{i}": 0.01 for i in range(1, 6)}}  # far too slow
+    cfg.write_text(yaml.safe_dump(data))
+    (here,) = run_batch([cfg], tmp_path / "here", optimize=False).jobs
+    assert here.status == "failed" and "speed limits" in here.error
+    with ProcessPoolExecutor(1) as pool:
+        (there,) = run_batch([cfg], tmp_path / "there", optimize=False, executor=pool).jobs
+    assert (there.status, there.error) == (here.status, here.error)

@@ -6,9 +6,28 @@ catch one type. Each message names the offending value and what would have been 
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class MjplanError(Exception):
-    """Root of every error raised by mjplan."""
+    """Root of every error raised by mjplan.
+
+    Every one pickles with its message and attributes, whatever its ``__init__`` takes: a
+    plan refused on a Dask worker or in a process pool reaches the caller as itself (a
+    ``LimitError`` with its violation), where pickle's default, calling the class with
+    ``args`` alone, raised ``TypeError: missing 3 required positional arguments``.
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuilt, (type(self), self.args, self.__dict__))
+
+
+def _rebuilt(cls: type[MjplanError], args: tuple[Any, ...], state: dict[str, Any]) -> MjplanError:
+    """An unpickled :class:`MjplanError`: made without its ``__init__``, then filled in."""
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
 
 
 class RobotModelError(MjplanError):

@@ -80,6 +80,18 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+def _python(code: str) -> subprocess.Popen[str]:
+    """``python -c code`` with this checkout's mjplan first on the path."""
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
 def _mjplan(*args: str, **kw: Any) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.Popen(
@@ -180,15 +192,8 @@ print("never stopped")
 
 
 def test_a_signal_whose_exception_is_lost_still_ends_the_command(reap: Any) -> None:
-    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     start = time.monotonic()
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _SWALLOWS],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    proc = _python(_SWALLOWS)
     reap(proc.pid)
     out, err = proc.communicate(timeout=10)
     assert 0.5 <= time.monotonic() - start < 5  # the grace period, and Python's start-up
@@ -213,14 +218,7 @@ console()
 
 
 def test_a_ctrl_c_while_the_command_loads_is_one_line(reap: Any) -> None:
-    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _INTERRUPTED_IMPORT],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    proc = _python(_INTERRUPTED_IMPORT)
     reap(proc.pid)
     out, err = proc.communicate(timeout=30)
     assert (proc.returncode, out, err) == (

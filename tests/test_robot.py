@@ -72,26 +72,33 @@ def test_an_example_robot_named_by_its_file_finds_its_meshes():
     assert len(meshes) > 3 and all(m.startswith(str(share)) for m in meshes)
 
 
-def test_a_mesh_given_relative_to_the_urdf_is_found_from_another_folder(tmp_path, monkeypatch):
-    """A mesh filename relative to the URDF resolves in the URDF's folder, whatever the
-    current folder (it could not be replayed: "Mesh meshes/base.dae could not be found")."""
+def _ur5_base_mesh(into):
+    """Copy ur5's base mesh (example-robot-data) to the file ``into``."""
     import shutil
 
     from mjplan.robot import example_urdf
 
     _, _, share = example_urdf("ur5")
     mesh = share / "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
-    (tmp_path / "robot" / "meshes").mkdir(parents=True)
-    shutil.copy(mesh, tmp_path / "robot" / "meshes" / "base.dae")
+    into.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(mesh, into)
+
+
+def _rrrtt_with_mesh(path, filename: str) -> None:
+    """Write rrrtt.urdf to ``path`` with a visual mesh ``filename`` on link1."""
     text = (URDF / "rrrtt.urdf").read_text()
     at = text.index(">", text.index('<link name="link1"')) + 1
-    text = (
-        text[:at]
-        + '<visual><geometry><mesh filename="meshes/base.dae"/></geometry></visual>'
-        + text[at:]
-    )
+    mesh = f'<visual><geometry><mesh filename="{filename}"/></geometry></visual>'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text[:at] + mesh + text[at:])
+
+
+def test_a_mesh_given_relative_to_the_urdf_is_found_from_another_folder(tmp_path, monkeypatch):
+    """A mesh filename relative to the URDF resolves in the URDF's folder, whatever the
+    current folder (it could not be replayed: "Mesh meshes/base.dae could not be found")."""
+    _ur5_base_mesh(tmp_path / "robot" / "meshes" / "base.dae")
     path = tmp_path / "robot" / "r.urdf"
-    path.write_text(text)
+    _rrrtt_with_mesh(path, "meshes/base.dae")
     (tmp_path / "elsewhere").mkdir()
     monkeypatch.chdir(tmp_path / "elsewhere")
     visual = Robot.from_urdf(path, "tool").geometry(pin.GeometryType.VISUAL)
@@ -104,25 +111,10 @@ def test_ros_package_path_comes_before_the_urdfs_own_folders(tmp_path, monkeypat
     """package://NAME resolves in ROS_PACKAGE_PATH before the URDF's ancestor folders,
     which are only a guess (Pinocchio searches every given folder before its
     ROS_PACKAGE_PATH: the copy beside the URDF won)."""
-    import shutil
-
-    from mjplan.robot import example_urdf
-
-    _, _, share = example_urdf("ur5")
-    mesh = share / "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
     for root in ("beside", "ros"):
-        (tmp_path / root / "pk" / "meshes").mkdir(parents=True)
-        shutil.copy(mesh, tmp_path / root / "pk" / "meshes" / "base.dae")
-    text = (URDF / "rrrtt.urdf").read_text()
-    at = text.index(">", text.index('<link name="link1"')) + 1
-    text = (
-        text[:at]
-        + '<visual><geometry><mesh filename="package://pk/meshes/base.dae"/></geometry></visual>'
-        + text[at:]
-    )
-    (tmp_path / "beside" / "pk" / "urdf").mkdir()
+        _ur5_base_mesh(tmp_path / root / "pk" / "meshes" / "base.dae")
     path = tmp_path / "beside" / "pk" / "urdf" / "r.urdf"
-    path.write_text(text)
+    _rrrtt_with_mesh(path, "package://pk/meshes/base.dae")
 
     def meshes() -> list[str]:
         visual = Robot.from_urdf(path, "tool").geometry(pin.GeometryType.VISUAL)

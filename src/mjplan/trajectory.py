@@ -395,17 +395,7 @@ class TaskTrajectory:
             raise TrajectoryError(
                 "only an LSPB trajectory (TaskTrajectory.lspb) has speeds to change"
             )
-        traj = TaskTrajectory.lspb(
-            self.task,
-            self.via,
-            speeds,
-            self.blend_radii,
-            start_at_rest=self.start_at_rest,
-            end_at_rest=self.end_at_rest,
-            period=self.period,
-        )
-        traj.fit = self.fit
-        return traj
+        return self._rebuilt(speeds, self.period)
 
     def at_period(self, period: float) -> TaskTrajectory:
         """This path as :meth:`lspb` builds it for a plan sampled at ``period`` [s].
@@ -415,10 +405,15 @@ class TaskTrajectory:
         """
         if self.blend_radii is None or self.speeds is None or self.period == period:
             return self
+        return self._rebuilt(self.speeds, period)
+
+    def _rebuilt(self, speeds: ArrayLike, period: float | None) -> TaskTrajectory:
+        """:meth:`lspb` again at ``speeds`` and ``period``: via points, blends, rests kept."""
+        assert self.blend_radii is not None
         traj = TaskTrajectory.lspb(
             self.task,
             self.via,
-            self.speeds,
+            speeds,
             self.blend_radii,
             start_at_rest=self.start_at_rest,
             end_at_rest=self.end_at_rest,

@@ -91,6 +91,7 @@ def main() -> None:
             for key, value in (
                 ("load + fit the file (build)", t_build),
                 ("start pose + reachability of every point", result.timings["start_s"]),
+                ("compiled kernels (once per process)", result.timings["kernels_s"]),
                 ("nominal", result.timings["nominal_s"]),
                 ("windows", result.timings["optimize_s"]),
                 ("total", total),

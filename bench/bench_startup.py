@@ -9,7 +9,7 @@ the cases alternating so that the machine's load falls on all alike:
 * ``python -c pass`` (the interpreter alone) and ``import mjplan``;
 * ``mjplan run CONFIG`` (default settings, the pool of workers): the process's wall time,
   the ``total_s`` its ``report.json`` records, and the phases inside one process (import of
-  the CLI's modules, ``build``, the nominal with the kernels' first load, the windows,
+  the CLI's modules, ``build``, the compiled kernels' load, the nominal, the windows,
   ``write_run``);
 * the same run with an empty cache folder (``MJPLAN_CACHE_DIR``): the first run of a URDF,
   which imports yourdfpy to validate it.
@@ -48,7 +48,8 @@ result = plan(problem)
 t3 = time.perf_counter()
 write_run(sys.argv[2], result, sys.argv[1])
 t4 = time.perf_counter()
-print(json.dumps({"imports": t1 - t0, "build": t2 - t1, "nominal": result.timings["nominal_s"],
+print(json.dumps({"imports": t1 - t0, "build": t2 - t1, "kernels": result.timings["kernels_s"],
+                  "nominal": result.timings["nominal_s"],
                   "windows": result.timings["windows_s"], "plan": t3 - t2, "write_run": t4 - t3}))
 """
 

@@ -164,7 +164,7 @@ def test_a_path_that_ends_at_rest_leaves_the_joints_at_rest_with_the_penalty_on(
 def test_a_kernel_compiled_with_an_edited_callee_is_compiled_again(tmp_path):
     """A cached kernel holds the kernels it calls; editing one of them makes it stale.
 
-    numba keys each function's cache by its own file. ``state_error_jacobian`` (in
+    numba keys each function's cache by its own file. ``task_error_jacobian`` (in
     ``kinematics.py``) calls ``mul_bt`` (in ``dense.py``) for a pose error: a copy of the
     package, its kernels cached, then ``mul_bt`` edited to return twice the product, must
     give another error in a fresh process, and the restored file the first one again.
@@ -177,27 +177,24 @@ def test_a_kernel_compiled_with_an_edited_callee_is_compiled_again(tmp_path):
     src = Path(__file__).resolve().parents[1] / "src" / "mjplan"
     pkg = tmp_path / "mjplan"
     shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("*.nbi", "*.nbc"))
-    urdf = Path(__file__).resolve().parents[1] / "urdf" / "planar6.urdf"
     code = (
-        "import sys, numpy as np\n"
-        "from mjplan.robot import Robot\n"
+        "import numpy as np\n"
         "from mjplan.tasks import TaskSpace\n"
-        "from mjplan.kinematics import kernel_constants, task_kernel_args, state_work, "
-        "state_error_jacobian\n"
-        "robot = Robot.from_urdf(sys.argv[1], tool_frame='tool')\n"
+        "from mjplan.kinematics import task_error_jacobian, task_kernel_args\n"
         "kind, chart, axis = task_kernel_args(TaskSpace('pose'))\n"
-        "q = np.linspace(0.1, 0.6, robot.nq)\n"
-        "e, J = np.zeros(6), np.zeros((6, robot.nq))\n"
+        "c, s = np.cos(0.4), np.sin(0.4)\n"
+        "R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])\n"
+        "Jv, Jw = np.zeros((3, 4)), np.zeros((3, 4))\n"
+        "e, J = np.zeros(6), np.zeros((6, 4))\n"
         "x = np.array([1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0])\n"
-        "state_error_jacobian(kind, q, x, chart, axis, kernel_constants(robot), "
-        "state_work(robot.nq), e, J)\n"
+        "task_error_jacobian(kind, R, np.zeros(3), Jv, Jw, x, chart, axis, e, J)\n"
         "print(repr(e[3:].tolist()))\n"
     )
 
     def error() -> str:
         env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
         out = subprocess.run(
-            [sys.executable, "-c", code, str(urdf)],
+            [sys.executable, "-c", code],
             capture_output=True, text=True, check=True, env=env, cwd=tmp_path,
         )  # fmt: skip
         return out.stdout.strip()
@@ -311,3 +308,40 @@ def test_the_run_says_from_which_start_it_planned(tmp_path, capsys):
         problem.robot, problem.task, problem.trajectory.via[0], problem.settings, start
     )
     np.testing.assert_allclose(report["q_start"], others[k - 2], rtol=0, atol=0)
+
+
+def test_the_kernels_loaded_before_a_plan_are_the_ones_it_runs():
+    """``kernels_s`` loads each compiled kernel with the argument types the plan calls it with.
+
+    A loader whose types differ (a read-only array, an int for a float) would compile a
+    second specialization in every fresh process, seconds each, inside the nominal's time:
+    a fresh process's plan must leave every kernel it ran with one signature, and the
+    nominal's own time must not hold that load.
+    """
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = (
+        "import json, sys\n"
+        "from mjplan.config import load_config\n"
+        "from mjplan.planner import build, plan\n"
+        "import mjplan._jit as jit\n"
+        "result = plan(build(load_config(sys.argv[1])))\n"
+        "sigs = {k.py_func.__name__: len(k.dispatcher.signatures) for k in jit._MARKED\n"
+        "        if k.dispatcher is not None and k.dispatcher.signatures}\n"
+        "print(json.dumps({'sigs': sigs, 'timings': result.timings}))\n"
+    )
+    env = {**__import__("os").environ, "PYTHONPATH": str(root / "src")}
+    for config in ("rrrtt_constrained", "panda_pose"):
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(root / "configs" / f"{config}.yaml")],
+            capture_output=True, text=True, check=True, env=env, cwd=root,
+        )  # fmt: skip
+        got = __import__("json").loads(out.stdout.strip().splitlines()[-1])
+        assert {"_filter", "_horner", "chain_kernel", "_newton_states"} <= set(got["sigs"])
+        assert set(got["sigs"].values()) == {1}, got["sigs"]
+        t = got["timings"]
+        parts = t["start_s"] + t["kernels_s"] + t["nominal_s"] + t["optimize_s"]
+        assert 0.0 < t["kernels_s"] and parts <= t["total_s"]

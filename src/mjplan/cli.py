@@ -121,7 +121,7 @@ def summary(result: PlanResult) -> str:
     tm = result.timings
     lines.append(
         f"time       nominal {tm['nominal_s']:.3f} s, optimizer {tm['optimize_s']:.3f} s, "
-        f"total {tm['total_s']:.3f} s"
+        f"total {tm['total_s']:.3f} s (compiled kernels loaded in {tm['kernels_s']:.3f} s)"
     )
     return "\n".join(lines)
 

@@ -512,44 +512,25 @@ def task_error_jacobian(
 
 @njit
 def state_work(n: int) -> tuple[Any, ...]:  # pragma: no cover - compiled
-    """Scratch arrays of :func:`state_error_jacobian` on n joints."""
+    """Scratch arrays of one state's task error and Jacobian on n joints.
+
+    ``(qjet, R, p, Jv, Jw, cw)``: :func:`chain_state` on the positions ``qjet[0, 0]``
+    writes the tool's ``R[0, 0]``, ``p[0, 0]`` and Jacobian rows ``Jv[0, 0]``, ``Jw[0, 0]``,
+    which :func:`task_error_jacobian` takes: what the nominal's filter and the closure's
+    Newton iteration evaluate at every step. The callers unpack this tuple and
+    :func:`kernel_constants`' once, before their loops, and call the two kernels
+    themselves: each unpacking of a tuple of arrays counts a reference to each array, and
+    a kernel called with 23 arrays passes each as its 9 or more fields, which together
+    made up half of a state's cost (1.5 us against 0.9 us on rrrrr's five joints).
+    """
     return (
-        np.zeros((1, 1, n)),  # the state as a jet of order 0
+        np.zeros((1, 1, n)),  # the state as a jet of order 0: its positions go in [0, 0]
         np.zeros((1, 1, 3, 3)),  # the tool's rotation
         np.zeros((1, 1, 3)),  # its position
         np.zeros((1, 1, 3, n)),  # the Jacobian's linear rows
         np.zeros((1, 1, 3, n)),  # its angular rows
         chain_work(1, n),
     )
-
-
-@njit
-def state_error_jacobian(
-    kind: int,
-    q: FloatArray,
-    x: FloatArray,
-    chart: FloatArray,
-    tool_axis: FloatArray,
-    chain: tuple[Any, ...],
-    work: tuple[Any, ...],
-    e: FloatArray,
-    J: FloatArray,
-) -> None:  # pragma: no cover - compiled; tested through the nominal and the closure
-    """Task error ``x (-) f(q)`` (into e) and task Jacobian (into J) at the positions q.
-
-    ``chain`` is :func:`kernel_constants`, ``work`` :func:`state_work`: what the nominal's
-    filter and the closure's Newton iteration evaluate at every step.
-    """
-    qjet, R, p, Jv, Jw, cw = work
-    for j in range(q.shape[0]):
-        qjet[0, 0, j] = q[j]
-    (revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom) = chain
-    # a plain int64, not the constant 0: numba compiles a callee once per argument type
-    chain_state(
-        qjet, np.int64(0), revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
-        tool_parent, binom, cw, R, p, Jv, Jw,
-    )  # fmt: skip
-    task_error_jacobian(kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x, chart, tool_axis, e, J)
 
 
 def jacobian_jets(robot: Robot, task: TaskSpace, qjet: FloatArray) -> FloatArray:

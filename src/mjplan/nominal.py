@@ -59,9 +59,10 @@ from mjplan.ik import (
     start_pose,
 )
 from mjplan.kinematics import (
+    chain_state,
     kernel_constants,
-    state_error_jacobian,
     state_work,
+    task_error_jacobian,
     task_kernel_args,
     task_value_jacobian,
 )
@@ -528,7 +529,7 @@ def plan_nominal(
             ``settings.sigma_min``; the message names the time and the value.
         TrackingError: A written sample is off the task by more than ``settings.track_tol``.
     """
-    n, m = robot.nq, task.m
+    n = robot.nq
     if len(settings.Q) != n:
         raise ShapeError(
             f"Q has {len(settings.Q)} entries; robot {robot.name!r} has {n} joints "
@@ -544,42 +545,13 @@ def plan_nominal(
         start = robot.check_q(q_start, "q_start")
     limits = settings.limits_of(robot)
 
-    K = settings.gain
-    penalty = settings.penalty if K > 0 else None
-    terms = penalty.terms() if penalty is not None else ()
     N = t.size
-    qs = np.empty((N, n))
-    qds = np.empty((N, n))
-    Js = np.zeros((N, m, n))
-    Es = np.zeros((N, m))
     xd_ref = np.ascontiguousarray(ref.xd[0])
     w_inv = 1.0 / np.array(settings.Q)  # W = Q^-1: J_Q^+ = W J^T (J W J^T)^-1
     lo, hi = limits.lower, limits.upper
     vmax = limits.velocity * (1.0 - SPEED_MARGIN)
-    kind, chart, tool_axis = task_kernel_args(task)
-    status, failed, saturated = _filter(
-        kind,
-        start.astype(float),
-        np.ascontiguousarray(ref.value),
-        xd_ref,
-        T,
-        w_inv,
-        lo,
-        hi,
-        vmax,
-        np.array([tm[0] for tm in terms], dtype=np.int64),
-        np.array([tm[1] for tm in terms], dtype=float),
-        np.array([tm[2] for tm in terms], dtype=float),
-        np.array([-K * tm[3] for tm in terms], dtype=float),
-        settings.ramp / T,
-        bool(trajectory.end_at_rest),
-        chart,
-        tool_axis,
-        kernel_constants(robot),
-        qs,
-        qds,
-        Js,
-        Es,
+    status, failed, saturated, qs, qds, Js, Es = _run_filter(
+        robot, task, settings, trajectory, start, ref.value, xd_ref, w_inv, limits, vmax
     )
     if status == 2:
         k = failed
@@ -647,6 +619,79 @@ def plan_nominal(
         errors=errors,
         xd=ref.xd,
     )
+
+
+def _run_filter(
+    robot: Robot,
+    task: TaskSpace,
+    settings: NominalSettings,
+    trajectory: TaskTrajectory,
+    start: FloatArray,
+    x_ref: FloatArray,
+    xd_ref: FloatArray,
+    w_inv: FloatArray,
+    limits: JointLimits,
+    vmax: FloatArray,
+) -> tuple[int, int, int, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Run :func:`_filter` over the samples of ``x_ref``; its status and what it wrote.
+
+    Returns:
+        ``(status, k, saturated, qs, qds, Js, Es)``: see :func:`_filter`.
+    """
+    n, m, N = robot.nq, task.m, x_ref.shape[0]
+    K = settings.gain
+    penalty = settings.penalty if K > 0 else None
+    terms = penalty.terms() if penalty is not None else ()
+    qs = np.empty((N, n))
+    qds = np.empty((N, n))
+    Js = np.zeros((N, m, n))
+    Es = np.zeros((N, m))
+    kind, chart, tool_axis = task_kernel_args(task)
+    status, failed, saturated = _filter(
+        kind,
+        start.astype(float),
+        np.ascontiguousarray(x_ref),
+        xd_ref,
+        settings.period,
+        w_inv,
+        limits.lower,
+        limits.upper,
+        vmax,
+        np.array([tm[0] for tm in terms], dtype=np.int64),
+        np.array([tm[1] for tm in terms], dtype=float),
+        np.array([tm[2] for tm in terms], dtype=float),
+        np.array([-K * tm[3] for tm in terms], dtype=float),
+        settings.ramp / settings.period,
+        bool(trajectory.end_at_rest),
+        chart,
+        tool_axis,
+        kernel_constants(robot),
+        qs,
+        qds,
+        Js,
+        Es,
+    )
+    return status, failed, saturated, qs, qds, Js, Es
+
+
+def load_kernels(
+    robot: Robot, task: TaskSpace, trajectory: TaskTrajectory, settings: NominalSettings
+) -> None:
+    """Load the nominal's compiled kernels into this process: numba, and each from its cache.
+
+    The trajectory's sampling (:func:`~mjplan.trajectory._horner`), the filter and the
+    chain's jets (the tracking check), each run once on one sample with the argument types
+    :func:`plan_nominal` gives them. Once per process: about 0.15 s of a fresh one (numba's
+    import alone is most of it), which a plan otherwise pays inside its first nominal.
+    """
+    ref = trajectory.sample(np.zeros(1))
+    limits = settings.limits_of(robot)
+    q = np.clip(np.zeros(robot.nq), limits.lower, limits.upper)
+    _run_filter(
+        robot, task, settings, trajectory, q, ref.value, np.ascontiguousarray(ref.xd[0]),
+        1.0 / np.array(settings.Q), limits, limits.velocity * (1.0 - SPEED_MARGIN),
+    )  # fmt: skip
+    tracking_errors(robot, task, q[None], ref.value)
 
 
 def _sigma_min(J: FloatArray) -> float:
@@ -1117,7 +1162,13 @@ def _filter(
     """
     N, m, n = Js.shape
     inv_T = 1.0 / T
-    q = q0.copy()
+    # unpacked once, and the two kernels called here: see state_work
+    revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom = chain
+    qjet, R, p, Jv, Jw, cw = state_work(n)
+    q = qjet[0, 0]  # the filter's state: the positions chain_state evaluates
+    for j in range(n):
+        q[j] = q0[j]
+    zero = np.int64(0)  # not the constant 0: numba compiles a callee once per argument type
     qd = np.zeros(n)
     corr = np.zeros(n)
     h = np.zeros(n)
@@ -1133,14 +1184,19 @@ def _filter(
     qd_task = np.zeros(n)
     corr_task = np.zeros(n)
     saturated = 0
-    work = state_work(n)
     for k in range(N):
         if k:
             for j in range(n):
                 q[j] += T * qd[j]
         J = Js[k]
         e = Es[k]
-        state_error_jacobian(kind, q, x_ref[k], chart, tool_axis, chain, work, e, J)
+        chain_state(
+            qjet, zero, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, cw, R, p, Jv, Jw,
+        )  # fmt: skip
+        task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x_ref[k], chart, tool_axis, e, J
+        )
         for r in range(m):
             rhs[r, 0] = xd_ref[k, r] + (e[r] * inv_T if k else 0.0)
             rhs[r, 1] = e[r]

@@ -68,6 +68,7 @@ from mjplan.nominal import (
     tracking_errors,
     unreachable,
 )
+from mjplan.nominal import load_kernels as load_nominal_kernels
 from mjplan.optimize.problem import load_kernels
 from mjplan.optimize.solver import SolveResult, solve
 from mjplan.optimize.window import OptimizerSettings, WindowResult, optimize_window
@@ -248,10 +249,11 @@ class PlanResult:
         inst_nominal: Instantaneous jerk cost of the nominal at every sample.
         nominal_cost: Integral cost and peak of the nominal.
         windows: The high-jerk windows.
-        timings: Wall-clock seconds per stage (``start_s``, ``nominal_s``, ``windows_s`` (the
-            windows alone: what ``optimizer.time_budget`` bounds; the closure's compiled
-            kernel is loaded just before, once per process), ``optimize_s`` (with
-            splicing and checking the plan), ``total_s``).
+        timings: Wall-clock seconds per stage (``start_s``, ``kernels_s`` (numba and the
+            compiled kernels the nominal and the windows run, loaded once per process: 0
+            in a process that planned before), ``nominal_s`` (the filter), ``windows_s``
+            (the windows alone: what ``optimizer.time_budget`` bounds), ``optimize_s``
+            (with splicing and checking the plan), ``total_s`` (all of them)).
         q: The plan: the nominal with every improved window spliced in, shape (N, n).
         inst_plan: Instantaneous jerk cost of the plan at every sample.
         plan_cost: Integral cost and peak of the plan.
@@ -587,6 +589,11 @@ def _plan_once(
     t_start = time.perf_counter()
     poses = check_reachable(problem)
     start_s = time.perf_counter() - t_start
+    # numba and the compiled kernels, loaded once per process, are timed apart from what
+    # they compute: a fresh process pays 0.1-0.2 s here, a process that planned before none
+    t_k = time.perf_counter()
+    load_nominal_kernels(problem.robot, problem.task, problem.trajectory, problem.settings)
+    kernels_s = time.perf_counter() - t_k
     t0 = time.perf_counter()
     if problem.seed is None:  # the preferred start is a guess: others are tried too
         nominal = plan_nominal_from_a_start(
@@ -620,7 +627,9 @@ def _plan_once(
         nominal.t, nominal.q, inst, problem.threshold, problem.lead, also=passing
     )
     if optimize and windows:
+        t_k = time.perf_counter()
         load_kernels(problem.robot, problem.task)  # once here, not in every worker
+        kernels_s += time.perf_counter() - t_k
     t1 = time.perf_counter()
     results = _optimize_windows(problem, nominal, windows, progress, nlp) if optimize else []
     windows_s = time.perf_counter() - t1
@@ -639,6 +648,7 @@ def _plan_once(
         windows=windows,
         timings={
             "start_s": start_s,
+            "kernels_s": kernels_s,
             "nominal_s": nominal_s,
             "windows_s": windows_s,
             "optimize_s": time.perf_counter() - t1,

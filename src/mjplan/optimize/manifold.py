@@ -29,10 +29,11 @@ from mjplan._jit import njit
 from mjplan.dense import chol, chol_apply, lu_solve, sym_bt
 from mjplan.exceptions import MjplanError
 from mjplan.kinematics import (
+    chain_state,
     jacobian_jets,
     kernel_constants,
-    state_error_jacobian,
     state_work,
+    task_error_jacobian,
     task_kernel_args,
     task_partials,
     task_value_jacobian,
@@ -200,8 +201,11 @@ def _newton_states(
     B, n = q.shape
     m = J_out.shape[1]
     nm = mi.size
-    work = state_work(n)
-    trial = np.zeros(n)
+    # unpacked once, and the two kernels called here: see state_work
+    revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p, tool_parent, binom = chain
+    qjet, R, p, Jv, Jw, cw = state_work(n)
+    trial = qjet[0, 0]  # the positions chain_state evaluates
+    zero = np.int64(0)  # not the constant 0: numba compiles a callee once per argument type
     e_t = np.zeros(m)
     J_t = np.zeros((m, n))
     d = np.zeros(n)
@@ -216,7 +220,15 @@ def _newton_states(
     for b in range(B):
         e = e_out[b]
         J = J_out[b]
-        state_error_jacobian(kind, q[b], x[b], chart, tool_axis, chain, work, e, J)
+        for j in range(n):
+            trial[j] = q[b, j]
+        chain_state(
+            qjet, zero, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R, tool_p,
+            tool_parent, binom, cw, R, p, Jv, Jw,
+        )  # fmt: skip
+        task_error_jacobian(
+            kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e, J
+        )
         norm = 0.0
         for r in range(m):
             norm += e[r] * e[r]
@@ -270,7 +282,13 @@ def _newton_states(
             for _ in range(halvings):
                 for j in range(n):
                     trial[j] = q[b, j] + alpha * (scale * d[j])
-                state_error_jacobian(kind, trial, x[b], chart, tool_axis, chain, work, e_t, J_t)
+                chain_state(
+                    qjet, zero, revolute, Rf, pf, axis, RfU, RfU2, RfI, Rf_axis, tool_R,
+                    tool_p, tool_parent, binom, cw, R, p, Jv, Jw,
+                )  # fmt: skip
+                task_error_jacobian(
+                    kind, R[0, 0], p[0, 0], Jv[0, 0], Jw[0, 0], x[b], chart, tool_axis, e_t, J_t
+                )
                 n_t = 0.0
                 w_t = 0.0
                 for r in range(m):

@@ -521,7 +521,8 @@ def state_work(n: int) -> tuple[Any, ...]:  # pragma: no cover - compiled
     :func:`kernel_constants`' once, before their loops, and call the two kernels
     themselves: each unpacking of a tuple of arrays counts a reference to each array, and
     a kernel called with 23 arrays passes each as its 9 or more fields, which together
-    made up half of a state's cost (1.5 us against 0.9 us on rrrrr's five joints).
+    made up a third of a state's cost (1.40-1.62 against 0.92-1.04 us on rrrrr's five
+    joints, measured side by side; ``bench/bench_kinematics.py`` prints the current one).
     """
     return (
         np.zeros((1, 1, n)),  # the state as a jet of order 0: its positions go in [0, 0]

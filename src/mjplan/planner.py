@@ -1178,7 +1178,9 @@ def _optimize_windows(
         except BaseException:
             _stop_pool(pool)
             raise
-        pool.shutdown(wait=True)
+        # every result is in: the workers exit on their own (7-12 ms of a fork's teardown on
+        # rrrrr_constrained, a seventh of a quarter budget), joined by the pool's thread
+        pool.shutdown(wait=False)
     finally:
         _FORKED_JOBS.clear()
     return [done[i] for i in range(len(jobs))]

@@ -780,3 +780,35 @@ def test_parallel_equals_serial():
     parallel = plan(dataclasses.replace(problem, workers=2))
     np.testing.assert_array_equal(serial.q, parallel.q)
     assert [r.status for r in serial.window_results] == [r.status for r in parallel.window_results]
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_a_retry_from_the_same_iterate_takes_the_step_a_fresh_build_takes(problems, name):
+    """After a rejected step the SQP retries from the same iterate with a smaller radius and
+    keeps the model, equalities, relaxation and limit rows of the step before: the retry's
+    step and predicted decrease are those of a step built from nothing at that radius, and
+    a new iterate (or the other model) is built anew, not taken from the kept parts."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(11)
+    z = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    ev = prob.evaluate(z)
+    weight = 1.0 if prob.violation(ev) == 0.0 else None
+    kept: list = []
+    first = solver._step(prob, ev, z, 1e-2, 1.0, weight=weight, reuse=kept)
+    assert first.d is not None and len(kept) == 1 and kept[0].ev is ev
+    parts = kept[0]
+    for radius in (2.5e-3, 1e-4):
+        fresh = solver._step(prob, ev, z, radius, 1.0, weight=weight)
+        again = solver._step(prob, ev, z, radius, 1.0, weight=weight, reuse=kept)
+        assert kept[0] is parts  # taken, not rebuilt
+        assert fresh.d is not None and again.d is not None
+        assert float(np.max(np.abs(again.d))) <= radius * (1 + 1e-6)
+        np.testing.assert_array_equal(again.d, fresh.d)
+        assert again.predicted == fresh.predicted
+    other = solver._step(prob, ev, z, 1e-4, 1.0, weight=weight, bend=False, reuse=kept)
+    assert kept[0] is not parts and kept[0].bend is False and other.d is not None
+    moved = prob.evaluate(z + first.d)
+    solver._step(prob, moved, z + first.d, 1e-4, 1.0, weight=weight, reuse=kept)
+    assert kept[0].ev is moved

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import clarabel
@@ -690,6 +690,30 @@ def _relaxed_step(
     return d
 
 
+@dataclass(frozen=True)
+class _StepParts:
+    """What a ``squared`` step takes from its iterate whatever the trust region's radius.
+
+    After a rejected step the SQP tries again from the same iterate with a smaller radius:
+    the model's Hessian and linear term, the equalities, the relaxation and the limit
+    rows are the same, so :func:`_step` keeps them here and only the trust box changes
+    (3 of 12 steps on rrrrr's QP-heavy windows).
+
+    Attributes:
+        ev: The iterate's evaluation. bend: Whether the model has the curvature term.
+        model: The model, with the box of the radius it was made for.
+        equalities: :func:`_equalities`. relaxation: :func:`_relax`, or None when the step
+            had none to make. rows: The limit rows, or None.
+    """
+
+    ev: Evaluation
+    bend: bool
+    model: _Model
+    equalities: tuple[FloatArray, FloatArray]
+    relaxation: _Relaxation | None
+    rows: tuple[FloatArray, FloatArray] | None
+
+
 def _step(
     problem: WindowProblem,
     ev: Evaluation,
@@ -701,6 +725,7 @@ def _step(
     enough: float | None = None,
     curvature: Curvature | None = None,
     bend: bool = True,
+    reuse: list[_StepParts] | None = None,
 ) -> _StepOutcome:
     """Solve one step's subproblem: the step d, the model's predicted decrease, and how.
 
@@ -715,16 +740,31 @@ def _step(
     away. Otherwise, when the bound's step lies inside the trust region and the limit rows,
     it is the subproblem's solution (:func:`_relaxed_step`), and Clarabel is not called
     either.
+
+    ``reuse``: a one-element list the caller keeps between steps (:class:`_StepParts`): a
+    ``squared`` step from the iterate of the step before it (``enough`` and ``weight`` the
+    same) takes its parts from there.
     """
-    model = _model(problem, ev, radius, t_prox, curvature, bend)
-    equalities = _equalities(problem, model, z)
-    zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
-    relaxation = None
-    if enough is not None and problem.objective == "squared" and zero_feasible:
-        relaxation = _relax(model, equalities)
-        if relaxation.bound <= enough:
-            return _StepOutcome(None, relaxation.bound, False)
-    rows = problem.limit_rows(ev) if weight is not None else None
+    squared = problem.objective == "squared"
+    kept = reuse[0] if reuse else None
+    if squared and not inequalities and kept is not None and kept.ev is ev and kept.bend == bend:
+        # the same model in a smaller trust box: _gauss_newton's box, radius / unit
+        model = replace(kept.model, box=radius / kept.model.step_scale)
+        equalities, relaxation, rows = kept.equalities, kept.relaxation, kept.rows
+        if relaxation is not None and enough is not None and relaxation.bound <= enough:
+            return _StepOutcome(None, relaxation.bound, False)  # pragma: no cover - returned before
+    else:
+        model = _model(problem, ev, radius, t_prox, curvature, bend)
+        equalities = _equalities(problem, model, z)
+        zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
+        relaxation = None
+        if enough is not None and squared and zero_feasible:
+            relaxation = _relax(model, equalities)
+            if relaxation.bound <= enough:
+                return _StepOutcome(None, relaxation.bound, False)
+        rows = problem.limit_rows(ev) if weight is not None else None
+        if reuse is not None and squared and not inequalities:
+            reuse[:] = [_StepParts(ev, bend, model, equalities, relaxation, rows)]
     if relaxation is not None:
         d = _relaxed_step(model, relaxation, rows)
         if d is not None:  # inside the limits at the iterate, so nothing is violated
@@ -793,6 +833,7 @@ def solve(
     t_prox = 1.0  # prox weight: 1/(2t) ||d||^2 relative to the cost; adapted by the ratio
     failures = 0
     t_step: float | None = None
+    reuse: list[_StepParts] = []  # the parts of the latest step, for a retry from its iterate
     for _ in range(max_iter):
         if t_step is not None:  # the previous step's duration
             step_s = time.perf_counter() - t_step
@@ -813,6 +854,7 @@ def solve(
                 enough=enough,
                 curvature=curvature,
                 bend=bend_in,
+                reuse=reuse,
             )
         except SolverError as e:
             # a subproblem Clarabel cannot finish: retry with a smaller step, then give up

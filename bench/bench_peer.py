@@ -41,6 +41,11 @@ The snap term makes the NLP stiffer, and IPOPT ends in a failed step on most win
 (printed as its status); where it ends more than 1 % above mjplan it fell short of the
 optimum, and the summary counts those windows.
 
+Where mjplan ends more than 1 % above the peer, the window is solved again by mjplan with
+the same settings, started from the peer's motion (``optimize_window``'s ``start``): each
+solver finds a local minimum, the one of the basin it starts in, and this tells a miss of
+the optimum from a start in another basin. It is printed below the window's row.
+
 Both windows are measured by the same function (:func:`mjplan.metrics.instantaneous_cost`
 on the spliced samples). Printed per window: the two costs and their ratio, both solve
 times and their ratio, and the peer's setup (building its NLP: the expression graph and
@@ -73,7 +78,7 @@ from mjplan.config import load_config
 from mjplan.limits import JointLimits, limit_usage
 from mjplan.metrics import Window, instantaneous_cost, jerk_samples, junction_steps
 from mjplan.nominal import tracking_errors
-from mjplan.optimize.window import WindowResult
+from mjplan.optimize.window import WindowResult, optimize_window
 from mjplan.planner import Problem, build, plan
 from mjplan.robot import Robot
 
@@ -370,6 +375,7 @@ def main() -> None:
     jumps: list[tuple[float, float]] = []
     jerk_ratios: list[float] = []
     setup_ratios: list[float] = []
+    restarts: list[float] = []  # mjplan from the peer's motion, over the peer's cost
     print(
         f"peer's ends: {args.ends}; objective: {args.objective}; "
         f"times: medians of {args.repeats} runs"
@@ -457,6 +463,32 @@ def main() -> None:
                 f"{jump[0] / peak[0]:11.3f} {jump[1] / peak[1]:10.3f}  {status}",
                 flush=True,
             )
+            if ours / theirs > 1.01:
+                again_w = optimize_window(
+                    problem.robot,
+                    problem.task,
+                    problem.trajectory,
+                    w,
+                    (nominal.t, nominal.q),
+                    Q,
+                    problem.optimizer,
+                    start=q_peer[w.i0 : w.i_f + 1],
+                )
+                if again_w.samples is None:
+                    print(f"{'':20s} from the peer's motion: no samples ({again_w.status})")
+                    continue
+                q_again = result.q.copy()
+                q_again[w.i0 : w.i_f + 1] = again_w.samples
+                cost = _squared(q_again, T, Q, w.i0, w.i_f) + _price(
+                    q_again, T, Q, w.i0, w.i_f, prices[k]
+                )
+                restarts.append(cost / theirs)
+                print(
+                    f"{'':20s} from the peer's motion: mjplan {cost:12.5g}, ratio "
+                    f"{cost / theirs:.4f} to the peer's, {again_w.solve_s:.3f} s "
+                    f"({again_w.status})",
+                    flush=True,
+                )
     within = sum(r <= 1.01 for r in cost_ratios)
     print()
     print(
@@ -464,6 +496,14 @@ def main() -> None:
         f"{within}; median cost ratio mjplan/peer {statistics.median(cost_ratios):.4f}, "
         f"worst {max(cost_ratios):.4f}"
     )
+    if restarts:
+        print(
+            f"of the {len(restarts)} windows more than 1 % above the peer, mjplan started from "
+            f"the peer's motion ends within 1 % of the peer's cost (or lower) on "
+            f"{sum(r <= 1.01 for r in restarts)} (ratios "
+            f"{', '.join(f'{r:.4f}' for r in restarts)}; where it does, the default start and "
+            f"the peer's found the minima of different basins)"
+        )
     short = sum(r < 0.99 for r in cost_ratios)
     print(
         f"the peer ended more than 1 % above mjplan on {short} windows (short of the optimum "

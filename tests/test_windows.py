@@ -435,6 +435,42 @@ def test_the_cubic_continuation_finds_the_better_minimum():
     assert multi.iterations[0].measured_objective == pytest.approx(min(first, cubic))
 
 
+def test_a_window_started_from_a_motion_ends_in_that_motions_basin():
+    """rrrrr_unconstrained, window 6.18 .. 6.88 s, default settings: the minimum-jerk start
+    ends in the higher of the window's two minima. Started from a motion in the lower one
+    (the samples the cubic continuation with Gauss-Newton steps ends at, see above), the
+    same settings end in the lower one; started from their own optimum, they stay there."""
+    problem, base, w = _window("rrrrr_unconstrained", 6.18)
+    s = problem.optimizer
+    Q = np.array(problem.settings.Q)
+    args = (problem.robot, problem.task, problem.trajectory, w, (base.nominal.t, base.nominal.q))
+    default = optimize_window(*args, Q, s)
+    lower = _optimize(problem, base, w, extra_starts=(3,), sqp_model="gauss_newton")
+    assert default.samples is not None and lower.samples is not None
+
+    def objective(r):
+        return r.iterations[r.kept].measured_objective
+
+    assert objective(lower) < 0.96 * objective(default)
+    started = optimize_window(*args, Q, s, start=lower.samples)
+    assert started.stop == "converged" and started.samples is not None
+    assert objective(started) < 0.96 * objective(default)
+    assert objective(started) == pytest.approx(objective(lower), rel=1e-2)
+    # the first mesh already starts there: its optimum is the lower basin's
+    first = started.iterations[0].measured_objective
+    assert first < 0.96 * default.iterations[0].measured_objective
+    again = optimize_window(*args, Q, s, start=default.samples)
+    assert objective(again) == pytest.approx(objective(default), rel=s.eps)
+    # the start is the window's samples, one row of every joint each
+    rows = w.i_f - w.i0 + 1
+    with pytest.raises(ShapeError, match=rf"start has shape \({rows - 1}, 5\).*\({rows}, 5\)"):
+        optimize_window(*args, Q, s, start=default.samples[1:])
+    bad = default.samples.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ShapeError, match="start has NaN or infinite joint positions"):
+        optimize_window(*args, Q, s, start=bad)
+
+
 def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps():
     """rrrrr_unconstrained, window 6.18 .. 6.88 s: Gauss-Newton's steps crawl in a
     shrinking trust region (most of them Clarabel QPs); with the secant estimate of the

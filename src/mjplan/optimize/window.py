@@ -401,6 +401,8 @@ class _Context:
     # of a window whose every iteration ended outside a limit (see _solve_priced)
     price_scale: float = 1.0
     _target: TaskSample | None = None
+    # the motion the first mesh starts from, at sample_times() (None: the minimum-jerk guess)
+    start: FloatArray | None = None
 
     def out_of_time(self) -> bool:
         """Whether the time left is no more than what a pass's end takes (:meth:`reserve`)."""
@@ -464,6 +466,7 @@ def optimize_window(
     *,
     deadline: float | None = None,
     target: TaskSample | None = None,
+    start: FloatArray | None = None,
 ) -> WindowResult:
     """Optimize one window (Algorithm 3.1) and sample the result at the window's samples.
 
@@ -484,12 +487,24 @@ def optimize_window(
         target: The task at the window's samples (``reference``'s times from
             ``window.i0`` to ``window.i_f``), as ``trajectory.sample`` gives it, when the
             caller has it (the nominal sampled it); None: sampled here.
+        start: A motion to start the first mesh from, in place of the minimum-jerk guess:
+            joint positions at the window's samples (``reference``'s times from
+            ``window.i0`` to ``window.i_f``), shape (i_f - i0 + 1, nq) [rad or m]. Its z
+            joints at the nodes (moved onto the boundary conditions) are the SQP's start
+            and its positions the closure's. The SQP finds a local minimum, and which one
+            depends on where it starts: a motion from elsewhere (a previous plan, another
+            solver's) starts it in that motion's basin.
 
     Returns:
         The result; its status says in words what stopped it, and ``samples`` is None when
         no mesh iteration could be sampled.
+
+    Raises:
+        ShapeError: ``start`` is not one row of finite joint positions per window sample.
     """
-    start = time.perf_counter()
+    t_start = time.perf_counter()
+    if start is not None:
+        start = _checked_start(start, window, robot.nq)
     J0 = task_value_jacobian(robot, task, window.start.q[None])[1][0]
     par = choose_z(J0, robot.nq - task.m)
     result = WindowResult(
@@ -502,6 +517,7 @@ def optimize_window(
     )
     ctx = _Context(robot, task, trajectory, window, reference, np.asarray(Q), settings, nlp, result)
     ctx._target = target  # the nominal's samples, when given: target() samples no more
+    ctx.start = start
     budget = "optimizer.time_budget"  # the key whose deadline binds, for the status
     if settings.window_time_budget is not None:
         own = time.time() + settings.window_time_budget
@@ -515,7 +531,7 @@ def optimize_window(
             f"not optimized: the time budget ({budget}) ran out before the window started; "
             "the nominal is kept",
         )
-        result.solve_s = time.perf_counter() - start
+        result.solve_s = time.perf_counter() - t_start
         return result
     try:
         first = _first_pass(ctx, par)
@@ -527,8 +543,22 @@ def optimize_window(
     if ctx.best is not None:
         result.samples = ctx.best.samples
         result.exact_peak = _exact_peak(ctx, ctx.best)
-    result.solve_s = time.perf_counter() - start
+    result.solve_s = time.perf_counter() - t_start
     return result
+
+
+def _checked_start(start: FloatArray, window: Window, nq: int) -> FloatArray:
+    """``optimize_window``'s ``start``, as floats, or a ShapeError naming what is wrong."""
+    q = np.asarray(start, dtype=float)
+    rows = window.i_f - window.i0 + 1
+    if q.shape != (rows, nq):
+        raise ShapeError(
+            f"start has shape {q.shape}: a window of samples {window.i0} .. {window.i_f} "
+            f"starts from one row of {nq} joint positions per sample, shape ({rows}, {nq})"
+        )
+    if not np.isfinite(q).all():
+        raise ShapeError("start has NaN or infinite joint positions: every one must be finite")
+    return q
 
 
 def _solve_priced(ctx: _Context, par: Parametrization) -> None:
@@ -587,7 +617,12 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             continue
         t = time.perf_counter()
         try:
-            if order == s.line_order:
+            if order == s.line_order and ctx.start is not None:
+                times = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
+                ts = ctx.sample_times()
+                z_given = np.stack([np.interp(times, ts, ctx.start[:, j]) for j in par.z], axis=1)
+                p = _solve_pass(ctx, mesh, par, z_given.reshape(-1), (ts, ctx.start))
+            elif order == s.line_order:
                 p = _solve_pass(ctx, mesh, par)
             else:
                 own = ctx.first_mesh(order, continuity=3)

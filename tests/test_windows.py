@@ -471,6 +471,31 @@ def test_a_window_started_from_a_motion_ends_in_that_motions_basin():
         optimize_window(*args, Q, s, start=bad)
 
 
+@pytest.mark.parametrize(("robot", "index"), [("planar6", 0), ("gantry_arm", 2)])
+def test_a_random_window_started_from_its_own_optimum_stays_there(robot, index):
+    """bench_random's paths on robots other than the thesis's: a window started from the
+    samples it ended at ends at the same objective (to the mesh's tolerance), on the path."""
+    from conftest import bench_random_problem
+
+    problem = bench_random_problem(robot, 0, index)
+    base = plan(problem, optimize=False)
+    assert base.windows, "the path no longer has a window"
+    w = max(base.windows, key=lambda w: w.tf - w.t0)
+    first = _optimize(problem, base, w)
+    assert first.samples is not None and first.kept is not None
+    Q = np.array(problem.settings.Q)
+    ref = (base.nominal.t, base.nominal.q)
+    args = (problem.robot, problem.task, problem.trajectory, w, ref, Q, problem.optimizer)
+    again = optimize_window(*args, start=first.samples)
+    assert again.samples is not None and again.kept is not None
+    a = first.iterations[first.kept].measured_objective
+    b = again.iterations[again.kept].measured_objective
+    assert b == pytest.approx(a, rel=10 * problem.optimizer.eps)
+    rows = slice(w.i0, w.i_f + 1)
+    track = tracking_errors(problem.robot, problem.task, again.samples, base.nominal.x[rows])
+    assert track.max() < 1e-9
+
+
 def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps():
     """rrrrr_unconstrained, window 6.18 .. 6.88 s: Gauss-Newton's steps crawl in a
     shrinking trust region (most of them Clarabel QPs); with the secant estimate of the

@@ -606,6 +606,9 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
     everywhere, once and twice (within ``max_elements``): near a fold of the chart a long
     element cannot follow the nominal, and even the nominal's z moved onto ``A z = F`` can
     leave the region where q_m closes.
+
+    With a given start (``optimize_window``'s ``start``) the line order's start is that
+    motion, not the minimum-jerk guess; the fallbacks start as without it.
     """
     s = ctx.settings
     mesh = ctx.first_mesh(s.line_order)
@@ -617,13 +620,12 @@ def _first_pass(ctx: _Context, par: Parametrization) -> _Pass | None:
             continue
         t = time.perf_counter()
         try:
-            if order == s.line_order and ctx.start is not None:
-                times = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
-                ts = ctx.sample_times()
-                z_given = np.stack([np.interp(times, ts, ctx.start[:, j]) for j in par.z], axis=1)
-                p = _solve_pass(ctx, mesh, par, z_given.reshape(-1), (ts, ctx.start))
-            elif order == s.line_order:
-                p = _solve_pass(ctx, mesh, par)
+            if order == s.line_order:
+                p = (
+                    _solve_pass(ctx, mesh, par)
+                    if ctx.start is None
+                    else _solve_from_samples(ctx, mesh, par, ctx.start)
+                )
             else:
                 own = ctx.first_mesh(order, continuity=3)
                 if own == ctx.first_mesh(s.line_order, continuity=3):
@@ -1215,10 +1217,20 @@ def _along(
 
 def _switch(ctx: _Context, mesh: list[Element], par: Parametrization, source: _Pass) -> _Pass:
     """Solve ``mesh`` with new z joints, started from the motion of ``source``."""
-    t = ctx.sample_times()
-    q = source.samples
-    if q is None:  # pragma: no cover - only passes with samples are switched from
+    if source.samples is None:  # pragma: no cover - only passes with samples are switched from
         raise ClosureError("no samples to re-parametrize from")
+    return _solve_from_samples(ctx, mesh, par, source.samples)
+
+
+def _solve_from_samples(
+    ctx: _Context, mesh: list[Element], par: Parametrization, q: FloatArray
+) -> _Pass:
+    """Solve ``mesh`` started from a motion at the window's samples, shape (N, nq).
+
+    Its z joints interpolated at the nodes are the SQP's start, and its positions the
+    closure's.
+    """
+    t = ctx.sample_times()
     nodes = np.concatenate([el.times(operators(el.order).nodes) for el in mesh])
     z0 = np.stack([np.interp(nodes, t, q[:, j]) for j in par.z], axis=1).reshape(-1)
     return _solve_pass(ctx, mesh, par, z0, warm=(t, q))

@@ -469,6 +469,8 @@ def test_a_window_started_from_a_motion_ends_in_that_motions_basin():
     bad[3, 1] = np.nan
     with pytest.raises(ShapeError, match="start has NaN or infinite joint positions"):
         optimize_window(*args, Q, s, start=bad)
+    with pytest.raises(ShapeError, match=rf"start is not an array .* shape \({rows}, 5\)"):
+        optimize_window(*args, Q, s, start=[[0.0] * 5, [0.0] * 4])
 
 
 @pytest.mark.parametrize(("robot", "index"), [("planar6", 0), ("gantry_arm", 2)])

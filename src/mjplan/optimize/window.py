@@ -549,8 +549,13 @@ def optimize_window(
 
 def _checked_start(start: FloatArray, window: Window, nq: int) -> FloatArray:
     """``optimize_window``'s ``start``, as floats, or a ShapeError naming what is wrong."""
-    q = np.asarray(start, dtype=float)
     rows = window.i_f - window.i0 + 1
+    try:
+        q = np.asarray(start, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(
+            f"start is not an array of joint positions ({e}): it must have shape ({rows}, {nq})"
+        ) from None
     if q.shape != (rows, nq):
         raise ShapeError(
             f"start has shape {q.shape}: a window of samples {window.i0} .. {window.i_f} "

@@ -475,6 +475,7 @@ def main() -> None:
                     start=q_peer[w.i0 : w.i_f + 1],
                 )
                 if again_w.samples is None:
+                    restarts.append(float("nan"))  # counted, never within 1 %
                     print(f"{'':20s} from the peer's motion: no samples ({again_w.status})")
                     continue
                 q_again = result.q.copy()

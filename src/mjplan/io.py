@@ -1285,18 +1285,16 @@ def _compare(
     if recorded is not None:
         rows.append(("URDF (model_sha256)", model_digest(robot), recorded))
     # the same file planned differently now: an older mjplan made the run
-    older = report.get("config_sha256") == config_digest(cfg)
+    remedy = (
+        _OLDER
+        if report.get("config_sha256") == config_digest(cfg)
+        else "it is not this run's config; pass the right one with --config, or plan it again"
+    )
     for what, here, there in rows:
         if here != there:
             raise RunMismatchError(
                 f"config {str(cfg)!r} gives {what} {short_repr(here)}, but run {str(run)!r} "
-                f"was made with {short_repr(there)}: "
-                + (
-                    _OLDER
-                    if older
-                    else "it is not this run's config; pass the right one "
-                    "with --config, or plan it again"
-                )
+                f"was made with {short_repr(there)}: {remedy}"
             )
     ref = problem.trajectory.sample(task[:, 0]).value
     gap = np.abs(ref - task[:, 1:]).max(axis=1) if ref.shape == task[:, 1:].shape else None
@@ -1308,13 +1306,7 @@ def _compare(
         )
         raise RunMismatchError(
             f"config {str(cfg)!r} gives another task trajectory (via points, speeds or blends: "
-            f"{where}) than run {str(run)!r} was made with: "
-            + (
-                _OLDER
-                if older
-                else "it is not this run's config; pass the right one with "
-                "--config, or plan it again"
-            )
+            f"{where}) than run {str(run)!r} was made with: {remedy}"
         )
     if report.get("config_sha256") not in (None, config_digest(cfg)):
         made = report.get("config_resolved")

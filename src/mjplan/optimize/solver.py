@@ -748,11 +748,10 @@ def _step(
     squared = problem.objective == "squared"
     kept = reuse[0] if reuse else None
     if squared and not inequalities and kept is not None and kept.ev is ev and kept.bend == bend:
-        # the same model in a smaller trust box: _gauss_newton's box, radius / unit
+        # the same model in a smaller trust box: _gauss_newton's box, radius / unit (its
+        # relaxation's bound was above ``enough`` there, or the step had returned, not kept)
         model = replace(kept.model, box=radius / kept.model.step_scale)
         equalities, relaxation, rows = kept.equalities, kept.relaxation, kept.rows
-        if relaxation is not None and enough is not None and relaxation.bound <= enough:
-            return _StepOutcome(None, relaxation.bound, False)  # pragma: no cover - returned before
     else:
         model = _model(problem, ev, radius, t_prox, curvature, bend)
         equalities = _equalities(problem, model, z)

@@ -389,6 +389,47 @@ def test_a_closure_that_changes_branch_between_nodes_is_refused(problems, name):
     problem.set_warm_start(t, q_one)
 
 
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "planar6"])
+def test_a_change_of_branch_between_two_samples_is_found_where_it_is(problems, name):
+    """The window's samples, closed one period apart on each of two branches of q_m, are
+    smooth on each (however fast the motion: the steps, not the positions, are compared),
+    and joined at one sample the jump is found there, and only there."""
+    from mjplan.optimize.manifold import close_positions
+    from mjplan.optimize.splice import sample_jumps
+
+    problem = problems[name, "squared"]
+    z = problem.initial_guess()
+    problem.evaluate(z, gradient=False)
+    t = np.arange(problem.mesh[0].t0, problem.mesh[-1].t1, 1e-3)
+    zt = problem.z_at(z, t, 1)[0]
+    x = problem.trajectory.sample(t).value
+    m = list(problem.par.m)
+    one = close_positions(
+        problem.robot, problem.task, problem.par, zt, x, problem.warm_start(t)[:, m]
+    )
+    assert sample_jumps(one).size == 0
+    rng = np.random.default_rng(1)
+    other = None
+    for _ in range(40):
+        guess = one[:, m] + rng.uniform(-np.pi, np.pi, len(m))
+        try:
+            cand = close_positions(problem.robot, problem.task, problem.par, zt, x, guess)
+        except ClosureError:
+            continue
+        far = np.abs(cand - one).max(axis=1)
+        if far.min() > 0.1 and sample_jumps(cand).size == 0:
+            other = cand
+            break
+    assert other is not None, "no second branch found"
+    k = t.size // 3
+    joined = np.concatenate([one[: k + 1], other[k + 1 :]])
+    assert sample_jumps(joined).tolist() == [k]
+    # a step below the floor (1e-2) is a motion, not a jump
+    nudged = one.copy()
+    nudged[k + 1 :] += 0.5e-2
+    assert sample_jumps(nudged).size == 0
+
+
 @pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
 def test_a_suspected_branch_change_on_one_branch_is_followed_and_accepted(
     problems, name, monkeypatch

@@ -274,12 +274,14 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     everywhere, the samples' closure landed on the other branch (joint3 at 356 rad/s) and
     the window kept its nominal, at five times the plan's cost; started from the positions
     interpolated there, every window is spliced, inside the limits and on the path, and the
-    others converge. The window at the fold ends on one of the refinement's own limits,
-    well below the nominal's measure; which one, and where, depends on round-off this near
-    the fold: with one set of wheels it ended on the mesh limit (its elements at the fold
-    at the largest order and shortest length) at a sixth of the nominal's squared measure,
-    with pip's of 2026-12-24 (numpy 2.4.6, scipy 1.17.1, clarabel 0.11.1, numba 0.68.1)
-    on the element budget after twelve passes, keeping the sixth, at 0.20 of it.
+    others converge. Between nodes 0.23 s apart the samples' closure can still jump to the
+    other branch at one sample (joint3 at 611 rad/s, 1.2 rad in a period) while every node
+    and their continuations stay on one: the pass was then kept with samples outside the
+    limits, and the window refined that motion until its element budget ran out (21 s); a
+    jump between samples now splits the element there, as a failed sample's closure does,
+    and the window converges in a few mesh iterations at under a fifth of the nominal's
+    squared measure. Which mesh it ends on depends on round-off this near the fold, so
+    the stop may also be a mesh or element limit.
 
     On the time law it was found on: its flying end 0.35 of a period past a sample, not
     stretched onto the next (TaskTrajectory.lspb's period). Stretched, its speeds 5.6e-5 lower,

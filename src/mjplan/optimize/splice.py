@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mjplan.metrics import Window, instantaneous_cost
-from mjplan.optimize.manifold import close_positions
+from mjplan.optimize.manifold import BRANCH_FLOOR, BRANCH_SIZES, ClosureError, close_positions
 from mjplan.optimize.problem import WindowProblem
 from mjplan.trajectory import TaskSample
 
@@ -109,8 +109,37 @@ def splice_samples(
     if target is None:
         target = problem.trajectory.sample(t)
     out = _close_positions(problem, z_t, target, problem.warm_start(t))
+    jumps = sample_jumps(out)
+    if jumps.size:
+        raise ClosureError(
+            f"closure of q_m changed branch between samples at t = "
+            f"{', '.join(f'{t[k]:.3f}' for k in jumps[:3])} s",
+            failed=np.unique(np.concatenate([jumps, jumps + 1])),
+        )
     out[fade.near] += fade.weight[:, None] * fade.offset
     return out
+
+
+def sample_jumps(q: FloatArray) -> NDArray[np.intp]:
+    """The samples after which the closed positions ``q`` (N, n) jump to another branch.
+
+    The samples are one period apart, so a smooth motion steps between them by nearly what
+    its neighbouring samples step; a closure started between the nodes on the other branch
+    of q_m (near a fold the interpolated warm start can lie there) steps by the distance
+    between the branches at once. A step that differs from both neighbouring steps by
+    more than ``BRANCH_SIZES`` times their size plus ``BRANCH_FLOOR`` is such a jump (the
+    test :func:`~mjplan.optimize.manifold.branch_changes` makes between nodes, with the
+    neighbouring steps as the prediction).
+    """
+    if len(q) < 4:
+        return np.zeros(0, dtype=np.intp)
+    d = np.diff(q, axis=0)
+    mid = d[1:-1]
+    miss = np.minimum(
+        np.abs(mid - d[:-2]) - BRANCH_SIZES * np.abs(d[:-2]),
+        np.abs(mid - d[2:]) - BRANCH_SIZES * np.abs(d[2:]),
+    )
+    return np.flatnonzero((miss > BRANCH_FLOOR).any(axis=1)) + 1
 
 
 def _close_positions(

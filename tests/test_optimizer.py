@@ -595,6 +595,7 @@ def test_stopping_on_the_bound_ends_where_clarabel_ends(problems, name, monkeypa
     z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
     # every step from Clarabel, so that the two runs differ in the stop alone
     monkeypatch.setattr(solver, "_relaxed_step", lambda *a: None)
+    monkeypatch.setattr(solver, "BALL_STEPS", False)
     bounded = solve(prob, z0)
     monkeypatch.setattr(solver, "_relax", lambda *a: solver._Relaxation(np.inf, None))
     solved = solve(prob, z0)
@@ -626,6 +627,7 @@ def test_a_relaxed_step_is_the_step_clarabel_takes(problems, name, monkeypatch):
         assert float(np.max(np.abs(d - clarabel_d))) <= 1e-4 * float(np.max(np.abs(d)))
         assert model.predicted(d) >= model.predicted(clarabel_d) * (1 - 1e-9)
         z = z + d
+    monkeypatch.setattr(solver, "BALL_STEPS", False)  # the box QPs where the region binds
     relaxed = solve(prob, z0)
     monkeypatch.setattr(solver, "_relaxed_step", lambda *a: None)
     clarabel_only = solve(prob, z0)
@@ -633,6 +635,86 @@ def test_a_relaxed_step_is_the_step_clarabel_takes(problems, name, monkeypatch):
     assert relaxed.relaxed_steps >= 1
     assert relaxed.qp_solves < clarabel_only.qp_solves
     assert abs(relaxed.cost - clarabel_only.cost) <= 1e-6 * clarabel_only.cost
+
+
+def _clarabel_ball_step(model, equalities, rho):
+    """Clarabel's minimizer of the model under the equalities in |D x| <= rho (a cone)."""
+    import clarabel
+    from scipy import sparse
+
+    H = model.hessian()
+    Aeq, beq = equalities
+    nz, m = H.shape[0], Aeq.shape[0]
+    A = sparse.vstack(
+        [sparse.csc_matrix(Aeq), sparse.csc_matrix((1, nz)), -sparse.diags(model.step_scale)]
+    ).tocsc()
+    b = np.concatenate([beq, [rho], np.zeros(nz)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+    sol = clarabel.DefaultSolver(
+        sparse.triu(sparse.csc_matrix(H)).tocsc(), model.q, A, b,
+        [clarabel.ZeroConeT(m), clarabel.SecondOrderConeT(nz + 1)], settings,
+    )  # fmt: skip
+    out = sol.solve()
+    assert str(out.status) in ("Solved", "AlmostSolved"), out.status
+    return np.asarray(out.x) * model.step_scale
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_a_ball_step_is_the_ball_subproblems_solution(problems, name):
+    """Where the trust region binds and no limit row does, the step is the model's
+    minimizer under the equalities in the ball |d| <= sqrt(k) radius (k the free
+    directions): the diagonalized model's scalar equation gives what Clarabel gives on the
+    same subproblem written as a second-order cone, at every radius from one made per
+    iterate, and its size is the radius when the ball binds."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(5)
+    z = prob.project_onto_constraints(prob.initial_guess() + 1e-3 * rng.normal(size=prob.nz))
+    ev = prob.evaluate(z)
+    curvature = solver.Curvature(prob.nz)
+    model = solver._gauss_newton(prob, ev, 1.0, curvature)
+    equalities = solver._equalities(prob, model, z)
+    ball = solver._ball(model, equalities)
+    assert ball is not None and ball.dim == prob.nz - np.linalg.matrix_rank(prob.A_dense)
+    free = solver._relax(model, equalities).x * model.step_scale
+    reach = float(np.linalg.norm(free)) / np.sqrt(ball.dim)
+    for radius in (1e-2 * reach, 0.3 * reach, 0.9 * reach, 2.0 * reach):
+        d = solver._ball_step(model, ball, radius)
+        assert d is not None
+        ref = _clarabel_ball_step(model, equalities, np.sqrt(ball.dim) * radius)
+        # the model is ill-conditioned (eigenvalues 1 .. 1e6): the steps agree in its own
+        # metric, and the decreases to round-off
+        H, x, e = model.hessian(), d / model.step_scale, (d - ref) / model.step_scale
+        assert np.sqrt(e @ H @ e) <= 1e-5 * np.sqrt(x @ H @ x), radius
+        assert model.predicted(d) == pytest.approx(model.predicted(ref), rel=1e-8)
+        Aeq, beq = equalities
+        np.testing.assert_allclose(Aeq @ (d / model.step_scale), beq, atol=1e-9)
+        if radius < reach:  # the ball binds
+            assert float(np.linalg.norm(d)) == pytest.approx(np.sqrt(ball.dim) * radius, rel=1e-8)
+        else:  # the model's own minimizer is inside: the relaxation's step
+            f = (d - free) / model.step_scale
+            assert np.sqrt(f @ H @ f) <= 1e-7 * np.sqrt(x @ H @ x)
+
+
+@pytest.mark.parametrize("name", ["rrrtt", "rrrrr", "panda", "planar6"])
+def test_ball_steps_end_at_the_optimum_box_steps_end_at(problems, name, monkeypatch):
+    """An SQP whose bound trust region takes the ball's steps (no Clarabel solve) ends
+    where one that solves every such step's box QP with Clarabel ends, to the SQP's
+    tolerance."""
+    from mjplan.optimize import solver
+
+    prob = problems[name, "squared"]
+    rng = np.random.default_rng(6)
+    z0 = prob.project_onto_constraints(prob.initial_guess() + 1e-2 * rng.normal(size=prob.nz))
+    balls = solve(prob, z0)
+    monkeypatch.setattr(solver, "BALL_STEPS", False)
+    boxes = solve(prob, z0)
+    assert balls.status == boxes.status == "converged"
+    assert abs(balls.cost - boxes.cost) <= 1e-4 * boxes.cost
+    assert balls.qp_solves <= boxes.qp_solves
 
 
 def test_a_step_that_did_what_its_model_said_ends_the_solve_without_its_gradient(problems):

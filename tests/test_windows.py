@@ -498,14 +498,24 @@ def test_a_random_window_started_from_its_own_optimum_stays_there(robot, index):
     assert track.max() < 1e-9
 
 
-def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps():
+def test_the_secant_model_ends_at_gauss_newtons_optimum_in_fewer_steps(monkeypatch):
     """rrrrr_unconstrained, window 6.18 .. 6.88 s: Gauss-Newton's steps crawl in a
     shrinking trust region (most of them Clarabel QPs); with the secant estimate of the
     residuals' curvature the steps predict the decrease and the SQP reaches the same
     optimum, to the mesh's tolerance, in fewer evaluations and fewer QPs. (The window at
     17.19 s was the case while ``sqp_tol`` was 1e-5; at 1e-4 Gauss-Newton's crawl there
-    is shorter, 12 evaluations against the secant's 9.)"""
+    is shorter, 12 evaluations against the secant's 9.) The steps the trust box stops are
+    Clarabel's box QPs here, the models' own comparison: with the default ball steps
+    inside the box neither model solves a QP on this window, and the secant one still
+    needs fewer evaluations."""
+    from mjplan.optimize import solver
+
     problem, base, w = _window("rrrrr_unconstrained", 6.179)
+    balls = _optimize(problem, base, w), _optimize(problem, base, w, sqp_model="gauss_newton")
+    assert balls[0].stop == balls[1].stop == "converged"
+    assert balls[0].evaluations < 0.75 * balls[1].evaluations
+    assert balls[0].qp_solves == balls[1].qp_solves == 0
+    monkeypatch.setattr(solver, "BALL_STEPS", False)
     secant = _optimize(problem, base, w)
     plain = _optimize(problem, base, w, sqp_model="gauss_newton")
     assert secant.stop == plain.stop == "converged"

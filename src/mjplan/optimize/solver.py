@@ -21,7 +21,10 @@ promises less than ``tol`` relative decrease, or after ``max_iter`` steps. For
 ``squared``, a bound on that promise comes first (:func:`_relax`, the model under the
 equalities alone): when it is below ``tol`` the QP, whose step would be thrown away, is not
 solved; when the relaxation's step lies inside the trust region and the limit rows, it is
-the QP's solution, and the QP is not solved either.
+the QP's solution, and the QP is not solved either. When only the trust region stops it,
+the step is the model's exact minimizer in a ball of the box's reach (:func:`_ball_step`,
+the model diagonalized once per iterate, so that a retry at a smaller radius costs a
+scalar equation), and Clarabel solves the box QP only where a limit row binds.
 """
 
 from __future__ import annotations
@@ -48,6 +51,9 @@ LIMIT_PRICE = 100.0
 #: Added to the diagonal of the Gauss-Newton QP's Hessian (unit diagonal in its scaled
 #: variables): Clarabel stalls on Hessians with null directions.
 _RIDGE = 1e-12
+#: Whether a step that only the trust box stops is the largest ball step inside the box
+#: (:func:`_ball_in_box`, no QP) rather than Clarabel's solution of the box QP.
+BALL_STEPS = True
 
 
 class SolverError(MjplanError):
@@ -74,7 +80,8 @@ class SolveResult:
         z: The final point. cost: Its cost. status: ``converged`` or ``max_iter``.
         iterations: Accepted and rejected steps. qp_solves: Clarabel solves.
         relaxed_steps: Steps taken from the equality-only relaxation without Clarabel
-            (:func:`_relaxed_step`).
+            (:func:`_relaxed_step`). ball_steps: Steps that only the trust box stopped,
+            taken inside it without Clarabel (:func:`_ball_in_box`).
         time_s: Wall time [s].
     """
 
@@ -84,6 +91,7 @@ class SolveResult:
     iterations: int = 0
     qp_solves: int = 0
     relaxed_steps: int = 0
+    ball_steps: int = 0
     time_s: float = 0.0
     history: list[float] = field(default_factory=list)
 
@@ -608,11 +616,14 @@ class _StepOutcome(NamedTuple):
         d: The step, or None when the SQP has converged (the bound was enough).
         predicted: The model's (or the merit's) predicted decrease [cost units].
         solved: Whether Clarabel solved a subproblem for it.
+        exact: Whether d is the subproblem's solution (False for a ball step, which is
+            only inside its trust box: its decrease proves nothing about convergence).
     """
 
     d: FloatArray | None
     predicted: float
     solved: bool
+    exact: bool = True
 
 
 @dataclass(frozen=True)
@@ -690,6 +701,143 @@ def _relaxed_step(
     return d
 
 
+def _inside_rows(
+    relaxation: _Relaxation, model: _Model, rows: tuple[FloatArray, FloatArray] | None
+) -> bool:
+    """Whether the relaxation has a step and it keeps every limit row."""
+    if relaxation.x is None:
+        return False
+    return rows is None or _keeps(rows, relaxation.x * model.step_scale)
+
+
+def _keeps(rows: tuple[FloatArray, FloatArray], d: FloatArray) -> bool:
+    """Whether the step d keeps every row ``G d <= h``."""
+    return not bool(np.any(rows[0] @ d > rows[1]))
+
+
+@dataclass(frozen=True)
+class _Ball:
+    """The Gauss-Newton model on its equalities' solutions, diagonalized once per iterate.
+
+    The steps with ``Aeq x = beq`` are ``x = x0 + N y`` (``N`` an orthonormal basis of
+    the null space, k wide); in ``w = M^(1/2) y``, with ``M = N^T D^2 N`` for the step
+    units D, the model is ``w^T diag(eig) w / 2 + g^T w`` and ``|w| = |D (x - x0)|``, the
+    step's length in joint units. A ball of any radius then costs one scalar equation.
+
+    Attributes:
+        dim: k, the number of free directions. offset: ``x0``, the least-norm solution
+            of the equalities (their round-off, ~1e-12). offset_size: ``|D x0|``.
+        back: The map from w to ``x - x0``, shape (nz, k). eig: The eigenvalues, (k,).
+        g: The linear term in the eigenbasis, (k,).
+    """
+
+    dim: int
+    offset: FloatArray
+    offset_size: float
+    back: FloatArray
+    eig: FloatArray
+    g: FloatArray
+
+
+def _ball(model: _Model, equalities: tuple[FloatArray, FloatArray]) -> _Ball | None:
+    """Diagonalize the model on the null space of its equalities (:class:`_Ball`).
+
+    None when the equalities are rank-deficient: Clarabel decides.
+    """
+    H = model.hessian()
+    Aeq, beq = equalities
+    nz, m = H.shape[0], Aeq.shape[0]
+    if m >= nz:
+        return None
+    Qf, R = np.linalg.qr(Aeq.T, mode="complete")
+    diag = np.abs(np.diag(R[:m]))
+    if m and not diag.min() > 1e-10 * max(float(diag.max()), 1.0):
+        return None
+    N = Qf[:, m:]
+    x0 = Qf[:, :m] @ np.linalg.solve(R[:m].T, beq) if m else np.zeros(nz)
+    D = model.step_scale
+    # M^(-1/2) for M = N^T D^2 N (positive definite: D > 0, N orthonormal)
+    s2, U = np.linalg.eigh(N.T @ ((D * D)[:, None] * N))
+    if not s2[0] > 0.0:  # pragma: no cover - D > 0 and N orthonormal
+        return None
+    root = (U / np.sqrt(s2)[None, :]) @ U.T
+    Hn = root @ (N.T @ H @ N) @ root
+    eig, V = np.linalg.eigh(0.5 * (Hn + Hn.T))  # symmetrized against round-off
+    back = N @ root @ V
+    g = back.T @ (model.q + H @ x0)
+    return _Ball(nz - m, x0, float(np.linalg.norm(D * x0)), back, eig, g)
+
+
+def _ball_step(model: _Model, ball: _Ball, radius: float) -> FloatArray | None:
+    """The model's minimizer in the ball ``|d| <= sqrt(k) radius``, exactly.
+
+    None when the equalities' round-off leaves no room, or round-off took the convexity.
+    The ball's radius is the half-diagonal of a k-dimensional box of half-width
+    ``radius``: a step of the box's reach, found by More and Sorensen's scalar equation on
+    the diagonalized model instead of an interior-point solve (no hard case: the model is
+    convex). ``w`` at the root is scaled onto the ball against the last step's round-off.
+    """
+    rho = np.sqrt(ball.dim) * radius - ball.offset_size
+    eig, g = ball.eig, ball.g
+    if not (rho > 0.0 and eig[0] > 0.0):  # no room, or round-off took the convexity
+        return None
+    w = -g / eig
+    if float(np.linalg.norm(w)) > rho:
+        # Newton on 1/|w(lam)| - 1/rho, increasing and concave in lam > 0: from the left
+        # (lam = 0, where |w| > rho) its steps rise to the root monotonically
+        lam = 0.0
+        for _ in range(100):
+            w = -g / (eig + lam)
+            size = float(np.linalg.norm(w))
+            if size <= rho * (1.0 + 1e-10):
+                break
+            slope = float(np.sum(g * g / (eig + lam) ** 3)) / size**3
+            lam += (1.0 / rho - 1.0 / size) / slope
+        w = w * min(1.0, rho / max(size, 1e-300))
+    return (ball.offset + ball.back @ w) * model.step_scale
+
+
+def _ball_in_box(
+    model: _Model,
+    equalities: tuple[FloatArray, FloatArray],
+    balls: list[_Ball | None],
+    radius: float,
+) -> FloatArray | None:
+    """The ball step of the largest ball whose step keeps ``|d_i| <= radius``.
+
+    The ball of radius ``radius`` lies inside the box, and one of the box's half-diagonal
+    ``sqrt(k) radius`` holds it; between the two, bisection on the ball's radius (its
+    step costs a scalar equation) finds the largest step inside the box to 1/64 of the
+    interval. Not the box QP's solution, but a step of the box's reach along the model's
+    own path of minimizers, at a small fraction of an interior-point solve. ``balls``
+    holds the iterate's :func:`_ball`, made here at its first use.
+    """
+    if not balls:
+        balls.append(_ball(model, equalities))
+    ball = balls[0]
+    if ball is None:
+        return None
+
+    def inside(d: FloatArray | None) -> bool:
+        return d is not None and float(np.max(np.abs(d))) <= radius
+
+    lo, hi = 1.0 / np.sqrt(ball.dim), 1.0
+    d = _ball_step(model, ball, radius)
+    if inside(d):
+        return d
+    best = _ball_step(model, ball, radius * lo)
+    if not inside(best):  # pragma: no cover - |d_i| <= |d| <= radius there
+        return None
+    for _ in range(6):
+        mid = 0.5 * (lo + hi)
+        d = _ball_step(model, ball, radius * mid)
+        if inside(d):
+            lo, best = mid, d
+        else:
+            hi = mid
+    return best
+
+
 @dataclass(frozen=True)
 class _StepParts:
     """What a ``squared`` step takes from its iterate whatever the trust region's radius.
@@ -703,7 +851,8 @@ class _StepParts:
         ev: The iterate's evaluation. bend: Whether the model has the curvature term.
         model: The model, with the box of the radius it was made for.
         equalities: :func:`_equalities`. relaxation: :func:`_relax`, or None when the step
-            had none to make. rows: The limit rows, or None.
+            had none to make. rows: The limit rows, or None. ball: :func:`_ball`, made
+            at the first ball step (a one-element list), empty before.
     """
 
     ev: Evaluation
@@ -712,6 +861,7 @@ class _StepParts:
     equalities: tuple[FloatArray, FloatArray]
     relaxation: _Relaxation | None
     rows: tuple[FloatArray, FloatArray] | None
+    ball: list[_Ball | None] = field(default_factory=list)
 
 
 def _step(
@@ -752,7 +902,9 @@ def _step(
         # relaxation's bound was above ``enough`` there, or the step had returned, not kept)
         model = replace(kept.model, box=radius / kept.model.step_scale)
         equalities, relaxation, rows = kept.equalities, kept.relaxation, kept.rows
+        balls = kept.ball
     else:
+        balls = []
         model = _model(problem, ev, radius, t_prox, curvature, bend)
         equalities = _equalities(problem, model, z)
         zero_feasible = not inequalities and (weight is None or problem.violation(ev) == 0.0)
@@ -763,11 +915,23 @@ def _step(
                 return _StepOutcome(None, relaxation.bound, False)
         rows = problem.limit_rows(ev) if weight is not None else None
         if reuse is not None and squared and not inequalities:
-            reuse[:] = [_StepParts(ev, bend, model, equalities, relaxation, rows)]
+            reuse[:] = [_StepParts(ev, bend, model, equalities, relaxation, rows, balls)]
     if relaxation is not None:
         d = _relaxed_step(model, relaxation, rows)
         if d is not None:  # inside the limits at the iterate, so nothing is violated
             return _StepOutcome(d, model.predicted(d), False)
+        if BALL_STEPS and _inside_rows(relaxation, model, rows):
+            # only the trust box stops the relaxation's step: the ball's step inside it,
+            # unless a limit row stops that (a row the relaxation's step crosses, the
+            # ball's mostly does too: Clarabel then, without the ball's eigensolves) or it
+            # promises too little to go on with (Clarabel's step then decides)
+            d = _ball_in_box(model, equalities, balls, radius)
+            if (
+                d is not None
+                and (enough is None or model.predicted(d) > enough)
+                and (rows is None or _keeps(rows, d))
+            ):
+                return _StepOutcome(d, model.predicted(d), False, exact=False)
     extra = list(inequalities)
     if rows is not None:
         extra.append(StepRows(rows[0], rows[1]))
@@ -843,7 +1007,7 @@ def solve(
         result.iterations += 1
         enough = tol * max(current, 1e-12)
         try:
-            d, predicted, solved = _step(
+            d, predicted, solved, exact = _step(
                 problem,
                 ev,
                 z,
@@ -867,7 +1031,8 @@ def solve(
         if solved:  # Clarabel solved a QP (the step was not only bounded or relaxed)
             result.qp_solves += 1
         if d is not None:
-            result.relaxed_steps += not solved
+            result.relaxed_steps += exact and not solved
+            result.ball_steps += not exact
         if d is None or predicted <= enough:
             result.status = "converged"
             break
@@ -895,7 +1060,7 @@ def solve(
             # the merit it reached: the next model could promise only what this one
             # missed, to second order, and its gradient (the closure's sensitivity) would
             # only confirm that
-            if not solved and abs(actual - predicted) <= tol * max(current, 1e-12):
+            if exact and not solved and abs(actual - predicted) <= tol * max(current, 1e-12):
                 result.status = "converged"
                 break
             ev = problem.evaluate(z)  # the next step's model: the trial's closure differentiated

@@ -101,7 +101,8 @@ def splice_samples(
     those times when the caller keeps it (every pass of a window samples the same times).
 
     Raises:
-        ClosureError: The closure failed at some sample.
+        ClosureError: The closure failed at some sample, or changed branch between two
+            (:func:`sample_jumps`).
     """
     ts = reference[0]
     t = ts[window.i0 : window.i_f + 1]
@@ -129,7 +130,15 @@ def sample_jumps(q: FloatArray) -> NDArray[np.intp]:
     between the branches at once. A step that differs from both neighbouring steps by
     more than ``BRANCH_SIZES`` times their size plus ``BRANCH_FLOOR`` is such a jump (the
     test :func:`~mjplan.optimize.manifold.branch_changes` makes between nodes, with the
-    neighbouring steps as the prediction).
+    neighbouring steps as the prediction). The first and last steps, which have one
+    neighbour each, are not tested: the window's boundary conditions pin the samples there
+    to the nominal's.
+
+    Args:
+        q: Joint positions one period apart, shape (N, n) [rad or m].
+
+    Returns:
+        The indices k (ascending) for which samples k and k + 1 lie on different branches.
     """
     if len(q) < 4:
         return np.zeros(0, dtype=np.intp)

@@ -696,9 +696,7 @@ def _relaxed_step(
     if x is None or (model.box is not None and bool(np.any(np.abs(x) > model.box))):
         return None
     d = x * model.step_scale
-    if rows is not None and bool(np.any(rows[0] @ d > rows[1])):
-        return None
-    return d
+    return d if rows is None or _keeps(rows, d) else None
 
 
 def _inside_rows(

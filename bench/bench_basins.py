@@ -1,7 +1,7 @@
 """Does a window end in the lowest basin near it? Soft-mode hops from the first mesh.
 
 Run: python bench/bench_basins.py [--configs NAME ...] [--random 10] [--seeds 1 2]
-     [--robots rrrrr rrrtt planar6 gantry_arm] [--modes 2] [--rise 0.05]
+     [--robots rrrrr rrrtt planar6 gantry_arm] [--modes 2] [--rise 0.05] [--radius F]
 
 The SQP is local: it ends in the minimum of the basin it starts in, and two windows of
 the same config can have minima a few per cent apart (bench_peer.py's restart from the
@@ -22,6 +22,10 @@ higher (a different path through the refinements can also end higher), the media
 ratio, and the Hessian's share (what a production version would take from the model's
 diagonalization instead). Shipped configs (default: all) and bench_random's paths
 (``--random`` per robot and seed, the paths of ``bench/bench_random.py``).
+
+``--radius F`` compares, in place of the hops, the SQP with a first trust region of F
+times ``1 + max |z0|`` (``solve``'s ``initial_radius``; the default is 0.1): larger first
+steps are the other simple way out of a basin.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import dataclasses
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -107,12 +112,26 @@ class Hopping:
         return best
 
 
+@dataclasses.dataclass
+class Radius:
+    """An ``nlp`` for ``optimize_window``: mjplan's SQP with another first trust region."""
+
+    initial_radius: float
+    hessian_s: float = 0.0
+    won: int = 0
+
+    def __call__(self, problem: WindowProblem, z0: np.ndarray, **kw: Any) -> SolveResult:
+        return solve(problem, z0, initial_radius=self.initial_radius, **kw)
+
+
 def _objective(r: WindowResult) -> float:
     return r.iterations[r.kept].measured_objective if r.kept is not None else float("nan")
 
 
-def compare(label: str, problem: Problem, modes: int, rise: float) -> list[dict[str, Any]]:
-    """Every window of ``problem`` solved by default and with hops, side by side."""
+def compare(
+    label: str, problem: Problem, variant: Callable[[], Hopping | Radius]
+) -> list[dict[str, Any]]:
+    """Every window of ``problem`` solved by default and by ``variant()``, side by side."""
     base = plan(dataclasses.replace(problem, workers=1))
     reference = (base.nominal.t, base.nominal.q)
     Q = np.array(problem.settings.Q)
@@ -120,7 +139,7 @@ def compare(label: str, problem: Problem, modes: int, rise: float) -> list[dict[
     rows = []
     for w in base.windows:
         default = optimize_window(*args, w, reference, Q, problem.optimizer)
-        hopping = Hopping(modes, rise)
+        hopping = variant()
         hopped = optimize_window(*args, w, reference, Q, problem.optimizer, nlp=hopping)
         rows.append(
             {
@@ -146,7 +165,22 @@ def main() -> None:
     ap.add_argument("--robots", nargs="*", default=["rrrrr", "rrrtt", "planar6", "gantry_arm"])
     ap.add_argument("--modes", type=int, default=2, help="softest directions hopped along")
     ap.add_argument("--rise", type=float, default=0.05, help="predicted rise at a hop's start")
+    ap.add_argument(
+        "--radius", type=float, default=None, help="compare a first trust region, not hops"
+    )
     args = ap.parse_args()
+    variant: Callable[[], Hopping | Radius]
+    if args.radius is not None:
+        radius = args.radius
+        variant = lambda: Radius(radius)  # noqa: E731
+        what = f"first trust region {radius:g} (1 + max |z0|), not 0.1"
+    else:
+        modes, rise = args.modes, args.rise
+        variant = lambda: Hopping(modes, rise)  # noqa: E731
+        what = (
+            f"hops: the {modes} softest directions, both ways, to a predicted rise of "
+            f"{rise:g} of the cost, from the first mesh's solution"
+        )
     names = args.configs
     if names is None:
         names = sorted(p.stem for p in (ROOT / "configs").glob("*.yaml"))
@@ -157,10 +191,7 @@ def main() -> None:
         for robot in args.robots
         for i in range(args.random)
     ]
-    print(
-        f"hops: the {args.modes} softest directions, both ways, to a predicted rise of "
-        f"{args.rise:g} of the cost, from the first mesh's solution"
-    )
+    print(f"default settings against {what}")
     rows: list[dict[str, Any]] = []
     refused = 0
     with one_blas_thread():
@@ -170,7 +201,7 @@ def main() -> None:
                     problem = build(load_config(ROOT / "configs" / f"{label}.yaml"))
                 else:
                     problem = bench_random_problem(*spec)
-                rows += compare(label, problem, args.modes, args.rise)
+                rows += compare(label, problem, variant)
             except MjplanError as e:  # a random path the robot cannot follow
                 refused += 1
                 print(f"{label}: refused ({type(e).__name__})")
@@ -184,7 +215,7 @@ def main() -> None:
                     t0, tf = r["window"]
                     print(
                         f"{r['label']:28s} {t0:7.3f} .. {tf:7.3f} s  default {r['default']:.6g}"
-                        f"  hops {r['hops']:.6g}  ratio {ratio:.4f}  time {r['default_s']:.3f}"
+                        f"  other {r['hops']:.6g}  ratio {ratio:.4f}  time {r['default_s']:.3f}"
                         f" -> {r['hops_s']:.3f} s  stops {r['stops'][0]} -> {r['stops'][1]}"
                     )
     ratios = np.array([r["hops"] / r["default"] for r in rows])
@@ -192,12 +223,12 @@ def main() -> None:
     without = [(r["hops_s"] - r["hessian_s"]) / r["default_s"] for r in rows]
     print(f"\nwindows {len(rows)} ({refused} plans refused)")
     print(
-        f"hops end more than 1 % lower on {int(np.sum(ratios < 0.99))}, more than 1 % higher "
+        f"the other ends more than 1 % lower on {int(np.sum(ratios < 0.99))}, more than 1 % higher "
         f"on {int(np.sum(ratios > 1.01))}; a hop won on the first mesh on "
         f"{sum(r['won'] for r in rows)}"
     )
     print(
-        f"window time with hops / default: median {statistics.median(times):.2f} "
+        f"window time, other / default: median {statistics.median(times):.2f} "
         f"(without the difference Hessian: {statistics.median(without):.2f})"
     )
 

@@ -280,8 +280,10 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     limits, and the window refined that motion until its element budget ran out (21 s); a
     jump between samples now splits the element there, as a failed sample's closure does,
     and the window converges in a few mesh iterations at under a fifth of the nominal's
-    squared measure. Which mesh it ends on depends on round-off this near the fold, so
-    the stop may also be a mesh or element limit.
+    squared measure (0.196 with the ball steps). Which mesh it ends on depends on round-off
+    this near the fold, so the stop may also be the mesh limit. (Before the jump was found,
+    it ran into its element budget at 0.2017 with one set of wheels, and the bound here was
+    a quarter; it is a fifth again, as it was before.)
 
     On the time law it was found on: its flying end 0.35 of a period past a sample, not
     stretched onto the next (TaskTrajectory.lspb's period). Stretched, its speeds 5.6e-5 lower,
@@ -301,10 +303,10 @@ def test_a_window_near_a_fold_of_the_chart_keeps_its_branch_between_the_nodes():
     )
     result = plan(dataclasses.replace(problem, trajectory=as_found))
     fold = next(r for r in result.window_results if abs(r.t0 - 0.97) < 5e-3)
-    assert fold.stop in ("converged", "mesh_limit", "element_budget")
+    assert fold.stop in ("converged", "mesh_limit")
     assert fold.samples is not None
     spliced = slice(fold.i0, fold.i_f + 1)  # the plan's own samples there, both measured
-    assert np.sum(result.inst_plan[spliced] ** 2) < 0.25 * np.sum(result.inst_nominal[spliced] ** 2)
+    assert np.sum(result.inst_plan[spliced] ** 2) < 0.2 * np.sum(result.inst_nominal[spliced] ** 2)
     others = [r.stop for r in result.window_results if r is not fold]
     assert others == ["converged"] * 3
     assert not result.usage_plan.violations

@@ -951,6 +951,7 @@ def solve(
     max_iter: int = 60,
     deadline: float | None = None,
     secant: bool = True,
+    initial_radius: float = 0.1,
 ) -> SolveResult:
     """Minimize the window's transcribed cost from ``z0`` (feasible for A z = F).
 
@@ -966,6 +967,12 @@ def solve(
             result a few times; the current iterate is returned with status ``time_budget``.
         secant: For ``squared``, add the secant estimate of the residuals' curvature to
             the Gauss-Newton model (:class:`Curvature`); False: Gauss-Newton alone.
+        initial_radius: The first step's trust region (``squared``), as a fraction of
+            ``1 + max |z0|`` [rad or m]. Larger first steps reach other basins, more
+            often higher ones: of 209 windows (the shipped configs and bench_random's
+            paths), 0.3 ends 1 more than 1 % lower (rrrrr_unconstrained's 6.18 s) and 2
+            higher, an unbounded first step 2 lower and 15 higher
+            (``bench/bench_basins.py --radius``).
     """
     start = time.perf_counter()
     z = z0.copy()
@@ -990,7 +997,7 @@ def solve(
     # NL2SOL's choice of model: the next step's model is the one (with the curvature or
     # Gauss-Newton's) whose prediction of the last step's actual decrease was nearer
     bend_in = False
-    radius = max(1e-3, 0.1 * float(np.max(np.abs(z)) + 1.0))
+    radius = max(1e-3, initial_radius * float(np.max(np.abs(z)) + 1.0))
     t_prox = 1.0  # prox weight: 1/(2t) ||d||^2 relative to the cost; adapted by the ratio
     failures = 0
     t_step: float | None = None

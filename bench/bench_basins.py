@@ -84,7 +84,6 @@ class Hopping:
     rise: float
     first: bool = True
     hessian_s: float = 0.0
-    hops: int = 0
     won: int = 0
 
     def __call__(self, problem: WindowProblem, z0: np.ndarray, **kw: Any) -> SolveResult:
@@ -101,7 +100,6 @@ class Hopping:
                 continue
             amplitude = np.sqrt(2.0 * self.rise * start.cost / lam[k])
             for sign in (1.0, -1.0):
-                self.hops += 1
                 try:
                     r = solve(problem, start.z + sign * amplitude * U[:, k], **kw)
                 except MjplanError:  # the hop's start does not close

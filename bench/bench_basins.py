@@ -144,9 +144,9 @@ def compare(
                 "label": label,
                 "window": (w.t0, w.tf),
                 "default": _objective(default),
-                "hops": _objective(hopped),
+                "other": _objective(hopped),
                 "default_s": default.solve_s,
-                "hops_s": hopped.solve_s,
+                "other_s": hopped.solve_s,
                 "hessian_s": hopping.hessian_s,
                 "won": hopping.won,
                 "stops": (default.stop, hopped.stop),
@@ -199,26 +199,24 @@ def main() -> None:
                     problem = build(load_config(ROOT / "configs" / f"{label}.yaml"))
                 else:
                     problem = bench_random_problem(*spec)
-                rows += compare(label, problem, variant)
+                new = compare(label, problem, variant)
             except MjplanError as e:  # a random path the robot cannot follow
                 refused += 1
                 print(f"{label}: refused ({type(e).__name__})")
                 continue
-            for r in rows:
-                if r.get("printed"):
-                    continue
-                r["printed"] = True
-                ratio = r["hops"] / r["default"]
+            rows += new
+            for r in new:
+                ratio = r["other"] / r["default"]
                 if abs(ratio - 1.0) > 1e-3:
                     t0, tf = r["window"]
                     print(
                         f"{r['label']:28s} {t0:7.3f} .. {tf:7.3f} s  default {r['default']:.6g}"
-                        f"  other {r['hops']:.6g}  ratio {ratio:.4f}  time {r['default_s']:.3f}"
-                        f" -> {r['hops_s']:.3f} s  stops {r['stops'][0]} -> {r['stops'][1]}"
+                        f"  other {r['other']:.6g}  ratio {ratio:.4f}  time {r['default_s']:.3f}"
+                        f" -> {r['other_s']:.3f} s  stops {r['stops'][0]} -> {r['stops'][1]}"
                     )
-    ratios = np.array([r["hops"] / r["default"] for r in rows])
-    times = [r["hops_s"] / r["default_s"] for r in rows]
-    without = [(r["hops_s"] - r["hessian_s"]) / r["default_s"] for r in rows]
+    ratios = np.array([r["other"] / r["default"] for r in rows])
+    times = [r["other_s"] / r["default_s"] for r in rows]
+    without = [(r["other_s"] - r["hessian_s"]) / r["default_s"] for r in rows]
     print(f"\nwindows {len(rows)} ({refused} plans refused)")
     print(
         f"the other ends more than 1 % lower on {int(np.sum(ratios < 0.99))}, more than 1 % higher "
